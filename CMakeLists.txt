@@ -1,0 +1,101 @@
+cmake_minimum_required(VERSION 3.21)
+project(rayslam VERSION 0.1.0 DESCRIPTION "Header-only estimation engine for dense SLAM on learned 3D priors"
+        LANGUAGES CXX)
+
+option(RAYSLAM_BUILD_TESTS "Build the tests" ${PROJECT_IS_TOP_LEVEL})
+option(RAYSLAM_BUILD_EXAMPLES "Build the example programs" ${PROJECT_IS_TOP_LEVEL})
+option(RAYSLAM_BUILD_BENCH "Build the benchmarks (needs Google Benchmark)" OFF)
+set(RAYSLAM_CUDA AUTO CACHE STRING "CUDA targets: AUTO (when nvcc is found), ON (required), OFF")
+set_property(CACHE RAYSLAM_CUDA PROPERTY STRINGS AUTO ON OFF)
+set(RAYSLAM_CHOLMOD AUTO CACHE STRING "CHOLMOD: AUTO (when found), ON (required), OFF (Eigen's sparse Cholesky)")
+set_property(CACHE RAYSLAM_CHOLMOD PROPERTY STRINGS AUTO ON OFF)
+
+if(PROJECT_IS_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+# --- CHOLMOD (optional; the sparse backend degrades to Eigen's SimplicialLDLT without it) ---
+set(RAYSLAM_WITH_CHOLMOD OFF)
+if(NOT RAYSLAM_CHOLMOD STREQUAL "OFF")
+  if(RAYSLAM_CHOLMOD STREQUAL "ON")
+    find_package(CHOLMOD REQUIRED)
+  else()
+    find_package(CHOLMOD)
+  endif()
+  if(CHOLMOD_FOUND)
+    set(RAYSLAM_WITH_CHOLMOD ON)
+    message(STATUS "rayslam: CHOLMOD ${CHOLMOD_VERSION} found, sparse solves use CHOLMOD")
+  else()
+    message(STATUS "rayslam: CHOLMOD not found (install libsuitesparse-dev); sparse solves fall back to Eigen's "
+                   "SimplicialLDLT, which is correct but slower on large graphs")
+  endif()
+else()
+  message(STATUS "rayslam: CHOLMOD disabled (RAYSLAM_CHOLMOD=OFF); sparse solves use Eigen's SimplicialLDLT")
+endif()
+
+# --- the header-only library ---
+add_library(rayslam INTERFACE)
+add_library(rayslam::rayslam ALIAS rayslam)
+target_include_directories(rayslam INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(rayslam INTERFACE cxx_std_17)
+target_link_libraries(rayslam INTERFACE Eigen3::Eigen)
+if(RAYSLAM_WITH_CHOLMOD)
+  target_link_libraries(rayslam INTERFACE SuiteSparse::CHOLMOD)
+  target_compile_definitions(rayslam INTERFACE RAYSLAM_HAS_CHOLMOD=1)
+endif()
+
+# --- CUDA (optional) ---
+set(RAYSLAM_WITH_CUDA OFF)
+if(NOT RAYSLAM_CUDA STREQUAL "OFF")
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+      set(CMAKE_CUDA_ARCHITECTURES 90 75)  # Hopper (H100/H200) and a portable older one
+    endif()
+    enable_language(CUDA)
+    set(RAYSLAM_WITH_CUDA ON)
+    message(STATUS "rayslam: CUDA ${CMAKE_CUDA_COMPILER_VERSION} found, building CUDA targets for "
+                   "${CMAKE_CUDA_ARCHITECTURES}")
+  elseif(RAYSLAM_CUDA STREQUAL "ON")
+    message(FATAL_ERROR "rayslam: RAYSLAM_CUDA=ON but no CUDA compiler was found")
+  else()
+    message(STATUS "rayslam: no CUDA compiler found, CUDA targets are skipped")
+  endif()
+endif()
+
+if(RAYSLAM_WITH_CUDA)
+  # Flags every rayslam CUDA translation unit uses: Eigen in device code, and no silent host fallback.
+  add_library(rayslam_cuda_flags INTERFACE)
+  target_compile_options(rayslam_cuda_flags INTERFACE
+    $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -diag-suppress=20012 -Werror=all-warnings>)
+endif()
+
+if(RAYSLAM_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(RAYSLAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(RAYSLAM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+# --- install / package ---
+install(TARGETS rayslam EXPORT rayslamTargets)
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT rayslamTargets NAMESPACE rayslam:: DESTINATION ${CMAKE_INSTALL_DATADIR}/rayslam/cmake)
+configure_package_config_file(cmake/rayslamConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/rayslamConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/rayslam/cmake)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/rayslamConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/rayslamConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/rayslamConfigVersion.cmake
+              cmake/FindCHOLMOD.cmake
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/rayslam/cmake)
