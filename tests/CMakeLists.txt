@@ -22,6 +22,7 @@ rayslam_add_test(test_lie_sim3 lie/test_sim3.cpp)
 rayslam_add_test(test_lie_api lie/test_api.cpp lie/test_bad_input.cpp)
 rayslam_add_test(test_camera camera/test_camera.cpp)
 rayslam_add_test(test_robust robust/test_robust.cpp)
+rayslam_add_test(test_readme_example test_readme_example.cpp)
 
 # ceres::Jet through the groups (header-only use of Ceres; Ceres is never a dependency of the library).
 find_path(RAYSLAM_CERES_JET_INCLUDE ceres/jet.h)

@@ -2,7 +2,8 @@
 #   package      — find_package(rayslam CONFIG) after `cmake --install`
 #   subdirectory — add_subdirectory(<rayslam source>)
 #   fetchcontent — FetchContent from a local path
-foreach(mode package subdirectory fetchcontent)
+#   nocholmod    — add_subdirectory with CHOLMOD unfindable: configures with the Eigen fallback message
+foreach(mode package subdirectory fetchcontent nocholmod)
   add_test(NAME consumer_${mode}
            COMMAND ${CMAKE_COMMAND}
                    -DMODE=${mode}
@@ -14,5 +15,5 @@ foreach(mode package subdirectory fetchcontent)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_consumer.cmake)
   set_tests_properties(consumer_${mode} PROPERTIES TIMEOUT 600 LABELS consumer)
 endforeach()
-# The install step writes into the build tree; keep the three runs apart.
-set_tests_properties(consumer_package consumer_subdirectory consumer_fetchcontent PROPERTIES RUN_SERIAL TRUE)
+# The install step reads the build tree; run it alone.
+set_tests_properties(consumer_package PROPERTIES RUN_SERIAL TRUE)

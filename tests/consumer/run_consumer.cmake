@@ -1,10 +1,11 @@
-# cmake -DMODE=package|subdirectory|fetchcontent -DRAYSLAM_SOURCE_DIR=… -DRAYSLAM_BINARY_DIR=… -DWORK_DIR=… -P
+# cmake -DMODE=package|subdirectory|fetchcontent|nocholmod -DRAYSLAM_SOURCE_DIR=… -DRAYSLAM_BINARY_DIR=… -DWORK_DIR=… -P
 function(run)
   execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
   if(NOT rc EQUAL 0)
     message(FATAL_ERROR "consumer (${MODE}): command failed (${rc}): ${ARGN}\n${out}\n${err}")
   endif()
   message(STATUS "${out}")
+  set(last_output "${out}${err}" PARENT_SCOPE)
 endfunction()
 
 file(REMOVE_RECURSE "${WORK_DIR}")
@@ -16,6 +17,14 @@ if(MODE STREQUAL "package")
   run(${CMAKE_COMMAND} --install "${RAYSLAM_BINARY_DIR}" --prefix "${WORK_DIR}/install")
   list(APPEND args "-DCMAKE_PREFIX_PATH=${WORK_DIR}/install")
 endif()
+if(MODE STREQUAL "nocholmod")
+  # CHOLMOD made unfindable: the configure must say so and fall back; everything still builds.
+  list(TRANSFORM args REPLACE "-DCONSUME=nocholmod" "-DCONSUME=subdirectory")
+  list(APPEND args -DCMAKE_DISABLE_FIND_PACKAGE_CHOLMOD=ON)
+endif()
 run(${CMAKE_COMMAND} ${args})
+if(MODE STREQUAL "nocholmod" AND NOT last_output MATCHES "CHOLMOD not found.*fall back to Eigen")
+  message(FATAL_ERROR "consumer (nocholmod): configure did not report the Eigen fallback:\n${last_output}")
+endif()
 run(${CMAKE_COMMAND} --build "${WORK_DIR}/build")
 run("${WORK_DIR}/build/consumer")
