@@ -1,0 +1,62 @@
+#pragma once
+/// \file image.hpp
+/// Strided views over caller memory: an H×W image of C-channel pixels, row-major, pixel (u, v) at
+/// data[v·row_stride + u·C] (row_stride in elements, ≥ W·C). Pointmaps are ImageView<S, 3> in the frame the API names;
+/// the linear pixel index is n = u + W·v. Views never own or copy; check() validates a view at the API boundary.
+#include <cstddef>
+
+#include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/hd.hpp"
+
+namespace rayslam {
+
+template <class T, int C>
+struct ImageView {
+  using Element = T;
+  static constexpr int channels = C;
+  T* data = nullptr;
+  int width = 0;
+  int height = 0;
+  std::ptrdiff_t row_stride = 0;  ///< elements between the starts of two rows
+
+  ImageView() = default;
+  RAYSLAM_HD ImageView(T* d, int w, int h, std::ptrdiff_t stride = -1)
+      : data(d), width(w), height(h), row_stride(stride < 0 ? std::ptrdiff_t(w) * C : stride) {}
+  /// A const view of a mutable one.
+  template <class U, class = std::enable_if_t<std::is_same<const U, T>::value>>
+  RAYSLAM_HD ImageView(const ImageView<U, C>& o) : data(o.data), width(o.width), height(o.height),
+                                                   row_stride(o.row_stride) {}
+
+  RAYSLAM_HD int size() const { return width * height; }
+  RAYSLAM_HD T* at(int u, int v) const { return data + std::ptrdiff_t(v) * row_stride + std::ptrdiff_t(u) * C; }
+  RAYSLAM_HD T* at(int n) const { return at(n % width, n / width); }
+  RAYSLAM_HD bool contains(int u, int v) const { return u >= 0 && v >= 0 && u < width && v < height; }
+
+  /// Throws rayslam::Error when the view is unusable: null data, non-positive size, a stride shorter than a row.
+  void check(const char* name) const {
+    RAYSLAM_CHECK(width > 0 && height > 0, name << ": image size must be positive, got " << width << "x" << height);
+    RAYSLAM_CHECK(data != nullptr, name << ": null data");
+    RAYSLAM_CHECK(row_stride >= std::ptrdiff_t(width) * C,
+                  name << ": row stride " << row_stride << " is shorter than a row (" << width * C << " elements)");
+  }
+  /// check() plus a required size.
+  void check(const char* name, int w, int h) const {
+    check(name);
+    RAYSLAM_CHECK(width == w && height == h,
+                  name << ": expected " << w << "x" << h << ", got " << width << "x" << height);
+  }
+};
+
+template <class S>
+using PointmapView = ImageView<S, 3>;
+
+/// The 3-vector at pixel n of a pointmap view.
+template <class T>
+RAYSLAM_HD inline Eigen::Matrix<std::remove_const_t<T>, 3, 1> point_at(const ImageView<T, 3>& v, int n) {
+  const T* p = v.at(n);
+  return Eigen::Matrix<std::remove_const_t<T>, 3, 1>(p[0], p[1], p[2]);
+}
+
+}  // namespace rayslam

@@ -1,0 +1,123 @@
+#pragma once
+/// \file match.hpp
+/// Dense matching of a pair: for every pixel n of image 2, its pixel idx[n] = u + W·v in image 1.
+///
+/// match(policy, params, X11, X21, D11, D21, …): X11 is image 1 in frame 1, X21 image 2 in frame 1 (MASt3R's pair
+/// output); D are the descriptors. Steps per pixel n (the same device-callable functions under every policy):
+///  1. projective LM (projective.hpp) from the identity or a previous match;
+///  2. p rounded to the nearest pixel (the reference floors, which biases matches by half a pixel);
+///  3. descriptor refinement (refine.hpp);
+///  4. valid = converged ∧ X11[p], X21_n finite ∧ ‖X11[p] − X21_n‖ < dist_thresh, tested at the final pixel (the
+///     reference tests before refinement and never re-checks).
+/// seq and par give identical outputs (each pixel is independent).
+#include <cstdint>
+#include <vector>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/image.hpp"
+#include "rayslam/exec/policy.hpp"
+#include "rayslam/match/projective.hpp"
+#include "rayslam/match/refine.hpp"
+
+namespace rayslam {
+namespace match {
+
+struct MatchResult {
+  std::vector<std::int32_t> idx;   ///< for pixel n of image 2: its pixel in image 1
+  std::vector<std::uint8_t> valid;  ///< 1 where the match passed convergence and the occlusion test
+  std::vector<float> p;            ///< continuous LM result (u, v) per pixel, before rounding and refinement
+  int num_valid = 0;
+
+  double valid_fraction() const { return idx.empty() ? 0.0 : double(num_valid) / double(idx.size()); }
+};
+
+/// Scratch memory reused across calls (the 9-channel ray image).
+struct MatchWorkspace {
+  std::vector<float> rays;
+};
+
+/// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels).
+template <class S, class T, int F>
+RAYSLAM_HD inline void match_pixel(int n, const ImageView<const float, 9>& rays, const PointmapView<const S>& X11,
+                                   const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
+                                   const ImageView<const T, F>& D21, const std::int32_t* idx_init,
+                                   const MatchParams& prm, std::int32_t* idx_out, std::uint8_t* valid_out,
+                                   float* p_out) {
+  const int W = X21.width;
+  const int n0 = idx_init ? idx_init[n] : n;
+  const int n1 = (n0 >= 0 && n0 < X11.width * X11.height) ? n0 : (n < X11.width * X11.height ? n : 0);
+  Eigen::Vector2f p(float(n1 % X11.width), float(n1 / X11.width));
+  const Eigen::Vector3f q = unit_ray(X21, n % W, n / W);
+  const bool converged = project_ray(rays, q, p, prm);
+  if (p_out) {
+    p_out[2 * n] = p.x();
+    p_out[2 * n + 1] = p.y();
+  }
+  int u = int(p.x() + 0.5f), v = int(p.y() + 0.5f);
+  if (prm.dilation_max > 0 && D11.data && D21.data) {
+    int ur = u, vr = v;
+    refine_pixel<T, F>(D11, D21.at(n % W, n / W), ur, vr, prm);
+    const int du = ur > u ? ur - u : u - ur, dv = vr > v ? vr - v : v - vr;
+    if (!(converged && (du > dv ? du : dv) <= prm.keep_projective_within)) {
+      u = ur;
+      v = vr;
+    }
+  }
+  const Eigen::Vector3f a = point_at(X11, u + X11.width * v).template cast<float>();
+  const Eigen::Vector3f b = point_at(X21, n).template cast<float>();
+  const float dist = (a - b).norm();
+  idx_out[n] = u + X11.width * v;
+  valid_out[n] = (converged && dist < prm.dist_thresh) ? 1 : 0;  // NaN distance fails the test
+}
+
+/// Matches into caller memory: idx_out and valid_out hold X21.size() entries, p_out (optional) 2·X21.size().
+/// X11 and X21 must have the same size (MASt3R predicts both at the network resolution); descriptors may be
+/// absent (data == nullptr) to skip refinement. Throws rayslam::Error on inconsistent views.
+template <class Policy, class S, class T, int F>
+void match_into(const Policy& policy, const MatchParams& prm, const PointmapView<const S>& X11,
+                const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
+                const ImageView<const T, F>& D21, const std::int32_t* idx_init, std::int32_t* idx_out,
+                std::uint8_t* valid_out, float* p_out, MatchWorkspace& ws) {
+  X11.check("match: X11");
+  X21.check("match: X21", X11.width, X11.height);
+  RAYSLAM_CHECK(prm.max_iter >= 0 && prm.radius >= 0 && prm.dilation_max >= 0,
+                "match: max_iter, radius and dilation_max must be non-negative");
+  RAYSLAM_CHECK(idx_out && valid_out, "match: null output buffer");
+  const bool refine = prm.dilation_max > 0 && D11.data && D21.data;
+  if (refine) {
+    D11.check("match: D11", X11.width, X11.height);
+    D21.check("match: D21", X11.width, X11.height);
+  }
+  const int W = X11.width, H = X11.height, N = W * H;
+  ws.rays.resize(std::size_t(N) * 9);
+  float* rays = ws.rays.data();
+  exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_pixel(X11, int(k % W), int(k / W), rays + 9 * k); });
+  const ImageView<const float, 9> rv(rays, W, H);
+  const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();
+  const ImageView<const T, F> d21 = refine ? D21 : ImageView<const T, F>();
+  exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+    match_pixel<S, T, F>(int(n), rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
+  });
+}
+
+/// Convenience form returning a MatchResult. `idx_init` (optional) holds X21.size() initial matches.
+template <class Policy, class S, class T, int F>
+MatchResult match(const Policy& policy, const MatchParams& prm, const PointmapView<const S>& X11,
+                  const PointmapView<const S>& X21, const ImageView<const T, F>& D11, const ImageView<const T, F>& D21,
+                  const std::vector<std::int32_t>* idx_init = nullptr) {
+  MatchResult r;
+  const std::size_t N = std::size_t(X21.width > 0 && X21.height > 0 ? X21.width * X21.height : 0);
+  RAYSLAM_CHECK(!idx_init || idx_init->size() == N,
+                "match: idx_init has " << (idx_init ? idx_init->size() : 0) << " entries, expected " << N);
+  r.idx.resize(N);
+  r.valid.resize(N);
+  r.p.resize(2 * N);
+  MatchWorkspace ws;
+  match_into(policy, prm, X11, X21, D11, D21, idx_init ? idx_init->data() : nullptr, r.idx.data(), r.valid.data(),
+             r.p.data(), ws);
+  for (auto v : r.valid) r.num_valid += v;
+  return r;
+}
+
+}  // namespace match
+}  // namespace rayslam

@@ -1,0 +1,142 @@
+#pragma once
+/// \file projective.hpp
+/// Iterative projective matching in ray space (MASt3R-SLAM §2), per pixel and device-callable.
+///
+/// Image 1 is the reference. Its ray image r = X11/‖X11‖ and the gradients ∂r/∂u, ∂r/∂v from the 3×3 kernel
+/// (1/32)·[[−3, 0, 3], [−10, 0, 10], [−3, 0, 3]] (∂/∂v: its transpose), reflect padding, form a 9-channel image.
+/// For a target ray q = X21_n/‖X21_n‖ the pixel p of image 1 whose ray is q is found by Levenberg–Marquardt on
+/// e(p) = r̂(p) − q, r̂ = normalize(bilinear r(p)), J = [∂r/∂u ∂r/∂v] (not corrected for the normalisation, as in the
+/// reference), p clamped to [1, W−2]×[1, H−2], λ from lambda_init, ×0.1 on success and ×10 on failure, all max_iter
+/// iterations run; converged when the accepted cost ‖e‖² is below the threshold.
+/// Non-finite points give NaN rays: costs compare false, so such pixels never converge and p stays finite.
+#include <Eigen/Core>
+
+#include "rayslam/core/hd.hpp"
+#include "rayslam/core/image.hpp"
+#include "rayslam/core/scalar.hpp"
+
+namespace rayslam {
+namespace match {
+
+struct MatchParams {
+  int max_iter = 10;                 ///< LM iterations per pixel (all run)
+  float lambda_init = 1e-8f;         ///< initial LM damping
+  float convergence_thresh = 1e-6f;  ///< on the squared unit-ray error
+  float dist_thresh = 0.1f;          ///< occlusion test ‖X11[p] − X21_n‖ < dist_thresh (pointmap units)
+  int radius = 3;                    ///< descriptor refinement: (2·radius+1)² candidates per dilation
+  int dilation_max = 5;              ///< dilations dilation_max … 1; 0 disables refinement
+  /// Keep the (rounded) projective match when refinement lands within this many pixels of it (Chebyshev): a
+  /// converged LM is sub-pixel accurate, and the descriptor maximum over integer pixels is not always the nearest
+  /// pixel on slanted surfaces. Refinement still corrects gross errors. 0 reproduces the reference exactly.
+  int keep_projective_within = 1;
+};
+
+namespace detail {
+
+/// Reflect padding without repeating the edge: −1 → 1, n → n − 2.
+RAYSLAM_HD inline int reflect(int i, int n) {
+  if (n == 1) return 0;
+  if (i < 0) i = -i;
+  if (i >= n) i = 2 * n - 2 - i;
+  return i < 0 ? 0 : (i >= n ? n - 1 : i);
+}
+
+RAYSLAM_HD inline float clampf(float x, float lo, float hi) { return x > lo ? (x < hi ? x : hi) : lo; }
+
+}  // namespace detail
+
+/// Unit ray of the pointmap at pixel (u, v); NaN for a non-finite or zero point.
+template <class S>
+RAYSLAM_HD inline Eigen::Vector3f unit_ray(const PointmapView<const S>& X, int u, int v) {
+  const S* p = X.at(u, v);
+  const Eigen::Vector3f x(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
+  const float n = x.norm();
+  return (n > 0.f && sm::isfinite(n)) ? Eigen::Vector3f(x / n) : Eigen::Vector3f::Constant(sm::quiet_nan<float>());
+}
+
+/// The 9 channels [r, ∂r/∂u, ∂r/∂v] of pixel (u, v) of the ray image of X (written to out[0..8]).
+template <class S>
+RAYSLAM_HD inline void ray_image_pixel(const PointmapView<const S>& X, int u, int v, float* out) {
+  const int W = X.width, H = X.height;
+  const float k[3] = {3.f / 32.f, 10.f / 32.f, 3.f / 32.f};
+  Eigen::Vector3f gx = Eigen::Vector3f::Zero(), gy = Eigen::Vector3f::Zero();
+  for (int d = 0; d < 3; ++d) {
+    const int o = d - 1;
+    const int vv = detail::reflect(v + o, H), uu = detail::reflect(u + o, W);
+    gx += k[d] * (unit_ray(X, detail::reflect(u + 1, W), vv) - unit_ray(X, detail::reflect(u - 1, W), vv));
+    gy += k[d] * (unit_ray(X, uu, detail::reflect(v + 1, H)) - unit_ray(X, uu, detail::reflect(v - 1, H)));
+  }
+  const Eigen::Vector3f r = unit_ray(X, u, v);
+  for (int c = 0; c < 3; ++c) {
+    out[c] = r[c];
+    out[3 + c] = gx[c];
+    out[6 + c] = gy[c];
+  }
+}
+
+/// Bilinear sample of the 9-channel image at (x, y) ∈ [0, W−1]×[0, H−1].
+RAYSLAM_HD inline void sample9(const ImageView<const float, 9>& img, float x, float y, float* out) {
+  const int x0 = int(x), y0 = int(y);
+  const int x1 = x0 + 1 < img.width ? x0 + 1 : x0, y1 = y0 + 1 < img.height ? y0 + 1 : y0;
+  const float ax = x - float(x0), ay = y - float(y0);
+  const float* p00 = img.at(x0, y0);
+  const float* p10 = img.at(x1, y0);
+  const float* p01 = img.at(x0, y1);
+  const float* p11 = img.at(x1, y1);
+  for (int c = 0; c < 9; ++c) {
+    out[c] = (1.f - ay) * ((1.f - ax) * p00[c] + ax * p10[c]) + ay * ((1.f - ax) * p01[c] + ax * p11[c]);
+  }
+}
+
+/// ‖normalize(r(p)) − q‖² and, optionally, the 3×2 J and e at p.
+RAYSLAM_HD inline float ray_cost(const ImageView<const float, 9>& img, const Eigen::Vector2f& p,
+                                 const Eigen::Vector3f& q, Eigen::Matrix<float, 3, 2>* J = nullptr,
+                                 Eigen::Vector3f* e = nullptr) {
+  float s[9];
+  sample9(img, p.x(), p.y(), s);
+  const Eigen::Vector3f r(s[0], s[1], s[2]);
+  const Eigen::Vector3f err = r / r.norm() - q;
+  if (J) {
+    J->col(0) = Eigen::Vector3f(s[3], s[4], s[5]);
+    J->col(1) = Eigen::Vector3f(s[6], s[7], s[8]);
+  }
+  if (e) *e = err;
+  return err.squaredNorm();
+}
+
+/// LM iterations for one target ray q from the initial pixel p (updated in place). Returns `converged`.
+RAYSLAM_HD inline bool project_ray(const ImageView<const float, 9>& img, const Eigen::Vector3f& q,
+                                   Eigen::Vector2f& p, const MatchParams& prm) {
+  const float umax = float(img.width - 2), vmax = float(img.height - 2);
+  const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;
+  p.x() = detail::clampf(p.x(), umin, umax > umin ? umax : umin);
+  p.y() = detail::clampf(p.y(), vmin, vmax > vmin ? vmax : vmin);
+  float lambda = prm.lambda_init;
+  bool converged = false;
+  Eigen::Matrix<float, 3, 2> J;
+  Eigen::Vector3f e;
+  for (int it = 0; it < prm.max_iter; ++it) {
+    const float cost = ray_cost(img, p, q, &J, &e);
+    // (JᵀJ + λI)δ = −Jᵀe in closed form.
+    const float a = J.col(0).squaredNorm() + lambda, b = J.col(0).dot(J.col(1)), d = J.col(1).squaredNorm() + lambda;
+    const float g0 = -J.col(0).dot(e), g1 = -J.col(1).dot(e);
+    const float det = a * d - b * b;
+    Eigen::Vector2f pn((d * g0 - b * g1) / det, (a * g1 - b * g0) / det);
+    pn += p;
+    pn.x() = detail::clampf(pn.x(), umin, umax > umin ? umax : umin);
+    pn.y() = detail::clampf(pn.y(), vmin, vmax > vmin ? vmax : vmin);
+    const float cost_new = ray_cost(img, pn, q);
+    if (cost_new < cost) {
+      p = pn;
+      lambda *= 0.1f;
+      converged = cost_new < prm.convergence_thresh;
+    } else {
+      lambda *= 10.f;
+      converged = cost < prm.convergence_thresh;
+    }
+  }
+  return converged;
+}
+
+}  // namespace match
+}  // namespace rayslam

@@ -1,0 +1,210 @@
+#pragma once
+/// \file predictor.hpp
+/// A MASt3R-like predictor on a synthetic scene. For a pair (i, j) it returns what the network returns: X_ii (frame
+/// i's pixels) and X_ji (frame j's pixels), both in frame i's coordinates, confidences C ≥ 1, 24-dim L2-normalised
+/// descriptors D and descriptor confidences Q ≥ 0; for one image, the mono prediction. Seeded and deterministic.
+///
+/// Noise knobs (NoiseModel), each named after the network behaviour it imitates:
+///  * scale_sigma — per-pair log-scale factor (MASt3R's scale inconsistency): both pointmaps are scaled by e^{σ·g};
+///  * depth_sigma — relative range noise, growing with distance: σ_rel = depth_sigma·(0.5 + range/2 m), spatially
+///    smooth (a low-frequency field over the image) plus an iid part depth_sigma_iid;
+///  * ray_sigma — ray-direction noise (rad), smooth plus ray_sigma_iid;
+///  * confidence — C = 1 + 9f, Q = 4f with f = exp(−(range/far_range)²)·√|cos incidence|·(edge ? 0.1 : 1): low at
+///    depth edges, grazing angles and far range;
+///  * out-of-view / occluded pixels keep a prediction (as the network does) and simply have no true match;
+///    pixels that image nothing (outside a fisheye's field of view) are NaN with C = Q = 0;
+///  * outlier_fraction — pixels whose point is replaced by a random one (confidence left as it was);
+///  * descriptor_noise — iid noise added to D before normalisation.
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "rayslam/core/image.hpp"
+#include "rayslam/synth/scene.hpp"
+
+namespace rayslam {
+namespace synth {
+
+struct NoiseModel {
+  double scale_sigma = 0, depth_sigma = 0, depth_sigma_iid = 0, ray_sigma = 0, ray_sigma_iid = 0;
+  double outlier_fraction = 0, descriptor_noise = 0;
+  double far_range = 8.0;
+
+  static NoiseModel none() { return {}; }
+  static NoiseModel standard() { return {0.05, 0.01, 0.002, 0.001, 0.0005, 0.02, 0.05, 8.0}; }
+  static NoiseModel heavy() { return {0.15, 0.03, 0.01, 0.003, 0.002, 0.10, 0.15, 8.0}; }
+  /// "none", "default" or "heavy"; throws rayslam::Error otherwise.
+  static NoiseModel preset(const std::string& name) {
+    if (name == "none") return none();
+    if (name == "default") return standard();
+    if (name == "heavy") return heavy();
+    RAYSLAM_CHECK(false, "unknown noise preset '" << name << "' (none, default, heavy)");
+    return {};
+  }
+};
+
+/// One image's prediction, H×W, row-major, float32 (the network's layout).
+struct ImagePrediction {
+  int width = 0, height = 0;
+  std::vector<float> X;  ///< H·W·3
+  std::vector<float> C;  ///< H·W
+  std::vector<float> D;  ///< H·W·24
+  std::vector<float> Q;  ///< H·W
+
+  PointmapView<const float> points() const { return {X.data(), width, height}; }
+  ImageView<const float, 1> conf() const { return {C.data(), width, height}; }
+  ImageView<const float, 24> desc() const { return {D.data(), width, height}; }
+  ImageView<const float, 1> desc_conf() const { return {Q.data(), width, height}; }
+};
+
+/// The pair (i, j): ii = image i, ji = image j, both in frame i.
+struct PairPrediction {
+  ImagePrediction ii, ji;
+  double scale = 1.0;  ///< the scale factor this pair was given
+};
+
+class Predictor {
+ public:
+  Predictor(Scene scene, ImagingModel cam, NoiseModel noise, std::uint64_t seed = 1)
+      : scene_(std::move(scene)), cam_(cam), noise_(noise), seed_(seed) {}
+
+  const Scene& scene() const { return scene_; }
+  const ImagingModel& camera() const { return cam_; }
+  const NoiseModel& noise() const { return noise_; }
+
+  Render render(const lie::SE3d& T_WC) const { return Render::of(scene_, cam_, T_WC); }
+
+  /// The pair prediction for cameras T_WCi, T_WCj; `pair_id` seeds this pair's noise.
+  PairPrediction predict_pair(const lie::SE3d& T_WCi, const lie::SE3d& T_WCj, std::uint64_t pair_id) const {
+    return predict_pair(T_WCi, render(T_WCi), T_WCj, render(T_WCj), pair_id);
+  }
+  PairPrediction predict_pair(const lie::SE3d& T_WCi, const Render& ri, const lie::SE3d& T_WCj, const Render& rj,
+                              std::uint64_t pair_id) const {
+    std::mt19937_64 rng(mix(pair_id));
+    std::normal_distribution<double> g(0.0, 1.0);
+    PairPrediction p;
+    p.scale = std::exp(noise_.scale_sigma * g(rng));
+    const lie::SE3d T_iW = T_WCi.inverse();
+    p.ii = image(ri, T_iW * T_WCi, p.scale, rng);
+    p.ji = image(rj, T_iW * T_WCj, p.scale, rng);
+    return p;
+  }
+
+  /// Mono prediction of one image (the image decoded against itself), in its own frame.
+  ImagePrediction predict_mono(const lie::SE3d& T_WC, std::uint64_t id) const {
+    std::mt19937_64 rng(mix(id) ^ 0x5bd1e995ull);
+    std::normal_distribution<double> g(0.0, 1.0);
+    const double s = std::exp(noise_.scale_sigma * g(rng));
+    return image(render(T_WC), lie::SE3d(), s, rng);
+  }
+
+  /// Ground truth: the continuous pixel in image i of pixel n of image j, when it is visible there (in view, not
+  /// occluded: i's own ray at that pixel reaches the same surface point within 1 % of the range).
+  bool true_match(const lie::SE3d& T_WCi, const Render& ri, const Render& rj, int n, Vec2* p_i) const {
+    if (!rj.hit[n]) return false;
+    const Vec3 X = T_WCi.inverse().act(rj.world[n]);
+    Vec2 uv;
+    if (!cam_.project(X, &uv)) return false;
+    const int u = int(std::lround(uv.x())), v = int(std::lround(uv.y()));
+    if (u < 0 || v < 0 || u >= cam_.width || v >= cam_.height) return false;
+    const int k = u + cam_.width * v;
+    if (!ri.hit[k] || std::abs(ri.range[k] - X.norm()) > 0.01 * X.norm()) return false;
+    *p_i = uv;
+    return true;
+  }
+
+ private:
+  std::uint64_t mix(std::uint64_t id) const { return (seed_ * 0x9e3779b97f4a7c15ull) ^ (id + 0x632be59bd9b4e019ull); }
+
+  /// A smooth field over the image: a few random low-frequency sinusoids, unit amplitude on average.
+  struct SmoothField {
+    double a[4], fu[4], fv[4], ph[4];
+    template <class Rng>
+    explicit SmoothField(Rng& rng) {
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      for (int k = 0; k < 4; ++k) {
+        a[k] = 0.7 * u(rng);
+        fu[k] = 2.0 * u(rng);
+        fv[k] = 2.0 * u(rng);
+        ph[k] = M_PI * u(rng);
+      }
+    }
+    double operator()(double x, double y) const {  // x, y in [0, 1]
+      double s = 0;
+      for (int k = 0; k < 4; ++k) s += a[k] * std::sin(2 * M_PI * (fu[k] * x + fv[k] * y) + ph[k]);
+      return s;
+    }
+  };
+
+  /// Prediction of one render: points via T_out_cam (render camera → output frame), confidences from the render's
+  /// own geometry, noise from rng.
+  template <class Rng>
+  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, Rng& rng) const {
+    std::normal_distribution<double> g(0.0, 1.0);
+    std::uniform_real_distribution<double> u01(0.0, 1.0);
+    const SmoothField depth_f(rng), tilt_u(rng), tilt_v(rng);
+    const int W = r.width, H = r.height, n = W * H;
+    ImagePrediction p;
+    p.width = W;
+    p.height = H;
+    p.X.assign(3 * n, std::numeric_limits<float>::quiet_NaN());
+    p.C.assign(n, 0.f);
+    p.Q.assign(n, 0.f);
+    p.D.assign(24 * n, 0.f);
+    for (int v = 0; v < H; ++v) {
+      for (int uu = 0; uu < W; ++uu) {
+        const int k = uu + W * v;
+        if (!r.hit[k]) continue;
+        const double x = (uu + 0.5) / W, y = (v + 0.5) / H;
+        // Depth edge: a 4-neighbour's range differs by more than 5 %.
+        bool edge = false;
+        const int nb[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+        for (const auto& o : nb) {
+          const int a = uu + o[0], b = v + o[1];
+          if (a < 0 || b < 0 || a >= W || b >= H) continue;
+          const int q = a + W * b;
+          if (!r.hit[q] || std::abs(r.range[q] - r.range[k]) > 0.05 * r.range[k]) edge = true;
+        }
+        const double range = r.range[k];
+        const double f = std::exp(-(range / noise_.far_range) * (range / noise_.far_range)) *
+                         std::sqrt(r.cos_incidence[k]) * (edge ? 0.1 : 1.0);
+        // Noisy range and ray, in the render camera's frame.
+        const double rel = noise_.depth_sigma * (0.5 + range / 2.0) * depth_f(x, y) +
+                           noise_.depth_sigma_iid * (0.5 + range / 2.0) * g(rng);
+        Vec3 d = r.ray_c[k];
+        if (noise_.ray_sigma > 0 || noise_.ray_sigma_iid > 0) {
+          const Vec3 e1 = d.unitOrthogonal(), e2 = d.cross(e1);
+          d = (d + (noise_.ray_sigma * tilt_u(x, y) + noise_.ray_sigma_iid * g(rng)) * e1 +
+               (noise_.ray_sigma * tilt_v(x, y) + noise_.ray_sigma_iid * g(rng)) * e2)
+                  .normalized();
+        }
+        Vec3 X = T_out_cam.act(range * (1.0 + rel) * d);
+        if (noise_.outlier_fraction > 0 && u01(rng) < noise_.outlier_fraction) {
+          X = T_out_cam.act(Vec3(4 * u01(rng) - 2, 3 * u01(rng) - 1.5, 0.3 + 6 * u01(rng)));
+        }
+        X *= scale;
+        for (int c = 0; c < 3; ++c) p.X[3 * k + c] = float(X[c]);
+        p.C[k] = float(1.0 + 9.0 * f);
+        p.Q[k] = float(4.0 * f);
+        Eigen::Matrix<double, 24, 1> D = scene_.descriptors(r.world[k]);
+        if (noise_.descriptor_noise > 0) {
+          for (int c = 0; c < 24; ++c) D[c] += noise_.descriptor_noise * g(rng) / std::sqrt(24.0);
+          D.normalize();
+        }
+        for (int c = 0; c < 24; ++c) p.D[24 * k + c] = float(D[c]);
+      }
+    }
+    return p;
+  }
+
+  Scene scene_;
+  ImagingModel cam_;
+  NoiseModel noise_;
+  std::uint64_t seed_;
+};
+
+}  // namespace synth
+}  // namespace rayslam
