@@ -4,6 +4,8 @@
 /// data[v·row_stride + u·C] (row_stride in elements, ≥ W·C). Pointmaps are ImageView<S, 3> in the frame the API names;
 /// the linear pixel index is n = u + W·v. Views never own or copy; check() validates a view at the API boundary.
 #include <cstddef>
+#include <limits>
+#include <type_traits>
 
 #include <Eigen/Core>
 
@@ -57,6 +59,28 @@ template <class T>
 RAYSLAM_HD inline Eigen::Matrix<std::remove_const_t<T>, 3, 1> point_at(const ImageView<T, 3>& v, int n) {
   const T* p = v.at(n);
   return Eigen::Matrix<std::remove_const_t<T>, 3, 1>(p[0], p[1], p[2]);
+}
+
+/// Bilinear sample of a pointmap at the continuous pixel (x, y), clamped to the image. Returns false (and NaN) when a
+/// corner is non-finite or the corners straddle a depth edge (spread above `max_rel_spread` of the range).
+template <class T>
+RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double y, Eigen::Vector3d* out,
+                                      double max_rel_spread = 0.02) {
+  x = x < 0 ? 0 : (x > v.width - 1 ? v.width - 1 : x);
+  y = y < 0 ? 0 : (y > v.height - 1 ? v.height - 1 : y);
+  const int x0 = int(x), y0 = int(y);
+  const int x1 = x0 + 1 < v.width ? x0 + 1 : x0, y1 = y0 + 1 < v.height ? y0 + 1 : y0;
+  const double ax = x - x0, ay = y - y0;
+  const Eigen::Vector3d p00 = point_at(v, x0 + v.width * y0).template cast<double>();
+  const Eigen::Vector3d p10 = point_at(v, x1 + v.width * y0).template cast<double>();
+  const Eigen::Vector3d p01 = point_at(v, x0 + v.width * y1).template cast<double>();
+  const Eigen::Vector3d p11 = point_at(v, x1 + v.width * y1).template cast<double>();
+  *out = (1 - ay) * ((1 - ax) * p00 + ax * p10) + ay * ((1 - ax) * p01 + ax * p11);
+  const double r = out->norm();
+  const double spread = (p00 - *out).norm() + (p10 - *out).norm() + (p01 - *out).norm() + (p11 - *out).norm();
+  const bool ok = out->allFinite() && spread <= max_rel_spread * r;
+  if (!ok) out->setConstant(std::numeric_limits<double>::quiet_NaN());
+  return ok;
 }
 
 }  // namespace rayslam

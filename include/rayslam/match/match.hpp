@@ -25,7 +25,7 @@ namespace match {
 struct MatchResult {
   std::vector<std::int32_t> idx;   ///< for pixel n of image 2: its pixel in image 1
   std::vector<std::uint8_t> valid;  ///< 1 where the match passed convergence and the occlusion test
-  std::vector<float> p;            ///< continuous LM result (u, v) per pixel, before rounding and refinement
+  std::vector<float> p;            ///< sub-pixel match (u, v): the LM result, or the refined pixel where refinement moved it
   int num_valid = 0;
 
   double valid_fraction() const { return idx.empty() ? 0.0 : double(num_valid) / double(idx.size()); }
@@ -49,10 +49,6 @@ RAYSLAM_HD inline void match_pixel(int n, const ImageView<const float, 9>& rays,
   Eigen::Vector2f p(float(n1 % X11.width), float(n1 / X11.width));
   const Eigen::Vector3f q = unit_ray(X21, n % W, n / W);
   const bool converged = project_ray(rays, q, p, prm);
-  if (p_out) {
-    p_out[2 * n] = p.x();
-    p_out[2 * n + 1] = p.y();
-  }
   int u = int(p.x() + 0.5f), v = int(p.y() + 0.5f);
   if (prm.dilation_max > 0 && D11.data && D21.data) {
     int ur = u, vr = v;
@@ -61,7 +57,12 @@ RAYSLAM_HD inline void match_pixel(int n, const ImageView<const float, 9>& rays,
     if (!(converged && (du > dv ? du : dv) <= prm.keep_projective_within)) {
       u = ur;
       v = vr;
+      p = Eigen::Vector2f(float(u), float(v));  // the sub-pixel result no longer applies
     }
+  }
+  if (p_out) {
+    p_out[2 * n] = p.x();
+    p_out[2 * n + 1] = p.y();
   }
   const Eigen::Vector3f a = point_at(X11, u + X11.width * v).template cast<float>();
   const Eigen::Vector3f b = point_at(X21, n).template cast<float>();

@@ -98,5 +98,20 @@ struct StudentT {
   RAYSLAM_HD S weight(const S& s) const { return (nu + S(1)) / (nu + s / (k * k)); }
 };
 
+/// ρ_μ(s) = μ²·ρ(s/μ²): the same kernel with its scale widened by μ ≥ 1 (ρ′_μ(s) = ρ′(s/μ²)). Graduated
+/// schemes (used by the tracker's optional annealing) start wide and shrink μ to 1, so redescending kernels can be
+/// used from far initial values.
+template <class Loss>
+struct Scaled {
+  using Scalar = typename Loss::Scalar;
+  Loss loss{};
+  Scalar mu2 = Scalar(1);
+  RAYSLAM_HD LossValue<Scalar> operator()(const Scalar& s) const {
+    const LossValue<Scalar> v = loss(s / mu2);
+    return {mu2 * v.rho, v.d1, v.d2 / mu2};
+  }
+  RAYSLAM_HD Scalar weight(const Scalar& s) const { return loss.weight(s / mu2); }
+};
+
 }  // namespace robust
 }  // namespace rayslam

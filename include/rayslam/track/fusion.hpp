@@ -1,0 +1,166 @@
+#pragma once
+/// \file fusion.hpp
+/// Fusion of a new prediction of the keyframe's pixels (already in the keyframe's frame, X' = T_kf·X_kf) into the
+/// keyframe's canonical pointmap (MASt3R-SLAM §4). Per pixel, device-callable; first call (updates == 0) copies.
+///  * weighted_pointmap (default): X ← (C·X + C′·X′)/(C + C′), C ← C + C′;
+///  * weighted_spherical: the same weighted mean of (r, φ, θ), with φ averaged on the circle (atan2 of the weighted
+///    sin/cos sums — the reference averages φ linearly and breaks across ±π);
+///  * recent: X ← X′, C ← C′;  first: only the first prediction is kept;
+///  * best_score: the whole map is replaced when the new map's score (median or mean of C′) beats the stored one;
+///  * indep_conf: pixels where C′ > C are replaced.
+/// A non-finite new point or a non-positive C′ leaves the pixel unchanged. `count` (N) grows by one per weighted
+/// update, so C/N is the average confidence used downstream.
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/hd.hpp"
+#include "rayslam/core/image.hpp"
+#include "rayslam/exec/policy.hpp"
+
+namespace rayslam {
+namespace track {
+
+enum class FusionMode { weighted_pointmap, weighted_spherical, recent, first, best_score, indep_conf };
+enum class FusionScore { median, mean };
+
+/// A keyframe's canonical pointmap (its own frame), accumulated confidence and counters.
+struct CanonicalMap {
+  int width = 0, height = 0;
+  std::vector<float> X;  ///< H·W·3
+  std::vector<float> C;  ///< accumulated confidence
+  int count = 0;         ///< N: weighted updates so far
+  int updates = 0;       ///< every fuse() call
+  float score = 0.f;     ///< best_score: the stored map's score
+
+  float average_conf(int n) const { return count > 0 ? C[std::size_t(n)] / float(count) : 0.f; }
+};
+
+namespace detail {
+RAYSLAM_HD inline bool usable(const float* x, float c) {
+  return c > 0.f && std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]);
+}
+}  // namespace detail
+
+RAYSLAM_HD inline void fuse_weighted_pointmap(float* X, float* C, const float* Xn, float Cn) {
+  if (!detail::usable(Xn, Cn)) return;
+  const float c = *C > 0.f && std::isfinite(X[0]) ? *C : 0.f;
+  const float w = c + Cn;
+  for (int k = 0; k < 3; ++k) X[k] = (c * X[k] + Cn * Xn[k]) / w;
+  *C = w;
+}
+
+RAYSLAM_HD inline void fuse_weighted_spherical(float* X, float* C, const float* Xn, float Cn) {
+  if (!detail::usable(Xn, Cn)) return;
+  const float c = *C > 0.f && std::isfinite(X[0]) ? *C : 0.f;
+  const float w = c + Cn;
+  auto sph = [](const float* p, float& r, float& phi, float& theta) {
+    r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    phi = std::atan2(p[1], p[0]);
+    theta = r > 0.f ? std::acos(std::fmax(-1.f, std::fmin(1.f, p[2] / r))) : 0.f;
+  };
+  float r0 = 0, p0 = 0, t0 = 0, r1, p1, t1;
+  if (c > 0.f) sph(X, r0, p0, t0);
+  sph(Xn, r1, p1, t1);
+  const float r = (c * r0 + Cn * r1) / w;
+  const float th = (c * t0 + Cn * t1) / w;
+  const float ph = std::atan2(c * std::sin(p0) + Cn * std::sin(p1), c * std::cos(p0) + Cn * std::cos(p1));
+  X[0] = r * std::sin(th) * std::cos(ph);
+  X[1] = r * std::sin(th) * std::sin(ph);
+  X[2] = r * std::cos(th);
+  *C = w;
+}
+
+RAYSLAM_HD inline void fuse_replace(float* X, float* C, const float* Xn, float Cn) {
+  if (!detail::usable(Xn, Cn)) return;
+  for (int k = 0; k < 3; ++k) X[k] = Xn[k];
+  *C = Cn;
+}
+
+RAYSLAM_HD inline void fuse_indep_conf(float* X, float* C, const float* Xn, float Cn) {
+  if (detail::usable(Xn, Cn) && Cn > *C) fuse_replace(X, C, Xn, Cn);
+}
+
+inline float map_score(const ImageView<const float, 1>& C, FusionScore how) {
+  std::vector<float> v;
+  v.reserve(std::size_t(C.size()));
+  for (int n = 0; n < C.size(); ++n)
+    if (std::isfinite(C.at(n)[0])) v.push_back(C.at(n)[0]);
+  if (v.empty()) return 0.f;
+  if (how == FusionScore::mean) {
+    double s = 0;
+    for (float x : v) s += x;
+    return float(s / double(v.size()));
+  }
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+/// Fuses (X_new, C_new), both in the keyframe's frame, into `map`. The first call initialises the map.
+template <class Policy>
+void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const PointmapView<const float>& X_new,
+          const ImageView<const float, 1>& C_new, FusionScore score = FusionScore::median) {
+  X_new.check("fuse: X_new");
+  C_new.check("fuse: C_new", X_new.width, X_new.height);
+  const int W = X_new.width, H = X_new.height, N = W * H;
+  if (map.updates == 0) {
+    map.width = W;
+    map.height = H;
+    map.X.resize(std::size_t(3) * N);
+    map.C.resize(std::size_t(N));
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+      const float* x = X_new.at(int(n));
+      for (int k = 0; k < 3; ++k) map.X[3 * n + k] = x[k];
+      map.C[n] = C_new.at(int(n))[0];
+    });
+    map.count = 1;
+    map.updates = 1;
+    map.score = map_score(C_new, score);
+    return;
+  }
+  RAYSLAM_CHECK(map.width == W && map.height == H,
+                "fuse: map is " << map.width << "x" << map.height << ", new prediction " << W << "x" << H);
+  ++map.updates;
+  switch (mode) {
+    case FusionMode::weighted_pointmap:
+    case FusionMode::weighted_spherical:
+      exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+        if (mode == FusionMode::weighted_pointmap)
+          fuse_weighted_pointmap(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
+        else
+          fuse_weighted_spherical(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
+      });
+      ++map.count;
+      break;
+    case FusionMode::recent:
+      exec::for_each_index(policy, N,
+                           [&](std::ptrdiff_t n) { fuse_replace(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]); });
+      map.count = 1;
+      break;
+    case FusionMode::first:
+      break;  // frozen after the first prediction
+    case FusionMode::best_score: {
+      const float s = map_score(C_new, score);
+      if (s > map.score) {
+        exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+          fuse_replace(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
+        });
+        map.score = s;
+        map.count = 1;
+      }
+      break;
+    }
+    case FusionMode::indep_conf:
+      exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+        fuse_indep_conf(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
+      });
+      map.count = 1;
+      break;
+  }
+}
+
+}  // namespace track
+}  // namespace rayslam

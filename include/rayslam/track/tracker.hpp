@@ -1,0 +1,219 @@
+#pragma once
+/// \file tracker.hpp
+/// Frame-to-keyframe tracking (MASt3R-SLAM §3): the unknown is T = T_kf ∈ Sim(3) (frame f's points into keyframe
+/// k), found by IRLS Gauss–Newton with T ← Exp(δ)·T. The residual model and the robust loss are template policies.
+///
+/// Inputs per keyframe pixel n: its point X_k[n], its matched pixel idx[n] in frame f (match.hpp with image 1 = the
+/// frame, image 2 = the keyframe predicted in the frame's coordinates), the match flag and the match confidence q[n]
+/// (MASt3R-SLAM: √(Q_f[idx]·Q_k[n])). A correspondence is used when
+/// match ∧ C_f[idx] > C_conf ∧ C_k[n] > C_conf ∧ q > Q_conf and the model accepts it.
+/// Convergence: relative cost decrease < rel_error or ‖δ‖ < delta_norm, at most max_iters iterations.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <type_traits>
+#include <vector>
+
+#include <Eigen/Cholesky>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/image.hpp"
+#include "rayslam/core/status.hpp"
+#include "rayslam/exec/policy.hpp"
+#include "rayslam/lie/sim3.hpp"
+#include "rayslam/residual/linearize.hpp"
+#include "rayslam/robust/weighting.hpp"
+
+namespace rayslam {
+namespace track {
+
+struct TrackParams {
+  int max_iters = 50;
+  double rel_error = 1e-3;
+  double delta_norm = 1e-3;
+  float C_conf = 0.f;
+  float Q_conf = 1.5f;
+  double min_match_frac = 0.05;  ///< below this fraction of usable correspondences: too_few_matches
+  robust::Weighting weighting = robust::Weighting::per_row;
+  /// Graduated robust scale: start with the loss widened to μ₀ = max(1, 90th percentile of |whitened residual rows|)
+  /// at the initial pose and halve μ every iteration down to 1; convergence is tested only at μ = 1. Off in the reference (Huber
+  /// from a close start needs none); it lets redescending kernels (Tukey, Geman–McClure, Cauchy) start far away.
+  bool anneal_robust_scale = false;
+};
+
+struct TrackResult {
+  lie::Sim3d T_kf;                 ///< the estimate (the initial value when status != ok)
+  Status status = Status::ok;
+  double match_frac = 0.0;         ///< usable correspondences / pixels (valid_opt in the reference)
+  double kf_match_frac = 0.0;      ///< match ∧ q > Q_conf, over the keyframe's pixels (valid_kf)
+  double unique_frac = 0.0;        ///< distinct matched frame pixels / pixels
+  double initial_cost = 0.0, cost = 0.0;
+  int iterations = 0;
+
+  /// MASt3R-SLAM's keyframe criterion: min(kf_match_frac, unique_frac) < threshold.
+  bool needs_new_keyframe(double threshold = 0.333) const {
+    return std::min(kf_match_frac, unique_frac) < threshold;
+  }
+};
+
+/// Views over caller memory. X_frame / C_frame: frame f (its own coordinates), X_kf / C_kf: the keyframe, all the
+/// same size; idx, valid, q: one entry per keyframe pixel. C are the average confidences (C/N).
+struct TrackInput {
+  PointmapView<const float> X_frame, X_kf;
+  ImageView<const float, 1> C_frame, C_kf;
+  const std::int32_t* idx = nullptr;
+  const std::uint8_t* valid = nullptr;
+  const float* q = nullptr;
+  /// Optional sub-pixel matches (u, v) in the frame, two per keyframe pixel (match.hpp's MatchResult::p). When
+  /// given, the source point is interpolated there (and put on that sub-pixel's ray by calibrated models) instead of
+  /// taken at the integer pixel idx[n]; this removes the half-pixel quantisation of dense integer matches. Samples
+  /// that straddle a depth edge are dropped.
+  const float* p_sub = nullptr;
+};
+
+/// The prepared correspondences: points put through the model's prepare_*, and the usable subset.
+struct TrackWorkspace {
+  std::vector<Eigen::Vector3d> Xs, Xm;
+  std::vector<Eigen::Vector2d> uv_m;
+  std::vector<double> q;
+};
+
+/// Tracks frame f against keyframe k from T_init. Model and Loss use double (the CPU policies accumulate in double).
+/// Invalid arguments throw rayslam::Error; numerical outcomes are in TrackResult::status.
+template <class Policy, class Model, class Loss>
+TrackResult track(const Policy& policy, const TrackParams& prm, const Model& model, const Loss& loss,
+                  const TrackInput& in, const lie::Sim3d& T_init, TrackWorkspace* workspace = nullptr) {
+  static_assert(std::is_same<typename Model::Scalar, double>::value && std::is_same<typename Loss::Scalar, double>::value,
+                "the CPU tracker evaluates models and losses in double");
+  in.X_kf.check("track: X_kf");
+  const int W = in.X_kf.width, H = in.X_kf.height, N = W * H;
+  in.X_frame.check("track: X_frame", W, H);
+  in.C_frame.check("track: C_frame", W, H);
+  in.C_kf.check("track: C_kf", W, H);
+  RAYSLAM_CHECK(in.idx && in.valid && in.q, "track: idx, valid and q must be given");
+  RAYSLAM_CHECK(prm.max_iters >= 0, "track: max_iters must be non-negative");
+  RAYSLAM_CHECK(T_init.params().allFinite() && T_init.scale() > 0, "track: initial pose is not a valid Sim3");
+
+  TrackResult res;
+  res.T_kf = T_init;
+  TrackWorkspace local;
+  TrackWorkspace& ws = workspace ? *workspace : local;
+  ws.Xs.clear();
+  ws.Xm.clear();
+  ws.uv_m.clear();
+  ws.q.clear();
+  std::vector<std::uint8_t> seen(std::size_t(N), 0);
+  int n_kf = 0, n_unique = 0;
+  for (int n = 0; n < N; ++n) {
+    if (!in.valid[n]) continue;
+    const int j = in.idx[n];
+    RAYSLAM_CHECK(j >= 0 && j < N, "track: idx[" << n << "] = " << j << " is outside the frame (" << N << " pixels)");
+    if (!seen[j]) {
+      seen[j] = 1;
+      ++n_unique;
+    }
+    const float q = in.q[n];
+    if (!(q > prm.Q_conf)) continue;
+    ++n_kf;
+    if (!(in.C_frame.at(j)[0] > prm.C_conf) || !(in.C_kf.at(n)[0] > prm.C_conf)) continue;
+    Eigen::Vector3d xs = point_at(in.X_frame, j).cast<double>();
+    double us = j % W, vs = j / W;
+    if (in.p_sub) {
+      us = in.p_sub[2 * n];
+      vs = in.p_sub[2 * n + 1];
+      if (!bilinear_point(in.X_frame, us, vs, &xs)) continue;
+    }
+    const Eigen::Vector3d xm = point_at(in.X_kf, n).cast<double>();
+    if (!xs.allFinite() || !xm.allFinite()) continue;
+    const double um = n % W, vm = n / W;
+    ws.Xs.push_back(model.prepare_source(xs, us, vs));
+    ws.Xm.push_back(model.prepare_measurement(xm, um, vm));
+    ws.uv_m.emplace_back(um, vm);
+    ws.q.push_back(q);
+  }
+  res.kf_match_frac = double(n_kf) / N;
+  res.unique_frac = double(n_unique) / N;
+  res.match_frac = double(ws.Xs.size()) / N;
+  if (res.match_frac < prm.min_match_frac || ws.Xs.empty()) {
+    res.status = Status::too_few_matches;
+    return res;
+  }
+
+  const std::ptrdiff_t M = std::ptrdiff_t(ws.Xs.size());
+  using Scalar = typename Loss::Scalar;
+  robust::Scaled<Loss> scaled{loss, Scalar(1)};
+  auto linearize = [&](const lie::Sim3d& T) {
+    std::vector<residual::NormalEquations7<double>> part(std::size_t(policy.num_blocks(M)));
+    policy.blocks(M, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
+      for (std::ptrdiff_t k = lo; k < hi; ++k) {
+        residual::accumulate_pose(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(),
+                                  ws.q[k], part[std::size_t(b)]);
+      }
+    });
+    residual::NormalEquations7<double> ne;
+    for (const auto& p : part) ne.add(p);  // fixed block order: deterministic
+    return ne;
+  };
+
+  double mu = 1.0;
+  if (prm.anneal_robust_scale) {
+    std::vector<double> a;
+    a.reserve(std::size_t(M));
+    for (std::ptrdiff_t k = 0; k < M; ++k) {
+      typename Model::Residual r, s;
+      Eigen::Matrix<double, Model::Dim, 7> J;
+      if (!residual::residual_and_jacobian(model, T_init, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(), ws.q[k],
+                                           &r, &J, &s))
+        continue;
+      for (int i = 0; i < Model::Dim; ++i) a.push_back(std::abs(s[i] * r[i]));
+    }
+    if (!a.empty()) {
+      const std::size_t k = a.size() * 9 / 10;
+      std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(k), a.end());
+      mu = std::max(1.0, a[k]);
+    }
+  }
+  res.initial_cost = linearize(T_init).cost;  // at μ = 1
+  double prev_cost = -1.0;
+  lie::Sim3d T = T_init;
+  for (int it = 0; it < prm.max_iters; ++it) {
+    scaled.mu2 = Scalar(mu * mu);
+    const auto ne = linearize(T);
+    if (!std::isfinite(ne.cost) || !ne.H.allFinite()) {
+      res.status = Status::diverged;
+      return res;
+    }
+    res.cost = ne.cost;
+    // Singular (or too few usable rows): a status, never a crash or a silent zero step.
+    const Eigen::LDLT<Eigen::Matrix<double, 7, 7>> ldlt(ne.H);
+    const auto D = ldlt.vectorD();
+    if (ldlt.info() != Eigen::Success || ne.rows < 3 || !(D.minCoeff() > 1e-12 * std::max(1.0, D.maxCoeff()))) {
+      res.status = Status::singular;
+      return res;
+    }
+    const Eigen::Matrix<double, 7, 1> delta = -ldlt.solve(ne.g);
+    if (!delta.allFinite()) {
+      res.status = Status::diverged;
+      return res;
+    }
+    T = lie::Sim3d::exp(delta) * T;
+    res.iterations = it + 1;
+    res.T_kf = T;
+    const bool annealing = mu > 1.0;
+    const bool small_step = delta.norm() < prm.delta_norm;
+    const bool small_change = prev_cost > 0 && std::abs(prev_cost - ne.cost) / prev_cost < prm.rel_error;
+    prev_cost = annealing ? -1.0 : ne.cost;
+    mu = std::max(1.0, mu / 2.0);
+    if (!annealing && (small_step || small_change)) break;
+  }
+  scaled.mu2 = Scalar(1);
+  res.cost = linearize(T).cost;
+  if (!std::isfinite(res.cost) || !(T.scale() > 0)) {
+    res.status = Status::diverged;
+    res.T_kf = T_init;
+  }
+  return res;
+}
+
+}  // namespace track
+}  // namespace rayslam
