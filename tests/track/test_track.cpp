@@ -156,7 +156,7 @@ TEST_CASE("tracking with 20 % wrong matches: Huber beats no robust loss") {
     const auto rn = track::track(exec::seq, prm, ray_model(), robust::NoLoss<double>{}, input_of(c), Sim3d());
     const auto rh = track::track(exec::seq, prm, ray_model(), robust::Huber<double>{}, input_of(c), Sim3d());
     const double en = pose_error(rn.T_kf, c.T_true, c.depth), eh = pose_error(rh.T_kf, c.T_true, c.depth);
-    MESSAGE("20% outliers: error none " << en << ", huber " << eh);
+    if (rayslam_test::verbose()) MESSAGE("20% outliers: error none " << en << ", huber " << eh);
     // Huber must be better, and by a margin.
     return Trial{eh / en, 0.5, "huber error / none error"};
   });
