@@ -213,15 +213,17 @@ double max_jacobian_error(const Model& model, std::mt19937_64& rng) {
     Eigen::Matrix<double, Model::Dim, 7> J, Jn;
     const double um = 100 + 50 * u(rng), vm = 80 + 40 * u(rng);
     if (!residual::residual_and_jacobian(model, T, Xs, Xm, um, vm, 2.0, &r, &J, &s)) continue;
+    bool ok = true;
     for (int i = 0; i < 7; ++i) {
       Sim3d::Tangent d = Sim3d::Tangent::Zero();
       d[i] = 1e-6;
-      typename Model::Residual rp, rm;
+      typename Model::Residual rp = Model::Residual::Zero(), rm = Model::Residual::Zero();
       Eigen::Matrix<double, Model::Dim, 7> Jx;
-      residual::residual_and_jacobian(model, Sim3d::exp(d) * T, Xs, Xm, um, vm, 2.0, &rp, &Jx, &s);
-      residual::residual_and_jacobian(model, Sim3d::exp(-d) * T, Xs, Xm, um, vm, 2.0, &rm, &Jx, &s);
+      ok = ok && residual::residual_and_jacobian(model, Sim3d::exp(d) * T, Xs, Xm, um, vm, 2.0, &rp, &Jx, &s);
+      ok = ok && residual::residual_and_jacobian(model, Sim3d::exp(-d) * T, Xs, Xm, um, vm, 2.0, &rm, &Jx, &s);
       Jn.col(i) = (rp - rm) / 2e-6;
     }
+    if (!ok) continue;  // the perturbation crossed the model's validity border
     worst = std::max(worst, (J - Jn).norm() / std::max(1.0, J.norm()));
   }
   return worst;

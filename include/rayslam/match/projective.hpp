@@ -54,23 +54,37 @@ RAYSLAM_HD inline Eigen::Vector3f unit_ray(const PointmapView<const S>& X, int u
   return (n > 0.f && sm::isfinite(n)) ? Eigen::Vector3f(x / n) : Eigen::Vector3f::Constant(sm::quiet_nan<float>());
 }
 
-/// The 9 channels [r, ∂r/∂u, ∂r/∂v] of pixel (u, v) of the ray image of X (written to out[0..8]).
+/// Channels 0–2 of the ray image: the unit ray of pixel (u, v) (first pass).
 template <class S>
-RAYSLAM_HD inline void ray_image_pixel(const PointmapView<const S>& X, int u, int v, float* out) {
-  const int W = X.width, H = X.height;
-  const float k[3] = {3.f / 32.f, 10.f / 32.f, 3.f / 32.f};
-  Eigen::Vector3f gx = Eigen::Vector3f::Zero(), gy = Eigen::Vector3f::Zero();
-  for (int d = 0; d < 3; ++d) {
-    const int o = d - 1;
-    const int vv = detail::reflect(v + o, H), uu = detail::reflect(u + o, W);
-    gx += k[d] * (unit_ray(X, detail::reflect(u + 1, W), vv) - unit_ray(X, detail::reflect(u - 1, W), vv));
-    gy += k[d] * (unit_ray(X, uu, detail::reflect(v + 1, H)) - unit_ray(X, uu, detail::reflect(v - 1, H)));
-  }
+RAYSLAM_HD inline void ray_image_rays(const PointmapView<const S>& X, int u, int v, float* out) {
   const Eigen::Vector3f r = unit_ray(X, u, v);
-  for (int c = 0; c < 3; ++c) {
-    out[c] = r[c];
-    out[3 + c] = gx[c];
-    out[6 + c] = gy[c];
+  out[0] = r[0];
+  out[1] = r[1];
+  out[2] = r[2];
+}
+
+/// Channels 3–8, [∂r/∂u, ∂r/∂v], of pixel (u, v) from the rays already in channels 0–2 (second pass).
+RAYSLAM_HD inline void ray_image_gradients(const ImageView<float, 9>& img, int u, int v) {
+  const int W = img.width, H = img.height;
+  const float k[3] = {3.f / 32.f, 10.f / 32.f, 3.f / 32.f};
+  float gx[3] = {0.f, 0.f, 0.f}, gy[3] = {0.f, 0.f, 0.f};
+  const int up = detail::reflect(u + 1, W), um = detail::reflect(u - 1, W);
+  const int vp = detail::reflect(v + 1, H), vm = detail::reflect(v - 1, H);
+  for (int d = 0; d < 3; ++d) {
+    const int vv = detail::reflect(v + d - 1, H), uu = detail::reflect(u + d - 1, W);
+    const float* a = img.at(up, vv);
+    const float* b = img.at(um, vv);
+    const float* c = img.at(uu, vp);
+    const float* e = img.at(uu, vm);
+    for (int ch = 0; ch < 3; ++ch) {
+      gx[ch] += k[d] * (a[ch] - b[ch]);
+      gy[ch] += k[d] * (c[ch] - e[ch]);
+    }
+  }
+  float* o = img.at(u, v);
+  for (int ch = 0; ch < 3; ++ch) {
+    o[3 + ch] = gx[ch];
+    o[6 + ch] = gy[ch];
   }
 }
 
@@ -88,12 +102,30 @@ RAYSLAM_HD inline void sample9(const ImageView<const float, 9>& img, float x, fl
   }
 }
 
+/// Bilinear sample of the first three channels (the rays) at (x, y).
+RAYSLAM_HD inline void sample3(const ImageView<const float, 9>& img, float x, float y, float* out) {
+  const int x0 = int(x), y0 = int(y);
+  const int x1 = x0 + 1 < img.width ? x0 + 1 : x0, y1 = y0 + 1 < img.height ? y0 + 1 : y0;
+  const float ax = x - float(x0), ay = y - float(y0);
+  const float* p00 = img.at(x0, y0);
+  const float* p10 = img.at(x1, y0);
+  const float* p01 = img.at(x0, y1);
+  const float* p11 = img.at(x1, y1);
+  for (int c = 0; c < 3; ++c) {
+    out[c] = (1.f - ay) * ((1.f - ax) * p00[c] + ax * p10[c]) + ay * ((1.f - ax) * p01[c] + ax * p11[c]);
+  }
+}
+
 /// ‖normalize(r(p)) − q‖² and, optionally, the 3×2 J and e at p.
 RAYSLAM_HD inline float ray_cost(const ImageView<const float, 9>& img, const Eigen::Vector2f& p,
                                  const Eigen::Vector3f& q, Eigen::Matrix<float, 3, 2>* J = nullptr,
                                  Eigen::Vector3f* e = nullptr) {
   float s[9];
-  sample9(img, p.x(), p.y(), s);
+  if (J) {
+    sample9(img, p.x(), p.y(), s);
+  } else {
+    sample3(img, p.x(), p.y(), s);
+  }
   const Eigen::Vector3f r(s[0], s[1], s[2]);
   const Eigen::Vector3f err = r / r.norm() - q;
   if (J) {

@@ -55,11 +55,16 @@ RAYSLAM_HD inline bool accumulate_pose(const Model& model, const Loss& loss, rob
   if (!w.allFinite() || !J.allFinite()) return false;
   const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
   ne.cost += robust::robust_cost(loss, w, mode);
+  // Rows scaled by √(s²ρ′): H += JwᵀJw, g += Jwᵀ(√(s²ρ′)·r).
+  Eigen::Matrix<S, Model::Dim, 7> Jw;
+  typename Model::Residual rws;
   for (int k = 0; k < Model::Dim; ++k) {
-    const S a = s[k] * s[k] * rw[k];
-    ne.H.noalias() += a * J.row(k).transpose() * J.row(k);
-    ne.g.noalias() += (a * r[k]) * J.row(k).transpose();
+    const S a = s[k] * sm::sqrt(rw[k]);
+    Jw.row(k) = a * J.row(k);
+    rws[k] = a * r[k];
   }
+  ne.H.noalias() += Jw.transpose() * Jw;
+  ne.g.noalias() += Jw.transpose() * rws;
   ++ne.rows;
   return true;
 }

@@ -47,7 +47,8 @@ struct TrackResult {
   double match_frac = 0.0;         ///< usable correspondences / pixels (valid_opt in the reference)
   double kf_match_frac = 0.0;      ///< match ∧ q > Q_conf, over the keyframe's pixels (valid_kf)
   double unique_frac = 0.0;        ///< distinct matched frame pixels / pixels
-  double initial_cost = 0.0, cost = 0.0;
+  double initial_cost = 0.0;  ///< robust cost ½Σρ at T_init
+  double cost = 0.0;          ///< robust cost at the last linearisation point (before the last step, as the reference)
   int iterations = 0;
 
   /// MASt3R-SLAM's keyframe criterion: min(kf_match_frac, unique_frac) < threshold.
@@ -145,10 +146,12 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
   auto linearize = [&](const lie::Sim3d& T) {
     std::vector<residual::NormalEquations7<double>> part(std::size_t(policy.num_blocks(M)));
     policy.blocks(M, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
+      residual::NormalEquations7<double> acc;  // local: no false sharing between the blocks' partial sums
       for (std::ptrdiff_t k = lo; k < hi; ++k) {
         residual::accumulate_pose(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(),
-                                  ws.q[k], part[std::size_t(b)]);
+                                  ws.q[k], acc);
       }
+      part[std::size_t(b)] = acc;
     });
     residual::NormalEquations7<double> ne;
     for (const auto& p : part) ne.add(p);  // fixed block order: deterministic
@@ -173,12 +176,13 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
       mu = std::max(1.0, a[k]);
     }
   }
-  res.initial_cost = linearize(T_init).cost;  // at μ = 1
+  if (mu > 1.0) res.initial_cost = linearize(T_init).cost;  // at μ = 1 (otherwise the first iteration's)
   double prev_cost = -1.0;
   lie::Sim3d T = T_init;
   for (int it = 0; it < prm.max_iters; ++it) {
     scaled.mu2 = Scalar(mu * mu);
     const auto ne = linearize(T);
+    if (it == 0 && mu == 1.0) res.initial_cost = ne.cost;
     if (!std::isfinite(ne.cost) || !ne.H.allFinite()) {
       res.status = Status::diverged;
       return res;
@@ -206,9 +210,7 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     mu = std::max(1.0, mu / 2.0);
     if (!annealing && (small_step || small_change)) break;
   }
-  scaled.mu2 = Scalar(1);
-  res.cost = linearize(T).cost;
-  if (!std::isfinite(res.cost) || !(T.scale() > 0)) {
+  if (!(T.scale() > 0) || !T.params().allFinite()) {
     res.status = Status::diverged;
     res.T_kf = T_init;
   }

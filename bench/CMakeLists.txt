@@ -1,0 +1,5 @@
+find_package(benchmark REQUIRED)
+add_executable(bench_frontend bench_frontend.cpp)
+target_link_libraries(bench_frontend PRIVATE rayslam::rayslam benchmark::benchmark)
+target_include_directories(bench_frontend PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+set_target_properties(bench_frontend PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
