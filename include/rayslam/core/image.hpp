@@ -62,10 +62,11 @@ RAYSLAM_HD inline Eigen::Matrix<std::remove_const_t<T>, 3, 1> point_at(const Ima
 }
 
 /// Bilinear sample of a pointmap at the continuous pixel (x, y), clamped to the image. Returns false (and NaN) when a
-/// corner is non-finite or the corners straddle a depth edge (spread above `max_rel_spread` of the range).
+/// corner is non-finite or the corners straddle a depth edge: their ranges ‖X‖ differ by more than
+/// `max_rel_range_step` of the sampled range.
 template <class T>
 RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double y, Eigen::Vector3d* out,
-                                      double max_rel_spread = 0.02) {
+                                      double max_rel_range_step = 0.05) {
   x = x < 0 ? 0 : (x > v.width - 1 ? v.width - 1 : x);
   y = y < 0 ? 0 : (y > v.height - 1 ? v.height - 1 : y);
   const int x0 = int(x), y0 = int(y);
@@ -76,9 +77,12 @@ RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double
   const Eigen::Vector3d p01 = point_at(v, x0 + v.width * y1).template cast<double>();
   const Eigen::Vector3d p11 = point_at(v, x1 + v.width * y1).template cast<double>();
   *out = (1 - ay) * ((1 - ax) * p00 + ax * p10) + ay * ((1 - ax) * p01 + ax * p11);
-  const double r = out->norm();
-  const double spread = (p00 - *out).norm() + (p10 - *out).norm() + (p01 - *out).norm() + (p11 - *out).norm();
-  const bool ok = out->allFinite() && spread <= max_rel_spread * r;
+  const double r00 = p00.norm(), r10 = p10.norm(), r01 = p01.norm(), r11 = p11.norm();
+  const double lo = r00 < r10 ? (r00 < r01 ? (r00 < r11 ? r00 : r11) : (r01 < r11 ? r01 : r11))
+                              : (r10 < r01 ? (r10 < r11 ? r10 : r11) : (r01 < r11 ? r01 : r11));
+  const double hi = r00 > r10 ? (r00 > r01 ? (r00 > r11 ? r00 : r11) : (r01 > r11 ? r01 : r11))
+                              : (r10 > r01 ? (r10 > r11 ? r10 : r11) : (r01 > r11 ? r01 : r11));
+  const bool ok = out->allFinite() && hi - lo <= max_rel_range_step * out->norm();
   if (!ok) out->setConstant(std::numeric_limits<double>::quiet_NaN());
   return ok;
 }
