@@ -13,9 +13,12 @@
 ///    depth edges, grazing angles and far range;
 ///  * out-of-view / occluded pixels keep a prediction (as the network does) and simply have no true match;
 ///    pixels that image nothing (outside a fisheye's field of view) are NaN with C = Q = 0;
-///  * outlier_fraction — pixels whose point is replaced by a random one (confidence left as it was);
+///  * outlier_fraction — that fraction of the pixels lies in spatially coherent blobs of hallucinated geometry (the
+///    range scaled by 1.3–2.3 and the ray tilted by up to 0.05 rad, smoothly), as network failures are regions, not
+///    salt-and-pepper; confidence is left as it was;
 ///  * descriptor_noise — iid noise added to D before normalisation.
 #include <cmath>
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <random>
@@ -35,7 +38,7 @@ struct NoiseModel {
 
   static NoiseModel none() { return {}; }
   static NoiseModel standard() { return {0.05, 0.01, 0.002, 0.001, 0.0005, 0.02, 0.05, 8.0}; }
-  static NoiseModel heavy() { return {0.15, 0.03, 0.01, 0.003, 0.002, 0.10, 0.15, 8.0}; }
+  static NoiseModel heavy() { return {0.15, 0.02, 0.005, 0.003, 0.0005, 0.10, 0.15, 8.0}; }
   /// "none", "default" or "heavy"; throws rayslam::Error otherwise.
   static NoiseModel preset(const std::string& name) {
     if (name == "none") return none();
@@ -123,12 +126,12 @@ class Predictor {
   struct SmoothField {
     double a[4], fu[4], fv[4], ph[4];
     template <class Rng>
-    explicit SmoothField(Rng& rng) {
+    explicit SmoothField(Rng& rng, double max_cycles = 2.0) {
       std::uniform_real_distribution<double> u(-1.0, 1.0);
       for (int k = 0; k < 4; ++k) {
         a[k] = 0.7 * u(rng);
-        fu[k] = 2.0 * u(rng);
-        fv[k] = 2.0 * u(rng);
+        fu[k] = max_cycles * u(rng);
+        fv[k] = max_cycles * u(rng);
         ph[k] = M_PI * u(rng);
       }
     }
@@ -144,16 +147,25 @@ class Predictor {
   template <class Rng>
   ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, Rng& rng) const {
     std::normal_distribution<double> g(0.0, 1.0);
-    std::uniform_real_distribution<double> u01(0.0, 1.0);
     const SmoothField depth_f(rng), tilt_u(rng), tilt_v(rng);
+    const SmoothField blob_f(rng, 6.0), blob_depth(rng), blob_tilt(rng);
     const int W = r.width, H = r.height, n = W * H;
+    // Outlier blobs: the pixels where a higher-frequency field exceeds its (1 − fraction) quantile.
+    double blob_thresh = std::numeric_limits<double>::infinity();
+    if (noise_.outlier_fraction > 0) {
+      std::vector<double> vals(static_cast<std::size_t>(n));
+      for (int k = 0; k < n; ++k) vals[std::size_t(k)] = blob_f((k % W + 0.5) / W, (k / W + 0.5) / H);
+      const std::size_t q = std::min(std::size_t(n) - 1, std::size_t((1.0 - noise_.outlier_fraction) * n));
+      std::nth_element(vals.begin(), vals.begin() + std::ptrdiff_t(q), vals.end());
+      blob_thresh = vals[q];
+    }
     ImagePrediction p;
     p.width = W;
     p.height = H;
-    p.X.assign(3 * n, std::numeric_limits<float>::quiet_NaN());
-    p.C.assign(n, 0.f);
-    p.Q.assign(n, 0.f);
-    p.D.assign(24 * n, 0.f);
+    p.X.assign(3 * std::size_t(n), std::numeric_limits<float>::quiet_NaN());
+    p.C.assign(std::size_t(n), 0.f);
+    p.Q.assign(std::size_t(n), 0.f);
+    p.D.assign(24 * std::size_t(n), 0.f);
     for (int v = 0; v < H; ++v) {
       for (int uu = 0; uu < W; ++uu) {
         const int k = uu + W * v;
@@ -182,8 +194,10 @@ class Predictor {
                   .normalized();
         }
         Vec3 X = T_out_cam.act(range * (1.0 + rel) * d);
-        if (noise_.outlier_fraction > 0 && u01(rng) < noise_.outlier_fraction) {
-          X = T_out_cam.act(Vec3(4 * u01(rng) - 2, 3 * u01(rng) - 1.5, 0.3 + 6 * u01(rng)));
+        if (blob_f(x, y) > blob_thresh) {  // hallucinated geometry
+          const Vec3 e1 = d.unitOrthogonal();
+          const Vec3 dd = (d + 0.05 * blob_tilt(x, y) * e1).normalized();
+          X = T_out_cam.act(range * (1.8 + 0.5 * blob_depth(x, y)) * dd);
         }
         X *= scale;
         for (int c = 0; c < 3; ++c) p.X[3 * k + c] = float(X[c]);
