@@ -1,0 +1,127 @@
+#pragma once
+/// \file pose_graph.hpp
+/// Classic SE(3) pose graphs (cuVSLAM / g2o): vertices T_W_i, edges with a measurement Z_ab of T_a⁻¹·T_b and an
+/// information matrix Ω (order [t, rotation], as in g2o). The residual models are in residual/relative_pose.hpp.
+///
+/// Information matrices are taken as given, with a checked Cholesky. Real files contain non-positive-definite ones
+/// (5021 of cubicle's 16869); the documented repair is: symmetrise, then raise every eigenvalue below
+/// 1e-9·λ_max to 1e-9·λ_max (λ_max ≤ 0: identity). edge.repaired says it happened.
+///
+/// Costs reported next to each other (they are not interchangeable):
+///  * g2o chi2 Σ eᵀΩe, e = [t(D), vec(q(D))], D = Z⁻¹·A⁻¹·B, q_w ≥ 0;
+///  * the SE-Sync objective Σ κ‖R_b − R_a R̃_ab‖²_F + τ‖t_b − t_a − R_a t̃_ab‖², τ = 3/tr(Ω_tt⁻¹),
+///    κ = 3/(2·tr(Ω_RR⁻¹)) (SE-Sync's reduction of Ω).
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/io/g2o.hpp"
+#include "rayslam/lie/se3.hpp"
+
+namespace rayslam {
+namespace graph {
+
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+
+struct PoseEdge {
+  int a = 0, b = 0;
+  lie::SE3d Z;
+  Mat6 information = Mat6::Identity();
+  Mat6 sqrt_information = Mat6::Identity();  ///< S with SᵀS = Ω (S = Lᵀ of Ω = LLᵀ)
+  double kappa = 1.0, tau = 1.0;             ///< SE-Sync's isotropic weights
+  bool repaired = false;
+};
+
+struct PoseGraph {
+  std::vector<lie::SE3d> initial;  ///< initial values
+  std::vector<PoseEdge> edges;
+  int num_repaired = 0;
+
+  int num_poses() const { return int(initial.size()); }
+};
+
+/// S with SᵀS = Ω, repairing a non-positive-definite Ω as documented above; `repaired` reports it.
+inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* repaired) {
+  RAYSLAM_CHECK(omega_in.allFinite(), "pose graph: information matrix has non-finite entries");
+  const Mat6 omega = 0.5 * (omega_in + omega_in.transpose());
+  Eigen::LLT<Mat6> llt(omega);
+  *repaired = false;
+  Mat6 om = omega;
+  if (llt.info() != Eigen::Success) {
+    Eigen::SelfAdjointEigenSolver<Mat6> es(omega);
+    Vec6 ev = es.eigenvalues();
+    const double top = ev.maxCoeff();
+    const double floor = top > 0 ? 1e-9 * top : 1.0;
+    for (int i = 0; i < 6; ++i) ev[i] = top > 0 ? std::max(ev[i], floor) : 1.0;
+    om = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+    om = 0.5 * (om + om.transpose());
+    llt.compute(om);
+    *repaired = true;
+  }
+  if (repaired_omega) *repaired_omega = om;
+  return llt.matrixU();
+}
+
+inline PoseGraph from_file(const io::PoseGraphFile& f) {
+  PoseGraph g;
+  g.initial = f.poses;
+  for (const auto& e : f.edges) {
+    PoseEdge pe;
+    pe.a = e.a;
+    pe.b = e.b;
+    pe.Z = e.Z;
+    pe.information = e.information;
+    pe.sqrt_information = sqrt_information(e.information, nullptr, &pe.repaired);
+    g.num_repaired += pe.repaired;
+    const Eigen::Matrix3d Ott = 0.5 * (e.information.topLeftCorner<3, 3>() + e.information.topLeftCorner<3, 3>().transpose());
+    const Eigen::Matrix3d Orr =
+        0.5 * (e.information.bottomRightCorner<3, 3>() + e.information.bottomRightCorner<3, 3>().transpose());
+    pe.tau = 3.0 / Ott.inverse().trace();
+    pe.kappa = 3.0 / (2.0 * Orr.inverse().trace());
+    g.edges.push_back(pe);
+  }
+  return g;
+}
+
+/// D = Z⁻¹·A⁻¹·B.
+inline lie::SE3d edge_discrepancy(const PoseEdge& e, const std::vector<lie::SE3d>& T) {
+  return e.Z.inverse() * (T[std::size_t(e.a)].inverse() * T[std::size_t(e.b)]);
+}
+
+/// g2o's error of D: [t(D), vec(q(D))] with q_w ≥ 0.
+inline Vec6 g2o_error(const lie::SE3d& D) {
+  Vec6 e;
+  e.head<3>() = D.translation();
+  const auto q = D.quaternion();
+  const double s = q.w() < 0 ? -1.0 : 1.0;
+  e.tail<3>() = s * q.vec();
+  return e;
+}
+
+inline double g2o_chi2(const PoseGraph& g, const std::vector<lie::SE3d>& T) {
+  double c = 0;
+  for (const auto& e : g.edges) {
+    const Vec6 r = g2o_error(edge_discrepancy(e, T));
+    c += r.dot(e.information * r);
+  }
+  return c;
+}
+
+inline double sesync_objective(const PoseGraph& g, const std::vector<lie::SE3d>& T) {
+  double c = 0;
+  for (const auto& e : g.edges) {
+    const auto& A = T[std::size_t(e.a)];
+    const auto& B = T[std::size_t(e.b)];
+    const Eigen::Matrix3d Ra = A.rotation_matrix(), Rb = B.rotation_matrix();
+    c += e.kappa * (Rb - Ra * e.Z.rotation_matrix()).squaredNorm() +
+         e.tau * (B.translation() - A.translation() - Ra * e.Z.translation()).squaredNorm();
+  }
+  return c;
+}
+
+}  // namespace graph
+}  // namespace rayslam

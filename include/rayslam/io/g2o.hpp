@@ -1,0 +1,130 @@
+#pragma once
+/// \file g2o.hpp
+/// g2o 3D pose graphs: `VERTEX_SE3:QUAT id x y z qx qy qz qw` and
+/// `EDGE_SE3:QUAT a b x y z qx qy qz qw I11 I12 … I66` (the 21 upper-triangular entries of the 6×6 information
+/// matrix, order x y z then rotation). Other tags, wrong field counts, non-numbers, non-finite values, duplicate or
+/// missing vertices throw rayslam::Error naming file:line. Quaternions are normalised; information matrices are
+/// taken as given (their factorisation is checked where they are used).
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/lie/se3.hpp"
+
+namespace rayslam {
+namespace io {
+
+struct PoseGraphFile {
+  struct Edge {
+    int a = 0, b = 0;          ///< indices into poses (not the file's ids)
+    lie::SE3d Z;               ///< measurement of T_a⁻¹·T_b
+    Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Identity();
+  };
+  std::vector<int> ids;          ///< the file's vertex ids, in file order
+  std::vector<lie::SE3d> poses;  ///< initial values T_W_i
+  std::vector<Edge> edges;
+};
+
+inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
+  PoseGraphFile g;
+  std::map<long, int> index;
+  struct RawEdge {
+    long a, b;
+    int line;
+    PoseGraphFile::Edge e;
+  };
+  std::vector<RawEdge> raw;
+  std::string line;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    std::istringstream ls(line);
+    std::string tag;
+    ls >> tag;
+    std::vector<double> v;
+    std::string tok;
+    while (ls >> tok) {
+      char* end = nullptr;
+      const double x = std::strtod(tok.c_str(), &end);
+      RAYSLAM_CHECK(end && *end == '\0', name << ":" << lineno << ": '" << tok << "' is not a number");
+      RAYSLAM_CHECK(std::isfinite(x), name << ":" << lineno << ": '" << tok << "' is not finite");
+      v.push_back(x);
+    }
+    auto integer = [&](double x, const char* what) {
+      RAYSLAM_CHECK(x == std::floor(x) && std::abs(x) < 1e15, name << ":" << lineno << ": " << what << " '" << x
+                                                                    << "' is not an integer id");
+      return long(x);
+    };
+    if (tag == "VERTEX_SE3:QUAT") {
+      RAYSLAM_CHECK(v.size() == 8, name << ":" << lineno << ": VERTEX_SE3:QUAT needs 8 fields, got " << v.size());
+      const long id = integer(v[0], "vertex id");
+      RAYSLAM_CHECK(!index.count(id), name << ":" << lineno << ": duplicate vertex id " << id);
+      const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
+      RAYSLAM_CHECK(q.norm() > 1e-12, name << ":" << lineno << ": zero quaternion");
+      index[id] = int(g.poses.size());
+      g.ids.push_back(int(id));
+      g.poses.emplace_back(q, Eigen::Vector3d(v[1], v[2], v[3]));
+    } else if (tag == "EDGE_SE3:QUAT") {
+      RAYSLAM_CHECK(v.size() == 30, name << ":" << lineno << ": EDGE_SE3:QUAT needs 30 fields, got " << v.size());
+      RawEdge r;
+      r.a = integer(v[0], "vertex id");
+      r.b = integer(v[1], "vertex id");
+      r.line = lineno;
+      const Eigen::Quaterniond q(v[8], v[5], v[6], v[7]);
+      RAYSLAM_CHECK(q.norm() > 1e-12, name << ":" << lineno << ": zero quaternion");
+      r.e.Z = lie::SE3d(q, Eigen::Vector3d(v[2], v[3], v[4]));
+      int k = 9;
+      for (int i = 0; i < 6; ++i)
+        for (int j = i; j < 6; ++j) r.e.information(i, j) = r.e.information(j, i) = v[k++];
+      raw.push_back(r);
+    } else {
+      RAYSLAM_CHECK(false, name << ":" << lineno << ": unsupported tag '" << tag
+                                << "' (VERTEX_SE3:QUAT and EDGE_SE3:QUAT are read)");
+    }
+  }
+  for (auto& r : raw) {
+    RAYSLAM_CHECK(index.count(r.a) && index.count(r.b),
+                  name << ":" << r.line << ": edge " << r.a << "-" << r.b << " refers to a missing vertex");
+    RAYSLAM_CHECK(r.a != r.b, name << ":" << r.line << ": edge from vertex " << r.a << " to itself");
+    r.e.a = index[r.a];
+    r.e.b = index[r.b];
+    g.edges.push_back(r.e);
+  }
+  RAYSLAM_CHECK(!g.poses.empty(), name << ": no vertices");
+  return g;
+}
+
+inline PoseGraphFile read_g2o(const std::string& path) {
+  std::ifstream f(path);
+  RAYSLAM_CHECK(f.good(), "cannot open g2o file '" << path << "'");
+  return parse_g2o(f, path);
+}
+
+inline void write_g2o(std::ostream& out, const PoseGraphFile& g, const std::vector<lie::SE3d>& poses) {
+  RAYSLAM_CHECK(poses.size() == g.poses.size(), "write_g2o: " << poses.size() << " poses for " << g.poses.size()
+                                                             << " vertices");
+  out << std::setprecision(17);
+  for (size_t i = 0; i < poses.size(); ++i) {
+    const auto t = poses[i].translation();
+    const auto q = poses[i].quaternion();
+    out << "VERTEX_SE3:QUAT " << g.ids[i] << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << q.x() << ' '
+        << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+  }
+  for (const auto& e : g.edges) {
+    const auto t = e.Z.translation();
+    const auto q = e.Z.quaternion();
+    out << "EDGE_SE3:QUAT " << g.ids[e.a] << ' ' << g.ids[e.b] << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' '
+        << q.x() << ' ' << q.y() << ' ' << q.z() << ' ' << q.w();
+    for (int i = 0; i < 6; ++i)
+      for (int j = i; j < 6; ++j) out << ' ' << e.information(i, j);
+    out << '\n';
+  }
+}
+
+}  // namespace io
+}  // namespace rayslam

@@ -1,0 +1,127 @@
+#pragma once
+/// \file linear_solver.hpp
+/// Sparse symmetric positive-definite solvers behind one interface, for the upper-triangular H of
+/// block_sparse.hpp: CHOLMOD supernodal (the default when CHOLMOD was found), CHOLMOD simplicial, Eigen's
+/// SimplicialLDLT (always available) and a dense LLT for small systems. analyze() runs the symbolic factorisation
+/// once per sparsity pattern; factorize() reports failure as false (a status for the caller, never a silent zero step).
+#include <memory>
+#include <string>
+
+#include <Eigen/Cholesky>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#ifdef RAYSLAM_HAS_CHOLMOD
+#include <Eigen/CholmodSupport>
+#endif
+
+#include "rayslam/core/error.hpp"
+
+namespace rayslam {
+namespace solve {
+
+enum class LinearSolverKind { cholmod_supernodal, cholmod_simplicial, eigen_ldlt, dense };
+
+inline LinearSolverKind default_linear_solver() {
+#ifdef RAYSLAM_HAS_CHOLMOD
+  return LinearSolverKind::cholmod_supernodal;
+#else
+  return LinearSolverKind::eigen_ldlt;
+#endif
+}
+
+inline const char* to_string(LinearSolverKind k) {
+  switch (k) {
+    case LinearSolverKind::cholmod_supernodal: return "cholmod_supernodal";
+    case LinearSolverKind::cholmod_simplicial: return "cholmod_simplicial";
+    case LinearSolverKind::eigen_ldlt: return "eigen_ldlt";
+    case LinearSolverKind::dense: return "dense";
+  }
+  return "?";
+}
+
+class LinearSolver {
+ public:
+  using Sparse = Eigen::SparseMatrix<double>;
+  explicit LinearSolver(LinearSolverKind kind = default_linear_solver()) : kind_(kind) {
+#ifndef RAYSLAM_HAS_CHOLMOD
+    RAYSLAM_CHECK(kind != LinearSolverKind::cholmod_supernodal && kind != LinearSolverKind::cholmod_simplicial,
+                  "LinearSolver: " << to_string(kind) << " needs CHOLMOD, which this build does not have");
+#endif
+  }
+  LinearSolverKind kind() const { return kind_; }
+
+  void analyze(const Sparse& H) {
+    switch (kind_) {
+#ifdef RAYSLAM_HAS_CHOLMOD
+      case LinearSolverKind::cholmod_supernodal:
+        sn_ = std::make_unique<Eigen::CholmodSupernodalLLT<Sparse, Eigen::Upper>>();
+        sn_->analyzePattern(H);
+        break;
+      case LinearSolverKind::cholmod_simplicial:
+        sp_ = std::make_unique<Eigen::CholmodSimplicialLLT<Sparse, Eigen::Upper>>();
+        sp_->analyzePattern(H);
+        break;
+#endif
+      case LinearSolverKind::eigen_ldlt:
+        ldlt_ = std::make_unique<Eigen::SimplicialLDLT<Sparse, Eigen::Upper>>();
+        ldlt_->analyzePattern(H);
+        break;
+      default:
+        break;
+    }
+    analyzed_ = true;
+  }
+
+  /// Numeric factorisation; false when H is not positive definite (or the factorisation failed).
+  bool factorize(const Sparse& H) {
+    if (!analyzed_) analyze(H);
+    switch (kind_) {
+#ifdef RAYSLAM_HAS_CHOLMOD
+      case LinearSolverKind::cholmod_supernodal:
+        sn_->factorize(H);
+        return sn_->info() == Eigen::Success;
+      case LinearSolverKind::cholmod_simplicial:
+        sp_->factorize(H);
+        return sp_->info() == Eigen::Success;
+#endif
+      case LinearSolverKind::eigen_ldlt: {
+        ldlt_->factorize(H);
+        if (ldlt_->info() != Eigen::Success) return false;
+        const auto d = ldlt_->vectorD();
+        return d.size() == 0 || d.minCoeff() > 0.0;
+      }
+      case LinearSolverKind::dense: {
+        const Eigen::MatrixXd M = Eigen::MatrixXd(H).selfadjointView<Eigen::Upper>();
+        dense_.compute(M);
+        return dense_.info() == Eigen::Success;
+      }
+      default:
+        return false;
+    }
+  }
+
+  Eigen::VectorXd solve(const Eigen::VectorXd& b) const {
+    switch (kind_) {
+#ifdef RAYSLAM_HAS_CHOLMOD
+      case LinearSolverKind::cholmod_supernodal: return sn_->solve(b);
+      case LinearSolverKind::cholmod_simplicial: return sp_->solve(b);
+#endif
+      case LinearSolverKind::eigen_ldlt: return ldlt_->solve(b);
+      case LinearSolverKind::dense: return dense_.solve(b);
+      default: return Eigen::VectorXd::Zero(b.size());
+    }
+  }
+
+ private:
+  LinearSolverKind kind_;
+  bool analyzed_ = false;
+#ifdef RAYSLAM_HAS_CHOLMOD
+  std::unique_ptr<Eigen::CholmodSupernodalLLT<Sparse, Eigen::Upper>> sn_;
+  std::unique_ptr<Eigen::CholmodSimplicialLLT<Sparse, Eigen::Upper>> sp_;
+#endif
+  std::unique_ptr<Eigen::SimplicialLDLT<Sparse, Eigen::Upper>> ldlt_;
+  Eigen::LLT<Eigen::MatrixXd> dense_;
+};
+
+}  // namespace solve
+}  // namespace rayslam
