@@ -19,6 +19,12 @@ include(CMakePackageConfigHelpers)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
+# Benchmarks compare against Ceres (never a dependency of the library). Ceres's own FindSuiteSparse must run first:
+# it defines SuiteSparse::CHOLMOD with its component targets, and our find module then reuses that target.
+if(RAYSLAM_BUILD_BENCH)
+  find_package(Ceres QUIET)
+endif()
+
 # --- CHOLMOD (optional; the sparse backend degrades to Eigen's SimplicialLDLT without it) ---
 set(RAYSLAM_WITH_CHOLMOD OFF)
 if(NOT RAYSLAM_CHOLMOD STREQUAL "OFF")
@@ -29,7 +35,7 @@ if(NOT RAYSLAM_CHOLMOD STREQUAL "OFF")
   endif()
   if(CHOLMOD_FOUND)
     set(RAYSLAM_WITH_CHOLMOD ON)
-    message(STATUS "rayslam: CHOLMOD ${CHOLMOD_VERSION} found, sparse solves use CHOLMOD")
+    message(STATUS "rayslam: CHOLMOD ${CHOLMOD_VERSION} found (target SuiteSparse::CHOLMOD), sparse solves use CHOLMOD")
   else()
     message(STATUS "rayslam: CHOLMOD not found (install libsuitesparse-dev); sparse solves fall back to Eigen's "
                    "SimplicialLDLT, which is correct but slower on large graphs")

@@ -3,3 +3,12 @@ add_executable(bench_frontend bench_frontend.cpp)
 target_link_libraries(bench_frontend PRIVATE rayslam::rayslam benchmark::benchmark)
 target_include_directories(bench_frontend PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 set_target_properties(bench_frontend PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+
+if(Ceres_FOUND)  # found by the top-level CMakeLists, before CHOLMOD
+  add_executable(bench_pose_graph bench_pose_graph.cpp)
+  target_link_libraries(bench_pose_graph PRIVATE rayslam::rayslam benchmark::benchmark Ceres::ceres)
+  target_compile_definitions(bench_pose_graph PRIVATE RAYSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  set_target_properties(bench_pose_graph PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+else()
+  message(STATUS "rayslam: Ceres not found, bench_pose_graph (the side-by-side pose-graph benchmark) is skipped")
+endif()
