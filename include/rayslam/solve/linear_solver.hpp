@@ -55,10 +55,12 @@ class LinearSolver {
 #ifdef RAYSLAM_HAS_CHOLMOD
       case LinearSolverKind::cholmod_supernodal:
         sn_ = std::make_unique<Eigen::CholmodSupernodalLLT<Sparse, Eigen::Upper>>();
+        amd_only(sn_->cholmod());
         sn_->analyzePattern(H);
         break;
       case LinearSolverKind::cholmod_simplicial:
         sp_ = std::make_unique<Eigen::CholmodSimplicialLLT<Sparse, Eigen::Upper>>();
+        amd_only(sp_->cholmod());
         sp_->analyzePattern(H);
         break;
 #endif
@@ -113,6 +115,14 @@ class LinearSolver {
   }
 
  private:
+#ifdef RAYSLAM_HAS_CHOLMOD
+  /// AMD alone: on pose graphs it gives the cheapest factorisation (sphere2500: 99 ms against 109 ms for CHOLMOD's
+  /// default choice and 131 ms with METIS, single-thread OpenBLAS) and the fastest analysis.
+  static void amd_only(cholmod_common& c) {
+    c.nmethods = 1;
+    c.method[0].ordering = CHOLMOD_AMD;
+  }
+#endif
   LinearSolverKind kind_;
   bool analyzed_ = false;
 #ifdef RAYSLAM_HAS_CHOLMOD

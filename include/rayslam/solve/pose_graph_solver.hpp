@@ -30,7 +30,7 @@ struct PoseGraphOptions {
   Method method = Method::gauss_newton;
   LinearSolverKind linear_solver = default_linear_solver();
   int max_iterations = 100;
-  double relative_decrease = 1e-9;   ///< stop when (F_old − F)/F_old falls below
+  double relative_decrease = 1e-6;  ///< stop when (F_old − F)/F_old falls below (Ceres's function_tolerance)
   double step_norm = 1e-10;          ///< stop when ‖δ‖ falls below
   double lambda_init = 1e-5;         ///< LM initial damping (relative to diag H)
   double huber_k = 0.0;              ///< > 0: Huber on each edge's whitened block, ρ(‖r‖²)
