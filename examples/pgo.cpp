@@ -18,7 +18,7 @@ using namespace rayslam;
 namespace {
 
 template <class Model>
-solve::PoseGraphResult run(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
+solve::PoseGraphResult<> run(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
                            const solve::PoseGraphOptions& opt) {
   solve::PoseGraphSolver<Model> s(g, opt);
   return s.solve(init);
@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
     if (init == "chordal") start = graph::chordal_initialization(g);
     else RAYSLAM_CHECK(init == "file", "--init must be file or chordal");
     const double initial_sesync = graph::sesync_objective(g, start);
-    solve::PoseGraphResult r;
+    solve::PoseGraphResult<> r;
     if (residual == "geodesic") r = run<residual::G2oError>(g, start, opt);
     else if (residual == "log") r = run<residual::LogError>(g, start, opt);
     else if (residual == "chordal") r = run<residual::Chordal>(g, start, opt);

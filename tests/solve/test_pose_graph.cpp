@@ -156,7 +156,7 @@ TEST_CASE("a noise-free synthetic graph is solved exactly by every model, method
       opt.linear_solver = kind;
       opt.method = method;
       opt.max_iterations = 50;
-      auto check = [&](const solve::PoseGraphResult& r) {
+      auto check = [&](const solve::PoseGraphResult<>& r) {
         CAPTURE(solve::to_string(kind));
         CHECK(r.status == Status::ok);
         double err = 0;
@@ -221,5 +221,57 @@ TEST_CASE("real graphs: smallGrid3D and tinyGrid3D converge; chordal reaches the
     opt.method = solve::Method::levenberg_marquardt;
     const auto d = solve::PoseGraphSolver<residual::G2oError>(g, opt).solve(g.initial);
     CHECK(graph::g2o_chi2(g, d.poses) == doctest::Approx(graph::g2o_chi2(g, c.poses)).epsilon(1e-6));
+  }
+}
+
+TEST_CASE("Sim(3) pose graphs: Jacobians, and exact recovery of a noise-free graph with scale drift") {
+  std::mt19937_64 rng(rayslam_test::seed_for("sim3 pgo"));
+  const residual::Sim3LogError m;
+  double worst = 0;
+  for (int t = 0; t < 1000; ++t) {
+    graph::Sim3PoseEdge e;
+    e.Z = lie::Sim3d::sample_uniform(rng, 1.0, 0.3);
+    Eigen::Matrix<double, 7, 7> A = Eigen::Matrix<double, 7, 7>::Random();
+    e.sqrt_information = (A * A.transpose() + Eigen::Matrix<double, 7, 7>::Identity()).llt().matrixU();
+    const lie::Sim3d Ta = lie::Sim3d::sample_uniform(rng, 2.0, 0.5);
+    const lie::Sim3d Tb = Ta * e.Z * lie::Sim3d::exp(0.3 * lie::Sim3d::Tangent::Random());
+    Eigen::Matrix<double, 7, 1> r, rp, rm;
+    Eigen::Matrix<double, 7, 7> Ja, Jb, Na, Nb;
+    m.evaluate(e, Ta, Tb, &r, &Ja, &Jb);
+    for (int i = 0; i < 7; ++i) {
+      lie::Sim3d::Tangent d = lie::Sim3d::Tangent::Zero();
+      d[i] = 1e-6;
+      m.evaluate(e, lie::Sim3d::exp(d) * Ta, Tb, &rp, nullptr, nullptr);
+      m.evaluate(e, lie::Sim3d::exp(-d) * Ta, Tb, &rm, nullptr, nullptr);
+      Na.col(i) = (rp - rm) / 2e-6;
+      m.evaluate(e, Ta, lie::Sim3d::exp(d) * Tb, &rp, nullptr, nullptr);
+      m.evaluate(e, Ta, lie::Sim3d::exp(-d) * Tb, &rm, nullptr, nullptr);
+      Nb.col(i) = (rp - rm) / 2e-6;
+    }
+    worst = std::max({worst, (Ja - Na).norm() / std::max(1.0, Ja.norm()), (Jb - Nb).norm() / std::max(1.0, Jb.norm())});
+  }
+  CHECK(worst < 1e-6);
+
+  graph::Sim3PoseGraph g;
+  std::vector<lie::Sim3d> truth;
+  for (int i = 0; i < 20; ++i) truth.push_back(lie::Sim3d::sample_uniform(rng, 4.0, 0.4));
+  for (int i = 0; i + 1 < 20; ++i) g.edges.push_back({i, i + 1, truth[i].inverse() * truth[i + 1], {}});
+  for (int i = 0; i + 7 < 20; i += 4) g.edges.push_back({i, i + 7, truth[i].inverse() * truth[i + 7], {}});
+  for (auto& e : g.edges) e.sqrt_information = Eigen::Matrix<double, 7, 7>::Identity() * 3.0;
+  g.initial = truth;
+  for (size_t i = 1; i < truth.size(); ++i) g.initial[i] = lie::Sim3d::exp(0.05 * lie::Sim3d::Tangent::Random()) * truth[i];
+  for (auto method : {solve::Method::gauss_newton, solve::Method::levenberg_marquardt}) {
+    solve::PoseGraphOptions opt;
+    opt.method = method;
+    opt.relative_decrease = 1e-14;
+    opt.linear_solver = solve::LinearSolverKind::eigen_ldlt;
+    solve::PoseGraphSolver<residual::Sim3LogError> s(g, opt);
+    const auto r = s.solve(g.initial);
+    REQUIRE(r.status == Status::ok);
+    double err = 0;
+    for (size_t i = 0; i < truth.size(); ++i) err = std::max(err, (r.poses[i].matrix() - truth[i].matrix()).norm());
+    CHECK(err < 1e-8);
+    const auto cov = s.marginal_covariance(5);
+    CHECK(Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 7, 7>>(cov).eigenvalues().minCoeff() > 0);
   }
 }

@@ -20,6 +20,7 @@
 #include "rayslam/core/error.hpp"
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/lie/se3.hpp"
+#include "rayslam/lie/sim3.hpp"
 
 namespace rayslam {
 namespace graph {
@@ -41,6 +42,19 @@ struct PoseGraph {
   std::vector<PoseEdge> edges;
   int num_repaired = 0;
 
+  int num_poses() const { return int(initial.size()); }
+};
+
+/// A Sim(3) pose graph: vertices T_W_i ∈ Sim(3), edges with a measurement Z of T_a⁻¹·T_b and a 7×7 square-root
+/// information S (order [τ, ω, σ]); residual/relative_pose.hpp's Sim3LogError optimises it.
+struct Sim3PoseEdge {
+  int a = 0, b = 0;
+  lie::Sim3d Z;
+  Eigen::Matrix<double, 7, 7> sqrt_information = Eigen::Matrix<double, 7, 7>::Identity();
+};
+struct Sim3PoseGraph {
+  std::vector<lie::Sim3d> initial;
+  std::vector<Sim3PoseEdge> edges;
   int num_poses() const { return int(initial.size()); }
 };
 

@@ -15,11 +15,14 @@
 
 #include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/lie/se3.hpp"
+#include "rayslam/lie/sim3.hpp"
 
 namespace rayslam {
 namespace residual {
 
 struct G2oError {
+  using Group = lie::SE3d;
+  using Graph = graph::PoseGraph;
   static constexpr int Dim = 6;
   static constexpr const char* name = "geodesic";
   bool evaluate(const graph::PoseEdge& e, const lie::SE3d& A, const lie::SE3d& B, Eigen::Matrix<double, 6, 1>* r,
@@ -45,6 +48,8 @@ struct G2oError {
 };
 
 struct LogError {
+  using Group = lie::SE3d;
+  using Graph = graph::PoseGraph;
   static constexpr int Dim = 6;
   static constexpr const char* name = "log";
   bool evaluate(const graph::PoseEdge& e, const lie::SE3d& A, const lie::SE3d& B, Eigen::Matrix<double, 6, 1>* r,
@@ -64,6 +69,8 @@ struct LogError {
 };
 
 struct Chordal {
+  using Group = lie::SE3d;
+  using Graph = graph::PoseGraph;
   static constexpr int Dim = 12;
   static constexpr const char* name = "chordal";
   bool evaluate(const graph::PoseEdge& e, const lie::SE3d& A, const lie::SE3d& B, Eigen::Matrix<double, 12, 1>* r,
@@ -92,6 +99,29 @@ struct Chordal {
         const Eigen::Matrix3d G = lie::details::hat3(Eigen::Vector3d(Eigen::Vector3d::Unit(k))) * Rb;
         for (int c = 0; c < 3; ++c) J_b->block<3, 1>(3 + 3 * c, 3 + k) = sk * G.col(c);
       }
+    }
+    return r->allFinite();
+  }
+};
+
+/// Sim(3) edges (loop closures with scale, MASt3R-style keyframe graphs): e = Log(Z⁻¹·A⁻¹·B) ∈ sim(3),
+/// J_e_D = J_l⁻¹(e), M = Adj((A·Z)⁻¹), r = S·e with SᵀS = Ω (7×7, order [τ, ω, σ]).
+struct Sim3LogError {
+  using Group = lie::Sim3d;
+  using Graph = graph::Sim3PoseGraph;
+  static constexpr int Dim = 7;
+  static constexpr const char* name = "sim3-log";
+  bool evaluate(const graph::Sim3PoseEdge& e, const lie::Sim3d& A, const lie::Sim3d& B, Eigen::Matrix<double, 7, 1>* r,
+                Eigen::Matrix<double, 7, 7>* J_a, Eigen::Matrix<double, 7, 7>* J_b) const {
+    const lie::Sim3d AZ = A * e.Z;
+    const lie::Sim3d D = AZ.inverse() * B;
+    lie::Sim3d::Jacobian Jl_inv;
+    const Eigen::Matrix<double, 7, 1> err = D.log(&Jl_inv);
+    *r = e.sqrt_information * err;
+    if (J_a || J_b) {
+      const Eigen::Matrix<double, 7, 7> SJM = e.sqrt_information * Jl_inv * AZ.inverse().Adj();
+      if (J_a) *J_a = -SJM;
+      if (J_b) *J_b = SJM;
     }
     return r->allFinite();
   }

@@ -1,9 +1,10 @@
 #pragma once
 /// \file pose_graph_solver.hpp
-/// Gauss–Newton and Levenberg–Marquardt over an SE(3) pose graph, for any residual model of relative_pose.hpp.
+/// Gauss–Newton and Levenberg–Marquardt over an SE(3) or Sim(3) pose graph, for any residual model of
+/// relative_pose.hpp.
 ///
 /// Cost F = ½Σρ(‖r‖²) (ρ per edge block; none by default). Each iteration linearises all edges into the
-/// block-sparse H (6×6 blocks), factorises with the chosen linear solver (symbolic analysis done once) and updates
+/// block-sparse H (DoF×DoF blocks), factorises with the chosen linear solver (symbolic analysis done once) and updates
 /// T_i ← Exp(δ_i)·T_i. LM is a trust-region method: (H + λ·diag H)δ = −g, gain ratio ϱ = (F − F′)/(predicted
 /// decrease), λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen). A failed factorisation
 /// is a status for GN and more damping for LM, never a silent zero step. Stops on relative cost decrease, step norm
@@ -44,18 +45,26 @@ struct IterationStats {
   double linearize_s = 0, solve_s = 0;
 };
 
+template <class Group = lie::SE3d>
 struct PoseGraphResult {
   Status status = Status::ok;
-  std::vector<lie::SE3d> poses;
+  std::vector<Group> poses;
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;
   std::vector<IterationStats> log;
 };
 
+/// Model provides Group (lie::SE3d or lie::Sim3d), Graph (its edge container: initial, edges, num_poses()), Dim and
+/// evaluate(edge, A, B, r*, J_a*, J_b*) (residual/relative_pose.hpp).
 template <class Model>
 class PoseGraphSolver {
  public:
-  PoseGraphSolver(const graph::PoseGraph& g, PoseGraphOptions opt, Model model = {})
+  using Group = typename Model::Group;
+  using Graph = typename Model::Graph;
+  static constexpr int DoF = Group::DoF;
+  using Result = PoseGraphResult<Group>;
+
+  PoseGraphSolver(const Graph& g, PoseGraphOptions opt, Model model = {})
       : g_(g), opt_(std::move(opt)), model_(model), linear_(opt_.linear_solver) {
     const int n = g.num_poses();
     std::vector<bool> fixed(std::size_t(n), false);
@@ -72,7 +81,7 @@ class PoseGraphSolver {
   }
 
   /// Cost ½Σρ at T (no linearisation).
-  double cost(const std::vector<lie::SE3d>& T) const {
+  double cost(const std::vector<Group>& T) const {
     double c = 0;
     Eigen::Matrix<double, Model::Dim, 1> r;
     for (const auto& e : g_.edges) {
@@ -82,10 +91,10 @@ class PoseGraphSolver {
     return c;
   }
 
-  PoseGraphResult solve(std::vector<lie::SE3d> T) {
+  Result solve(std::vector<Group> T) {
     RAYSLAM_CHECK(int(T.size()) == g_.num_poses(), "pose graph: " << T.size() << " initial poses for "
                                                                   << g_.num_poses() << " vertices");
-    PoseGraphResult res;
+    Result res;
     if (sys_.dim() == 0) {  // everything pinned: nothing to do
       res.poses = T;
       res.initial_cost = res.final_cost = cost(T);
@@ -118,17 +127,17 @@ class PoseGraphSolver {
         res.log.push_back(st);
         continue;
       }
-      std::vector<lie::SE3d> Tn = T;
+      std::vector<Group> Tn = T;
       for (int i = 0; i < g_.num_poses(); ++i) {
         const int c = sys_.column(i);
-        if (c >= 0) Tn[std::size_t(i)] = lie::SE3d::exp(dx.segment<6>(6 * c)) * T[std::size_t(i)];
+        if (c >= 0) Tn[std::size_t(i)] = Group::exp(dx.template segment<DoF>(DoF * c)) * T[std::size_t(i)];
       }
       st.step = dx.norm();
       const double Fn = cost(Tn);
       bool accept = std::isfinite(Fn);
       if (lm) {
         // Predicted decrease of the quadratic model: −gᵀδ − ½δᵀHδ.
-        const Eigen::VectorXd Hdx = sys_.H().selfadjointView<Eigen::Upper>() * dx;
+        const Eigen::VectorXd Hdx = sys_.H().template selfadjointView<Eigen::Upper>() * dx;
         const double pred = -sys_.g().dot(dx) - 0.5 * dx.dot(Hdx);
         const double rho_gain = pred > 0 ? (F - Fn) / pred : -1.0;
         accept = accept && rho_gain > 0;
@@ -167,32 +176,32 @@ class PoseGraphSolver {
     return res;
   }
 
-  /// The 6×6 marginal covariance of pose i (a block of H⁻¹ at the last linearisation point); pinned poses: zero.
-  Eigen::Matrix<double, 6, 6> marginal_covariance(int i) {
+  /// The DoF×DoF marginal covariance of pose i (a block of H⁻¹ at the last linearisation point); pinned poses: zero.
+  Eigen::Matrix<double, DoF, DoF> marginal_covariance(int i) {
     RAYSLAM_CHECK(i >= 0 && i < g_.num_poses(), "marginal_covariance: pose " << i << " out of range");
     const int c = sys_.column(i);
-    if (c < 0) return Eigen::Matrix<double, 6, 6>::Zero();
+    if (c < 0) return Eigen::Matrix<double, DoF, DoF>::Zero();
     RAYSLAM_CHECK(linear_.factorize(sys_.H()), "marginal_covariance: the information matrix is singular");
-    Eigen::Matrix<double, 6, 6> cov;
-    for (int k = 0; k < 6; ++k) {
+    Eigen::Matrix<double, DoF, DoF> cov;
+    for (int k = 0; k < DoF; ++k) {
       Eigen::VectorXd e = Eigen::VectorXd::Zero(sys_.dim());
-      e[6 * c + k] = 1.0;
-      cov.col(k) = linear_.solve(e).segment<6>(6 * c);
+      e[DoF * c + k] = 1.0;
+      cov.col(k) = linear_.solve(e).template segment<DoF>(DoF * c);
     }
     return 0.5 * (cov + cov.transpose());
   }
 
-  const BlockSparseSystem<6>& system() const { return sys_; }
+  const BlockSparseSystem<DoF>& system() const { return sys_; }
 
  private:
   double rho(double s) const { return opt_.huber_k > 0 ? robust::Huber<double>{opt_.huber_k}(s).rho : s; }
   double weight(double s) const { return opt_.huber_k > 0 ? robust::Huber<double>{opt_.huber_k}.weight(s) : 1.0; }
 
-  double linearize(const std::vector<lie::SE3d>& T) {
+  double linearize(const std::vector<Group>& T) {
     sys_.clear();
     double c = 0;
     Eigen::Matrix<double, Model::Dim, 1> r;
-    Eigen::Matrix<double, Model::Dim, 6> Ja, Jb;
+    Eigen::Matrix<double, Model::Dim, DoF> Ja, Jb;
     for (const auto& e : g_.edges) {
       model_.evaluate(e, T[std::size_t(e.a)], T[std::size_t(e.b)], &r, &Ja, &Jb);
       const double s = r.squaredNorm();
@@ -211,10 +220,10 @@ class PoseGraphSolver {
     return c;
   }
 
-  const graph::PoseGraph& g_;
+  const Graph& g_;
   PoseGraphOptions opt_;
   Model model_;
-  BlockSparseSystem<6> sys_;
+  BlockSparseSystem<DoF> sys_;
   LinearSolver linear_;
   bool analyzed_ = false;
 };
