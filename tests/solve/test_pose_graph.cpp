@@ -32,26 +32,37 @@ graph::PoseEdge random_edge(std::mt19937_64& rng) {
   return e;
 }
 
-template <class Model>
-double jacobian_error(std::mt19937_64& rng) {
+graph::Sim3PoseEdge random_sim3_edge(std::mt19937_64& rng) {
+  graph::Sim3PoseEdge e;
+  e.Z = lie::Sim3d::sample_uniform(rng, 1.0, 0.3);
+  Eigen::Matrix<double, 7, 7> A = Eigen::Matrix<double, 7, 7>::Random();
+  e.sqrt_information = (A * A.transpose() + Eigen::Matrix<double, 7, 7>::Identity()).llt().matrixU();
+  return e;
+}
+
+/// Worst relative error of the model's J_a, J_b against central differences over 1000 random edges.
+template <class Model, class MakeEdge>
+double jacobian_error(std::mt19937_64& rng, MakeEdge make_edge) {
+  using G = typename Model::Group;
+  constexpr int D = G::DoF;
   const Model m;
   double worst = 0;
   for (int t = 0; t < 1000; ++t) {
-    const graph::PoseEdge e = random_edge(rng);
-    const lie::SE3d A = lie::SE3d::sample_uniform(rng, 2.0);
+    const auto e = make_edge(rng);
+    const G A = G::exp(G::Tangent::Random());
     // B near A·Z so that D is moderate (θ < π), as at any sensible linearisation point.
-    const lie::SE3d B = A * e.Z * lie::SE3d::exp(0.3 * lie::SE3d::Tangent::Random());
+    const G B = A * e.Z * G::exp(0.3 * G::Tangent::Random());
     Eigen::Matrix<double, Model::Dim, 1> r, rp, rm;
-    Eigen::Matrix<double, Model::Dim, 6> Ja, Jb, Na, Nb;
+    Eigen::Matrix<double, Model::Dim, D> Ja, Jb, Na, Nb;
     m.evaluate(e, A, B, &r, &Ja, &Jb);
-    for (int i = 0; i < 6; ++i) {
-      lie::SE3d::Tangent d = lie::SE3d::Tangent::Zero();
+    for (int i = 0; i < D; ++i) {
+      typename G::Tangent d = G::Tangent::Zero();
       d[i] = 1e-6;
-      m.evaluate(e, lie::SE3d::exp(d) * A, B, &rp, nullptr, nullptr);
-      m.evaluate(e, lie::SE3d::exp(-d) * A, B, &rm, nullptr, nullptr);
+      m.evaluate(e, G::exp(d) * A, B, &rp, nullptr, nullptr);
+      m.evaluate(e, G::exp(-d) * A, B, &rm, nullptr, nullptr);
       Na.col(i) = (rp - rm) / 2e-6;
-      m.evaluate(e, A, lie::SE3d::exp(d) * B, &rp, nullptr, nullptr);
-      m.evaluate(e, A, lie::SE3d::exp(-d) * B, &rm, nullptr, nullptr);
+      m.evaluate(e, A, G::exp(d) * B, &rp, nullptr, nullptr);
+      m.evaluate(e, A, G::exp(-d) * B, &rm, nullptr, nullptr);
       Nb.col(i) = (rp - rm) / 2e-6;
     }
     worst = std::max(worst, (Ja - Na).norm() / std::max(1.0, Ja.norm()));
@@ -65,9 +76,10 @@ double jacobian_error(std::mt19937_64& rng) {
 TEST_CASE("pose-graph residual Jacobians equal central differences") {
   std::mt19937_64 rng(rayslam_test::seed_for("pgo jacobians"));
   INFO("seed " << rayslam_test::seed_for("pgo jacobians"));
-  CHECK(jacobian_error<residual::G2oError>(rng) < 1e-6);
-  CHECK(jacobian_error<residual::LogError>(rng) < 1e-6);
-  CHECK(jacobian_error<residual::Chordal>(rng) < 1e-6);
+  CHECK(jacobian_error<residual::G2oError>(rng, random_edge) < 1e-6);
+  CHECK(jacobian_error<residual::LogError>(rng, random_edge) < 1e-6);
+  CHECK(jacobian_error<residual::Chordal>(rng, random_edge) < 1e-6);
+  CHECK(jacobian_error<residual::Sim3LogError>(rng, random_sim3_edge) < 1e-6);
 }
 
 TEST_CASE("g2o reader: malformed input gives rayslam::Error with file:line") {
@@ -224,34 +236,8 @@ TEST_CASE("real graphs: smallGrid3D and tinyGrid3D converge; chordal reaches the
   }
 }
 
-TEST_CASE("Sim(3) pose graphs: Jacobians, and exact recovery of a noise-free graph with scale drift") {
+TEST_CASE("Sim(3) pose graphs: exact recovery of a noise-free graph with scale drift") {
   std::mt19937_64 rng(rayslam_test::seed_for("sim3 pgo"));
-  const residual::Sim3LogError m;
-  double worst = 0;
-  for (int t = 0; t < 1000; ++t) {
-    graph::Sim3PoseEdge e;
-    e.Z = lie::Sim3d::sample_uniform(rng, 1.0, 0.3);
-    Eigen::Matrix<double, 7, 7> A = Eigen::Matrix<double, 7, 7>::Random();
-    e.sqrt_information = (A * A.transpose() + Eigen::Matrix<double, 7, 7>::Identity()).llt().matrixU();
-    const lie::Sim3d Ta = lie::Sim3d::sample_uniform(rng, 2.0, 0.5);
-    const lie::Sim3d Tb = Ta * e.Z * lie::Sim3d::exp(0.3 * lie::Sim3d::Tangent::Random());
-    Eigen::Matrix<double, 7, 1> r, rp, rm;
-    Eigen::Matrix<double, 7, 7> Ja, Jb, Na, Nb;
-    m.evaluate(e, Ta, Tb, &r, &Ja, &Jb);
-    for (int i = 0; i < 7; ++i) {
-      lie::Sim3d::Tangent d = lie::Sim3d::Tangent::Zero();
-      d[i] = 1e-6;
-      m.evaluate(e, lie::Sim3d::exp(d) * Ta, Tb, &rp, nullptr, nullptr);
-      m.evaluate(e, lie::Sim3d::exp(-d) * Ta, Tb, &rm, nullptr, nullptr);
-      Na.col(i) = (rp - rm) / 2e-6;
-      m.evaluate(e, Ta, lie::Sim3d::exp(d) * Tb, &rp, nullptr, nullptr);
-      m.evaluate(e, Ta, lie::Sim3d::exp(-d) * Tb, &rm, nullptr, nullptr);
-      Nb.col(i) = (rp - rm) / 2e-6;
-    }
-    worst = std::max({worst, (Ja - Na).norm() / std::max(1.0, Ja.norm()), (Jb - Nb).norm() / std::max(1.0, Jb.norm())});
-  }
-  CHECK(worst < 1e-6);
-
   graph::Sim3PoseGraph g;
   std::vector<lie::Sim3d> truth;
   for (int i = 0; i < 20; ++i) truth.push_back(lie::Sim3d::sample_uniform(rng, 4.0, 0.4));

@@ -8,7 +8,7 @@
 /// M = Adj((A·Z)⁻¹). So J_a = −J_e_D·M and J_b = J_e_D·M with J_e_D the error's Jacobian at D.
 ///  * G2oError (the default, "geodesic" in rayslam-pgo): e = [t(D), vec(q(D))], q_w ≥ 0 — g2o's error, so that the
 ///    information matrix means what the file says; r = S·e (SᵀS = Ω). J_e_D = [[I, −t^], [0, ½(q_w I − v^)]].
-///  * LogError: e = Log(D) ∈ se(3) (GTSAM's BetweenFactor), J_e_D = J_l⁻¹(e).
+///  * LogError / Sim3LogError: e = Log(D) in the group's tangent (GTSAM's BetweenFactor), J_e_D = J_l⁻¹(e).
 ///  * Chordal: r = [√τ·(t_b − t_a − R_a t̃); √κ·vec(R_b − R_a R̃)] — the objective whose global optimum SE-Sync
 ///    certifies.
 #include <Eigen/Core>
@@ -47,26 +47,31 @@ struct G2oError {
   }
 };
 
-struct LogError {
-  using Group = lie::SE3d;
-  using Graph = graph::PoseGraph;
-  static constexpr int Dim = 6;
+/// The geodesic error e = Log(Z⁻¹·A⁻¹·B) in the group's tangent, J_e_D = J_l⁻¹(e); for SE(3) (LogError) and
+/// Sim(3) (Sim3LogError, loop closures with scale and MASt3R-style keyframe graphs; 7×7 S, order [τ, ω, σ]).
+template <class G, class EdgeT, class GraphT>
+struct LogErrorT {
+  using Group = G;
+  using Graph = GraphT;
+  static constexpr int Dim = G::DoF;
   static constexpr const char* name = "log";
-  bool evaluate(const graph::PoseEdge& e, const lie::SE3d& A, const lie::SE3d& B, Eigen::Matrix<double, 6, 1>* r,
-                Eigen::Matrix<double, 6, 6>* J_a, Eigen::Matrix<double, 6, 6>* J_b) const {
-    const lie::SE3d AZ = A * e.Z;
-    const lie::SE3d D = AZ.inverse() * B;
-    lie::SE3d::Jacobian Jl_inv;
-    const Eigen::Matrix<double, 6, 1> err = D.log(&Jl_inv);
+  bool evaluate(const EdgeT& e, const G& A, const G& B, Eigen::Matrix<double, Dim, 1>* r,
+                Eigen::Matrix<double, Dim, Dim>* J_a, Eigen::Matrix<double, Dim, Dim>* J_b) const {
+    const G AZ = A * e.Z;
+    const G D = AZ.inverse() * B;
+    typename G::Jacobian Jl_inv;
+    const Eigen::Matrix<double, Dim, 1> err = D.log(&Jl_inv);
     *r = e.sqrt_information * err;
     if (J_a || J_b) {
-      const Eigen::Matrix<double, 6, 6> SJM = e.sqrt_information * Jl_inv * AZ.inverse().Adj();
+      const Eigen::Matrix<double, Dim, Dim> SJM = e.sqrt_information * Jl_inv * AZ.inverse().Adj();
       if (J_a) *J_a = -SJM;
       if (J_b) *J_b = SJM;
     }
     return r->allFinite();
   }
 };
+using LogError = LogErrorT<lie::SE3d, graph::PoseEdge, graph::PoseGraph>;
+using Sim3LogError = LogErrorT<lie::Sim3d, graph::Sim3PoseEdge, graph::Sim3PoseGraph>;
 
 struct Chordal {
   using Group = lie::SE3d;
@@ -99,29 +104,6 @@ struct Chordal {
         const Eigen::Matrix3d G = lie::details::hat3(Eigen::Vector3d(Eigen::Vector3d::Unit(k))) * Rb;
         for (int c = 0; c < 3; ++c) J_b->block<3, 1>(3 + 3 * c, 3 + k) = sk * G.col(c);
       }
-    }
-    return r->allFinite();
-  }
-};
-
-/// Sim(3) edges (loop closures with scale, MASt3R-style keyframe graphs): e = Log(Z⁻¹·A⁻¹·B) ∈ sim(3),
-/// J_e_D = J_l⁻¹(e), M = Adj((A·Z)⁻¹), r = S·e with SᵀS = Ω (7×7, order [τ, ω, σ]).
-struct Sim3LogError {
-  using Group = lie::Sim3d;
-  using Graph = graph::Sim3PoseGraph;
-  static constexpr int Dim = 7;
-  static constexpr const char* name = "sim3-log";
-  bool evaluate(const graph::Sim3PoseEdge& e, const lie::Sim3d& A, const lie::Sim3d& B, Eigen::Matrix<double, 7, 1>* r,
-                Eigen::Matrix<double, 7, 7>* J_a, Eigen::Matrix<double, 7, 7>* J_b) const {
-    const lie::Sim3d AZ = A * e.Z;
-    const lie::Sim3d D = AZ.inverse() * B;
-    lie::Sim3d::Jacobian Jl_inv;
-    const Eigen::Matrix<double, 7, 1> err = D.log(&Jl_inv);
-    *r = e.sqrt_information * err;
-    if (J_a || J_b) {
-      const Eigen::Matrix<double, 7, 7> SJM = e.sqrt_information * Jl_inv * AZ.inverse().Adj();
-      if (J_a) *J_a = -SJM;
-      if (J_b) *J_b = SJM;
     }
     return r->allFinite();
   }
