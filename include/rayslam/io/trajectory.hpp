@@ -39,54 +39,49 @@ inline bool skip(const std::string& line) {
   const auto f = line.find_first_not_of(" \t\r");
   return f == std::string::npos || line[f] == '#' || line[f] == '%';
 }
+/// fn(numbers, "file:line") for every data line of a text file (comments and blank lines skipped).
+template <class Fn>
+void for_each_data_line(const std::string& path, Fn&& fn) {
+  std::ifstream f(path);
+  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  std::string line;
+  for (int lineno = 1; std::getline(f, line); ++lineno) {
+    if (skip(line)) continue;
+    const std::string where = path + ":" + std::to_string(lineno);
+    fn(numbers(line, where), where);
+  }
+}
 }  // namespace detail
 
 inline std::vector<StampedPose> read_euroc(const std::string& path) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
   std::vector<StampedPose> out;
-  std::string line;
-  for (int lineno = 1; std::getline(f, line); ++lineno) {
-    if (detail::skip(line)) continue;
-    const std::string where = path + ":" + std::to_string(lineno);
-    const auto v = detail::numbers(line, where);
+  detail::for_each_data_line(path, [&](const std::vector<double>& v, const std::string& where) {
     RAYSLAM_CHECK(v.size() >= 8, where << ": expected at least 8 fields (t[ns] px py pz qw qx qy qz), got " << v.size());
     const Eigen::Quaterniond q(v[4], v[5], v[6], v[7]);
     RAYSLAM_CHECK(q.norm() > 1e-12, where << ": zero quaternion");
     out.push_back({v[0] * 1e-9, lie::SE3d(q, Eigen::Vector3d(v[1], v[2], v[3]))});
-  }
+  });
   return out;
 }
 
 inline std::vector<StampedPose> read_kitti(const std::string& path, const std::string& times_path = "") {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
   std::vector<double> times;
   if (!times_path.empty()) {
-    std::ifstream tf(times_path);
-    RAYSLAM_CHECK(tf.good(), "cannot open times file '" << times_path << "'");
-    std::string line;
-    for (int lineno = 1; std::getline(tf, line); ++lineno) {
-      if (detail::skip(line)) continue;
-      const auto v = detail::numbers(line, times_path + ":" + std::to_string(lineno));
-      RAYSLAM_CHECK(v.size() == 1, times_path << ":" << lineno << ": expected one timestamp");
+    detail::for_each_data_line(times_path, [&](const std::vector<double>& v, const std::string& where) {
+      RAYSLAM_CHECK(v.size() == 1, where << ": expected one timestamp");
       times.push_back(v[0]);
-    }
+    });
   }
   std::vector<StampedPose> out;
-  std::string line;
-  for (int lineno = 1; std::getline(f, line); ++lineno) {
-    if (detail::skip(line)) continue;
-    const std::string where = path + ":" + std::to_string(lineno);
-    const auto v = detail::numbers(line, where);
+  detail::for_each_data_line(path, [&](const std::vector<double>& v, const std::string& where) {
     RAYSLAM_CHECK(v.size() == 12, where << ": expected 12 fields (row-major 3x4 [R|t]), got " << v.size());
+    RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
+                  where << ": more poses than timestamps in '" << times_path << "'");
     Eigen::Matrix<double, 3, 4> m;
     for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) m(r, c) = v[4 * r + c];
-    const double t = times.empty() ? double(out.size()) : (out.size() < times.size() ? times[out.size()] : -1.0);
-    RAYSLAM_CHECK(t >= 0.0 || times.empty(), where << ": more poses than timestamps in '" << times_path << "'");
-    out.push_back({t, lie::SE3d::from_matrix(m)});
-  }
+      for (int c = 0; c < 4; ++c) m(r, c) = v[std::size_t(4 * r + c)];
+    out.push_back({times.empty() ? double(out.size()) : times[out.size()], lie::SE3d::from_matrix(m)});
+  });
   return out;
 }
 

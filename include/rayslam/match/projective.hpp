@@ -88,8 +88,10 @@ RAYSLAM_HD inline void ray_image_gradients(const ImageView<float, 9>& img, int u
   }
 }
 
-/// Bilinear sample of the 9-channel image at (x, y) ∈ [0, W−1]×[0, H−1].
-RAYSLAM_HD inline void sample9(const ImageView<const float, 9>& img, float x, float y, float* out) {
+/// Bilinear sample of the first C channels of the 9-channel image at (x, y) ∈ [0, W−1]×[0, H−1]
+/// (C = 9: rays and gradients; C = 3: rays only, for trial points).
+template <int C>
+RAYSLAM_HD inline void sample(const ImageView<const float, 9>& img, float x, float y, float* out) {
   const int x0 = int(x), y0 = int(y);
   const int x1 = x0 + 1 < img.width ? x0 + 1 : x0, y1 = y0 + 1 < img.height ? y0 + 1 : y0;
   const float ax = x - float(x0), ay = y - float(y0);
@@ -97,21 +99,7 @@ RAYSLAM_HD inline void sample9(const ImageView<const float, 9>& img, float x, fl
   const float* p10 = img.at(x1, y0);
   const float* p01 = img.at(x0, y1);
   const float* p11 = img.at(x1, y1);
-  for (int c = 0; c < 9; ++c) {
-    out[c] = (1.f - ay) * ((1.f - ax) * p00[c] + ax * p10[c]) + ay * ((1.f - ax) * p01[c] + ax * p11[c]);
-  }
-}
-
-/// Bilinear sample of the first three channels (the rays) at (x, y).
-RAYSLAM_HD inline void sample3(const ImageView<const float, 9>& img, float x, float y, float* out) {
-  const int x0 = int(x), y0 = int(y);
-  const int x1 = x0 + 1 < img.width ? x0 + 1 : x0, y1 = y0 + 1 < img.height ? y0 + 1 : y0;
-  const float ax = x - float(x0), ay = y - float(y0);
-  const float* p00 = img.at(x0, y0);
-  const float* p10 = img.at(x1, y0);
-  const float* p01 = img.at(x0, y1);
-  const float* p11 = img.at(x1, y1);
-  for (int c = 0; c < 3; ++c) {
+  for (int c = 0; c < C; ++c) {
     out[c] = (1.f - ay) * ((1.f - ax) * p00[c] + ax * p10[c]) + ay * ((1.f - ax) * p01[c] + ax * p11[c]);
   }
 }
@@ -122,9 +110,9 @@ RAYSLAM_HD inline float ray_cost(const ImageView<const float, 9>& img, const Eig
                                  Eigen::Vector3f* e = nullptr) {
   float s[9];
   if (J) {
-    sample9(img, p.x(), p.y(), s);
+    sample<9>(img, p.x(), p.y(), s);
   } else {
-    sample3(img, p.x(), p.y(), s);
+    sample<3>(img, p.x(), p.y(), s);
   }
   const Eigen::Vector3f r(s[0], s[1], s[2]);
   const Eigen::Vector3f err = r / r.norm() - q;
