@@ -313,3 +313,24 @@ TEST_CASE("keyframe criterion: min(match fraction, unique fraction) < 0.333") {
   CHECK(r.needs_new_keyframe());
   CHECK_FALSE(r.needs_new_keyframe(0.2));
 }
+
+TEST_CASE("moment accumulation equals the direct normal equations") {
+  std::mt19937_64 rng(rayslam_test::seed_for("moments"));
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Sim3d T = Sim3d::exp(0.2 * Sim3d::Tangent::Random());
+  residual::NormalEquations7<double> direct;
+  residual::MomentNormalEquations7<double> mom;
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  for (int k = 0; k < 2000; ++k) {
+    const Eigen::Vector3d Xs(u(rng), u(rng), 2 + u(rng));
+    const Eigen::Vector3d Xm = T.act(Xs) + 0.01 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    residual::accumulate_pose(model, loss, robust::Weighting::per_row, T, Xs, Xm, 0.0, 0.0, 2.0, direct);
+    residual::accumulate_pose_moments(model, loss, robust::Weighting::per_row, T, Xs, Xm, 0.0, 0.0, 2.0, mom);
+  }
+  const auto m = mom.finalize();
+  CHECK((m.H - direct.H).norm() < 1e-10 * direct.H.norm());
+  CHECK((m.g - direct.g).norm() < 1e-10 * std::max(1.0, direct.g.norm()));
+  CHECK(m.cost == doctest::Approx(direct.cost));
+  CHECK(m.rows == direct.rows);
+}

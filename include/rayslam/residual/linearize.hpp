@@ -69,5 +69,95 @@ RAYSLAM_HD inline bool accumulate_pose(const Model& model, const Loss& loss, rob
   return true;
 }
 
+/// The same normal equations accumulated through moments of the point (for many correspondences of one pose).
+/// With J = J_r_P·[I | M(P)], M(P) = [−P^ | P] = Σ_k P_k·E_k, E_k = [−e_k^ | e_k], and per correspondence
+/// A = J_r_Pᵀ W J_r_P, b = J_r_Pᵀ W r:
+///   H_ττ = ΣA,  H_τ· = Σ_k (Σ A·P_k)·E_k,  H_·· = Σ_kl E_kᵀ (Σ A·P_k P_l) E_l,  g_τ = Σb,  g_· = Σ_k E_kᵀ (Σ b·P_k).
+/// About a third of the multiply-adds of forming J and JᵀWJ per correspondence; finalize() assembles H and g.
+template <class S>
+struct MomentNormalEquations7 {
+  Eigen::Matrix<S, 3, 3> A0 = Eigen::Matrix<S, 3, 3>::Zero();
+  Eigen::Matrix<S, 3, 3> A1[3] = {Eigen::Matrix<S, 3, 3>::Zero(), Eigen::Matrix<S, 3, 3>::Zero(),
+                                  Eigen::Matrix<S, 3, 3>::Zero()};
+  Eigen::Matrix<S, 3, 3> A2[6] = {Eigen::Matrix<S, 3, 3>::Zero(), Eigen::Matrix<S, 3, 3>::Zero(),
+                                  Eigen::Matrix<S, 3, 3>::Zero(), Eigen::Matrix<S, 3, 3>::Zero(),
+                                  Eigen::Matrix<S, 3, 3>::Zero(), Eigen::Matrix<S, 3, 3>::Zero()};  // kl = 00 01 02 11 12 22
+  Eigen::Matrix<S, 3, 1> b0 = Eigen::Matrix<S, 3, 1>::Zero();
+  Eigen::Matrix<S, 3, 3> b1 = Eigen::Matrix<S, 3, 3>::Zero();  // column k: Σ b·P_k
+  S cost = S(0);
+  int rows = 0;
+
+  RAYSLAM_HD void add_point(const Eigen::Matrix<S, 3, 3>& A, const Eigen::Matrix<S, 3, 1>& b,
+                            const Eigen::Matrix<S, 3, 1>& P) {
+    A0 += A;
+    int kl = 0;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Matrix<S, 3, 3> AP = P[k] * A;
+      A1[k] += AP;
+      for (int l = k; l < 3; ++l) A2[kl++] += P[l] * AP;
+      b1.col(k) += P[k] * b;
+    }
+    b0 += b;
+  }
+  RAYSLAM_HD void add(const MomentNormalEquations7& o) {
+    A0 += o.A0;
+    for (int k = 0; k < 3; ++k) A1[k] += o.A1[k];
+    for (int k = 0; k < 6; ++k) A2[k] += o.A2[k];
+    b0 += o.b0;
+    b1 += o.b1;
+    cost += o.cost;
+    rows += o.rows;
+  }
+  RAYSLAM_HD static Eigen::Matrix<S, 3, 4> E(int k) {
+    Eigen::Matrix<S, 3, 4> e = Eigen::Matrix<S, 3, 4>::Zero();
+    e.template leftCols<3>() = -lie::details::hat3(Eigen::Matrix<S, 3, 1>(Eigen::Matrix<S, 3, 1>::Unit(k)));
+    e(k, 3) = S(1);
+    return e;
+  }
+  RAYSLAM_HD NormalEquations7<S> finalize() const {
+    NormalEquations7<S> ne;
+    ne.H.template topLeftCorner<3, 3>() = A0;
+    Eigen::Matrix<S, 3, 4> Htr = Eigen::Matrix<S, 3, 4>::Zero();
+    Eigen::Matrix<S, 4, 4> Hrr = Eigen::Matrix<S, 4, 4>::Zero();
+    Eigen::Matrix<S, 4, 1> gr = Eigen::Matrix<S, 4, 1>::Zero();
+    const int idx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Matrix<S, 3, 4> Ek = E(k);
+      Htr += A1[k] * Ek;
+      gr += Ek.transpose() * b1.col(k);
+      for (int l = 0; l < 3; ++l) Hrr += Ek.transpose() * A2[idx[k][l]] * E(l);
+    }
+    ne.H.template topRightCorner<3, 4>() = Htr;
+    ne.H.template bottomLeftCorner<4, 3>() = Htr.transpose();
+    ne.H.template bottomRightCorner<4, 4>() = Hrr;
+    ne.g.template head<3>() = b0;
+    ne.g.template tail<4>() = gr;
+    ne.cost = cost;
+    ne.rows = rows;
+    return ne;
+  }
+};
+
+/// accumulate_pose through moments (see MomentNormalEquations7).
+template <class Model, class Loss, class S>
+RAYSLAM_HD inline bool accumulate_pose_moments(const Model& model, const Loss& loss, robust::Weighting mode,
+                                               const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
+                                               const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
+                                               MomentNormalEquations7<S>& acc) {
+  const Eigen::Matrix<S, 3, 1> P = T.act(Xs);
+  typename Model::Residual r, s;
+  typename Model::Jacobian J_r_P;
+  if (!model.evaluate(P, Xm, um, vm, q, &r, &J_r_P, &s)) return false;
+  const typename Model::Residual w = s.cwiseProduct(r);
+  if (!w.allFinite() || !J_r_P.allFinite()) return false;
+  const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
+  acc.cost += robust::robust_cost(loss, w, mode);
+  const typename Model::Residual a = s.cwiseProduct(s).cwiseProduct(rw);
+  const Eigen::Matrix<S, 3, Model::Dim> JtW = J_r_P.transpose() * a.asDiagonal();
+  acc.add_point(JtW * J_r_P, JtW * r, P);
+  ++acc.rows;
+  return true;
+}
+
 }  // namespace residual
 }  // namespace rayslam

@@ -69,9 +69,9 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
                                                         const DenseKeyframe& Ki, const DenseKeyframe& Kj,
                                                         const DenseEdge& e, const lie::Sim3d& T_ij) {
   const int W = Kj.X.width, N = Kj.X.size(), Ni = Ki.X.size(), Wi = Ki.X.width;
-  std::vector<residual::NormalEquations7<double>> part(std::size_t(policy.num_blocks(N)));
+  std::vector<residual::MomentNormalEquations7<double>> part(std::size_t(policy.num_blocks(N)));
   policy.blocks(N, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
-    residual::NormalEquations7<double> acc;
+    residual::MomentNormalEquations7<double> acc;
     for (std::ptrdiff_t k = lo; k < hi; ++k) {
       if (!e.valid[std::size_t(k)] || !(e.q[std::size_t(k)] > prm.Q_conf)) continue;
       const int m = e.idx[std::size_t(k)];
@@ -86,14 +86,15 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
       }
       const Eigen::Vector3d xs = point_at(Kj.X, int(k)).template cast<double>();
       if (!xs.allFinite() || !xm.allFinite()) continue;
-      residual::accumulate_pose(model, loss, prm.weighting, T_ij, model.prepare_source(xs, double(k % W), double(k / W)),
-                                model.prepare_measurement(xm, um, vm), um, vm, double(e.q[std::size_t(k)]), acc);
+      residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij,
+                                        model.prepare_source(xs, double(k % W), double(k / W)),
+                                        model.prepare_measurement(xm, um, vm), um, vm, double(e.q[std::size_t(k)]), acc);
     }
     part[std::size_t(b)] = acc;
   });
-  residual::NormalEquations7<double> ne;
-  for (const auto& p : part) ne.add(p);
-  return ne;
+  residual::MomentNormalEquations7<double> sum;
+  for (const auto& p : part) sum.add(p);
+  return sum.finalize();
 }
 
 /// Optimises T_WC (one Sim3 per keyframe) in place. Invalid arguments throw rayslam::Error.
