@@ -74,8 +74,8 @@ double pose_error(const Sim3d& a, const Sim3d& b) {
                    std::abs(std::log(a.scale() / b.scale()))});
 }
 
-/// `tol`: the calibrated model reaches 1e-5; the ray model is limited to ≈ 8e-5 at 256×192 by the bilinear
-/// interpolation of its sub-pixel measurement points (4e-4 at 128×96: it shrinks with the pixel size).
+/// On planes the sub-pixel measurement points are interpolated exactly (core/image.hpp); curved surfaces and
+/// creases leave a few correspondences slightly inconsistent, which Huber absorbs.
 template <class Model>
 void check_convergence(const Model& model, const char* name, double tol) {
   const auto P = rayslam_test::make_predictor(synth::NoiseModel::none(), 256, 192);
@@ -103,7 +103,7 @@ void check_convergence(const Model& model, const char* name, double tol) {
 }  // namespace
 
 TEST_CASE("dense backend: a perturbed noise-free keyframe graph converges to the truth, both residual models") {
-  check_convergence(residual::RayDistance<double>{}, "ray", 2e-4);
+  check_convergence(residual::RayDistance<double>{}, "ray", 1e-5);
   residual::PixelLogDepth<double> calib;
   calib.cam = camera::Pinholed::make(0.8 * 256, 0.8 * 256, 127.5, 95.5, 256, 192);
   check_convergence(calib, "calibrated", 1e-5);

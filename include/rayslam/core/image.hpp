@@ -61,14 +61,18 @@ RAYSLAM_HD inline Eigen::Matrix<std::remove_const_t<T>, 3, 1> point_at(const Ima
   return Eigen::Matrix<std::remove_const_t<T>, 3, 1>(p[0], p[1], p[2]);
 }
 
-/// Bilinear sample of a pointmap at the continuous pixel (x, y), clamped to the image. Returns false (and NaN) when a
+/// Sample of a pointmap at the continuous pixel (x, y) ∈ [0, W−1]×[0, H−1] (false outside). When all four corners lie well in front
+/// (z > 0.2‖X‖) the projective ray X/z and the inverse depth 1/z are interpolated bilinearly — exact for a plane seen
+/// by a pinhole-like camera, where both are affine in the pixel — otherwise X itself. Returns false (and NaN) when a
 /// corner is non-finite or the corners straddle a depth edge: their ranges ‖X‖ differ by more than
 /// `max_rel_range_step` of the sampled range.
 template <class T>
 RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double y, Eigen::Vector3d* out,
                                       double max_rel_range_step = 0.05) {
-  x = x < 0 ? 0 : (x > v.width - 1 ? v.width - 1 : x);
-  y = y < 0 ? 0 : (y > v.height - 1 ? v.height - 1 : y);
+  if (!(x >= 0 && y >= 0 && x <= v.width - 1 && y <= v.height - 1)) {  // outside the pixel centres: no data
+    out->setConstant(std::numeric_limits<double>::quiet_NaN());
+    return false;
+  }
   const int x0 = int(x), y0 = int(y);
   const int x1 = x0 + 1 < v.width ? x0 + 1 : x0, y1 = y0 + 1 < v.height ? y0 + 1 : y0;
   const double ax = x - x0, ay = y - y0;
@@ -76,7 +80,16 @@ RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double
   const Eigen::Vector3d p10 = point_at(v, x1 + v.width * y0).template cast<double>();
   const Eigen::Vector3d p01 = point_at(v, x0 + v.width * y1).template cast<double>();
   const Eigen::Vector3d p11 = point_at(v, x1 + v.width * y1).template cast<double>();
-  *out = (1 - ay) * ((1 - ax) * p00 + ax * p10) + ay * ((1 - ax) * p01 + ax * p11);
+  const double w00 = (1 - ay) * (1 - ax), w10 = (1 - ay) * ax, w01 = ay * (1 - ax), w11 = ay * ax;
+  const bool front = p00.z() > 0.2 * p00.norm() && p10.z() > 0.2 * p10.norm() && p01.z() > 0.2 * p01.norm() &&
+                     p11.z() > 0.2 * p11.norm();
+  if (front) {
+    const Eigen::Vector3d ray = w00 * p00 / p00.z() + w10 * p10 / p10.z() + w01 * p01 / p01.z() + w11 * p11 / p11.z();
+    const double inv_z = w00 / p00.z() + w10 / p10.z() + w01 / p01.z() + w11 / p11.z();
+    *out = ray / inv_z;
+  } else {
+    *out = w00 * p00 + w10 * p10 + w01 * p01 + w11 * p11;
+  }
   const double r00 = p00.norm(), r10 = p10.norm(), r01 = p01.norm(), r11 = p11.norm();
   const double lo = r00 < r10 ? (r00 < r01 ? (r00 < r11 ? r00 : r11) : (r01 < r11 ? r01 : r11))
                               : (r10 < r01 ? (r10 < r11 ? r10 : r11) : (r01 < r11 ? r01 : r11));
