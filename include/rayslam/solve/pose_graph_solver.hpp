@@ -7,8 +7,9 @@
 /// block-sparse H (DoF×DoF blocks), factorises with the chosen linear solver (symbolic analysis done once) and updates
 /// T_i ← Exp(δ_i)·T_i. LM is a trust-region method: (H + λ·diag H)δ = −g, gain ratio ϱ = (F − F′)/(predicted
 /// decrease), λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen). A failed factorisation
-/// is a status for GN and more damping for LM, never a silent zero step. Stops on relative cost decrease, step norm
-/// or the iteration cap. Pinned poses fix the gauge (default: the first).
+/// is a status for GN and more damping for LM, never a silent zero step. Stops on relative cost decrease, step norm,
+/// the iteration cap, or (GN) when the predicted decrease of the next step, ½gᵀH⁻¹g with the last factorisation, is
+/// below the relative tolerance. Pinned poses fix the gauge (default: the first).
 #include <chrono>
 #include <cmath>
 #include <string>
@@ -161,6 +162,9 @@ class PoseGraphSolver {
         res.iterations = it + 1;
         res.log.push_back(st);
         if ((Fold - F) <= opt_.relative_decrease * Fold || st.step < opt_.step_norm) break;
+        // Gauss–Newton: the decrease the next step would bring, ½gᵀH⁻¹g, estimated with the factorisation still held
+        // (of the previous H, which is close to the new one near convergence) — one solve instead of a factorisation.
+        if (!lm && 0.5 * sys_.g().dot(linear_.solve(sys_.g())) <= opt_.relative_decrease * F) break;
       } else {
         st.cost = F;
         res.log.push_back(st);
