@@ -134,8 +134,11 @@ class PoseGraphSolver {
         if (c >= 0) Tn[std::size_t(i)] = Group::exp(dx.template segment<DoF>(DoF * c)) * T[std::size_t(i)];
       }
       st.step = dx.norm();
-      const double Fn = cost(Tn);
-      bool accept = std::isfinite(Fn);
+      // GN keeps no use for the old H once factorised, so it linearises at the trial point directly.
+      const auto t1 = std::chrono::steady_clock::now();
+      const double Fn = lm ? cost(Tn) : linearize(Tn);
+      bool accept = std::isfinite(Fn) && (lm || Fn <= F);  // GN: a step that raises the cost ends the run
+      if (!lm && !accept) linearize(T);                     // keep H (covariances) at the returned poses
       if (lm) {
         // Predicted decrease of the quadratic model: −gᵀδ − ½δᵀHδ.
         const Eigen::VectorXd Hdx = sys_.H().template selfadjointView<Eigen::Upper>() * dx;
@@ -155,8 +158,7 @@ class PoseGraphSolver {
       if (accept) {
         T.swap(Tn);
         const double Fold = F;
-        const auto t1 = std::chrono::steady_clock::now();
-        F = linearize(T);
+        F = lm ? linearize(T) : Fn;
         st.linearize_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
         st.cost = F;
         res.iterations = it + 1;
