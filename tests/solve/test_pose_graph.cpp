@@ -241,9 +241,9 @@ TEST_CASE("Sim(3) pose graphs: exact recovery of a noise-free graph with scale d
   graph::Sim3PoseGraph g;
   std::vector<lie::Sim3d> truth;
   for (int i = 0; i < 20; ++i) truth.push_back(lie::Sim3d::sample_uniform(rng, 4.0, 0.4));
-  for (int i = 0; i + 1 < 20; ++i) g.edges.push_back({i, i + 1, truth[i].inverse() * truth[i + 1], {}});
-  for (int i = 0; i + 7 < 20; i += 4) g.edges.push_back({i, i + 7, truth[i].inverse() * truth[i + 7], {}});
-  for (auto& e : g.edges) e.sqrt_information = Eigen::Matrix<double, 7, 7>::Identity() * 3.0;
+  const Eigen::Matrix<double, 7, 7> S = Eigen::Matrix<double, 7, 7>::Identity() * 3.0;
+  for (int i = 0; i + 1 < 20; ++i) g.edges.push_back({i, i + 1, truth[i].inverse() * truth[i + 1], S});
+  for (int i = 0; i + 7 < 20; i += 4) g.edges.push_back({i, i + 7, truth[i].inverse() * truth[i + 7], S});
   g.initial = truth;
   for (size_t i = 1; i < truth.size(); ++i) g.initial[i] = lie::Sim3d::exp(0.05 * lie::Sim3d::Tangent::Random()) * truth[i];
   for (auto method : {solve::Method::gauss_newton, solve::Method::levenberg_marquardt}) {

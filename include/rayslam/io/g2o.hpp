@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
@@ -41,20 +42,11 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
   std::vector<RawEdge> raw;
   std::string line;
   for (int lineno = 1; std::getline(in, line); ++lineno) {
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
+    if (detail::blank_or_comment(line)) continue;
     std::istringstream ls(line);
     std::string tag;
     ls >> tag;
-    std::vector<double> v;
-    std::string tok;
-    while (ls >> tok) {
-      char* end = nullptr;
-      const double x = std::strtod(tok.c_str(), &end);
-      RAYSLAM_CHECK(end && *end == '\0', name << ":" << lineno << ": '" << tok << "' is not a number");
-      RAYSLAM_CHECK(std::isfinite(x), name << ":" << lineno << ": '" << tok << "' is not finite");
-      v.push_back(x);
-    }
+    const std::vector<double> v = detail::parse_numbers(ls, name + ":" + std::to_string(lineno));
     auto integer = [&](double x, const char* what) {
       RAYSLAM_CHECK(x == std::floor(x) && std::abs(x) < 1e15, name << ":" << lineno << ": " << what << " '" << x
                                                                     << "' is not an integer id");

@@ -19,26 +19,13 @@ namespace io {
 enum class TrajectoryFormat { automatic, tum, euroc, kitti };
 
 namespace detail {
-/// Numbers of one line, commas treated as spaces; throws on anything that is not a finite number.
+/// Numbers of one line, commas treated as spaces (EuRoC's csv).
 inline std::vector<double> numbers(std::string line, const std::string& where) {
   for (char& c : line)
     if (c == ',') c = ' ';
-  std::istringstream ls(line);
-  std::vector<double> v;
-  std::string tok;
-  while (ls >> tok) {
-    char* end = nullptr;
-    const double x = std::strtod(tok.c_str(), &end);
-    RAYSLAM_CHECK(end && *end == '\0', where << ": '" << tok << "' is not a number");
-    RAYSLAM_CHECK(std::isfinite(x), where << ": '" << tok << "' is not finite");
-    v.push_back(x);
-  }
-  return v;
+  return parse_numbers(line, where);
 }
-inline bool skip(const std::string& line) {
-  const auto f = line.find_first_not_of(" \t\r");
-  return f == std::string::npos || line[f] == '#' || line[f] == '%';
-}
+inline bool skip(const std::string& line) { return blank_or_comment(line, "#%"); }
 /// fn(numbers, "file:line") for every data line of a text file (comments and blank lines skipped).
 template <class Fn>
 void for_each_data_line(const std::string& path, Fn&& fn) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
@@ -25,27 +26,13 @@ struct StampedPose {
 inline std::vector<StampedPose> parse_tum(std::istream& in, const std::string& name) {
   std::vector<StampedPose> out;
   std::string line;
-  int lineno = 0;
-  while (std::getline(in, line)) {
-    ++lineno;
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    std::istringstream ls(line);
-    double v[8];
-    int n = 0;
-    std::string tok;
-    while (ls >> tok) {
-      RAYSLAM_CHECK(n < 8, name << ":" << lineno << ": expected 8 fields (timestamp tx ty tz qx qy qz qw), got more");
-      char* end = nullptr;
-      v[n] = std::strtod(tok.c_str(), &end);
-      RAYSLAM_CHECK(end && *end == '\0' && !tok.empty(), name << ":" << lineno << ": field " << n + 1 << " '" << tok
-                                                              << "' is not a number");
-      RAYSLAM_CHECK(std::isfinite(v[n]), name << ":" << lineno << ": field " << n + 1 << " is not finite");
-      ++n;
-    }
-    RAYSLAM_CHECK(n == 8, name << ":" << lineno << ": expected 8 fields (timestamp tx ty tz qx qy qz qw), got " << n);
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    if (detail::blank_or_comment(line)) continue;
+    const std::string where = name + ":" + std::to_string(lineno);
+    const std::vector<double> v = detail::parse_numbers(line, where);
+    RAYSLAM_CHECK(v.size() == 8, where << ": expected 8 fields (timestamp tx ty tz qx qy qz qw), got " << v.size());
     const double qn = std::sqrt(v[4] * v[4] + v[5] * v[5] + v[6] * v[6] + v[7] * v[7]);
-    RAYSLAM_CHECK(qn > 1e-12, name << ":" << lineno << ": zero quaternion");
+    RAYSLAM_CHECK(qn > 1e-12, where << ": zero quaternion");
     StampedPose p;
     p.timestamp = v[0];
     p.T_WC = lie::SE3d(Eigen::Quaterniond(v[7], v[4], v[5], v[6]), Eigen::Vector3d(v[1], v[2], v[3]));

@@ -6,6 +6,9 @@
 ///   P = T·X_s,  J = ∂r/∂P · [I | −P^ | P]   (Dim×7)
 ///   whitened rows w_k = s_k·r_k; robust weight ρ′(w_k²) per row, or ρ′(Σw²) for the block;
 ///   H += Σ_k s_k²ρ′·J_kᵀJ_k,  g += Σ_k s_k²ρ′·J_kᵀ r_k,  cost += ½Σρ(w²)   (then δ = −H⁻¹g).
+#include <cstddef>
+#include <vector>
+
 #include <Eigen/Core>
 
 #include "rayslam/core/hd.hpp"
@@ -157,6 +160,21 @@ RAYSLAM_HD inline bool accumulate_pose_moments(const Model& model, const Loss& l
   acc.add_point(JtW * J_r_P, JtW * r, P);
   ++acc.rows;
   return true;
+}
+
+/// Σ over k ∈ [0, n) of fn(k, acc) (which adds correspondence k to the moment accumulator acc), split into the
+/// policy's blocks with one local accumulator each (no false sharing) and combined in block order (deterministic).
+template <class Policy, class Fn>
+NormalEquations7<double> reduce_normal_equations(const Policy& policy, std::ptrdiff_t n, Fn&& fn) {
+  std::vector<MomentNormalEquations7<double>> part(std::size_t(policy.num_blocks(n)));
+  policy.blocks(n, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
+    MomentNormalEquations7<double> acc;
+    for (std::ptrdiff_t k = lo; k < hi; ++k) fn(k, acc);
+    part[std::size_t(b)] = acc;
+  });
+  MomentNormalEquations7<double> sum;
+  for (const auto& p : part) sum.add(p);
+  return sum.finalize();
 }
 
 }  // namespace residual

@@ -20,6 +20,14 @@
 namespace rayslam {
 namespace residual {
 
+/// J_b = S·J_e_D·M and J_a = −J_b with M = Adj((A·Z)⁻¹) (the mapping shown at the top of this file).
+template <class G, class M>
+inline void set_edge_jacobians(const typename G::Jacobian& S_J_e_D, const G& AZ, M* J_a, M* J_b) {
+  const M SJM = S_J_e_D * AZ.inverse().Adj();
+  if (J_a) *J_a = -SJM;
+  if (J_b) *J_b = SJM;
+}
+
 struct G2oError {
   using Group = lie::SE3d;
   using Graph = graph::PoseGraph;
@@ -39,9 +47,7 @@ struct G2oError {
       JD.topLeftCorner<3, 3>().setIdentity();
       JD.topRightCorner<3, 3>() = -lie::details::hat3(t);
       JD.bottomRightCorner<3, 3>() = 0.5 * (qw * Eigen::Matrix3d::Identity() - lie::details::hat3(v));
-      const Eigen::Matrix<double, 6, 6> SJM = e.sqrt_information * JD * AZ.inverse().Adj();
-      if (J_a) *J_a = -SJM;
-      if (J_b) *J_b = SJM;
+      set_edge_jacobians(e.sqrt_information * JD, AZ, J_a, J_b);
     }
     return r->allFinite();
   }
@@ -63,9 +69,7 @@ struct LogErrorT {
     const Eigen::Matrix<double, Dim, 1> err = D.log(&Jl_inv);
     *r = e.sqrt_information * err;
     if (J_a || J_b) {
-      const Eigen::Matrix<double, Dim, Dim> SJM = e.sqrt_information * Jl_inv * AZ.inverse().Adj();
-      if (J_a) *J_a = -SJM;
-      if (J_b) *J_b = SJM;
+      set_edge_jacobians(e.sqrt_information * Jl_inv, AZ, J_a, J_b);
     }
     return r->allFinite();
   }

@@ -69,32 +69,24 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
                                                         const DenseKeyframe& Ki, const DenseKeyframe& Kj,
                                                         const DenseEdge& e, const lie::Sim3d& T_ij) {
   const int W = Kj.X.width, N = Kj.X.size(), Ni = Ki.X.size(), Wi = Ki.X.width;
-  std::vector<residual::MomentNormalEquations7<double>> part(std::size_t(policy.num_blocks(N)));
-  policy.blocks(N, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
-    residual::MomentNormalEquations7<double> acc;
-    for (std::ptrdiff_t k = lo; k < hi; ++k) {
-      if (!e.valid[std::size_t(k)] || !(e.q[std::size_t(k)] > prm.Q_conf)) continue;
-      const int m = e.idx[std::size_t(k)];
-      if (m < 0 || m >= Ni) continue;
-      if (!(Ki.C.at(m)[0] > prm.C_conf) || !(Kj.C.at(int(k))[0] > prm.C_conf)) continue;
-      double um = m % Wi, vm = m / Wi;
-      Eigen::Vector3d xm = point_at(Ki.X, m).template cast<double>();
-      if (!e.p_sub.empty()) {
-        um = e.p_sub[2 * std::size_t(k)];
-        vm = e.p_sub[2 * std::size_t(k) + 1];
-        if (!bilinear_point(Ki.X, um, vm, &xm)) continue;
-      }
-      const Eigen::Vector3d xs = point_at(Kj.X, int(k)).template cast<double>();
-      if (!xs.allFinite() || !xm.allFinite()) continue;
-      residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij,
-                                        model.prepare_source(xs, double(k % W), double(k / W)),
-                                        model.prepare_measurement(xm, um, vm), um, vm, double(e.q[std::size_t(k)]), acc);
+  return residual::reduce_normal_equations(policy, N, [&](std::ptrdiff_t k, auto& acc) {
+    if (!e.valid[std::size_t(k)] || !(e.q[std::size_t(k)] > prm.Q_conf)) return;
+    const int m = e.idx[std::size_t(k)];
+    if (m < 0 || m >= Ni) return;
+    if (!(Ki.C.at(m)[0] > prm.C_conf) || !(Kj.C.at(int(k))[0] > prm.C_conf)) return;
+    double um = m % Wi, vm = m / Wi;
+    Eigen::Vector3d xm = point_at(Ki.X, m).template cast<double>();
+    if (!e.p_sub.empty()) {
+      um = e.p_sub[2 * std::size_t(k)];
+      vm = e.p_sub[2 * std::size_t(k) + 1];
+      if (!bilinear_point(Ki.X, um, vm, &xm)) return;
     }
-    part[std::size_t(b)] = acc;
+    const Eigen::Vector3d xs = point_at(Kj.X, int(k)).template cast<double>();
+    if (!xs.allFinite() || !xm.allFinite()) return;
+    residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij,
+                                      model.prepare_source(xs, double(k % W), double(k / W)),
+                                      model.prepare_measurement(xm, um, vm), um, vm, double(e.q[std::size_t(k)]), acc);
   });
-  residual::MomentNormalEquations7<double> sum;
-  for (const auto& p : part) sum.add(p);
-  return sum.finalize();
 }
 
 /// Optimises T_WC (one Sim3 per keyframe) in place. Invalid arguments throw rayslam::Error.

@@ -144,18 +144,10 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
   using Scalar = typename Loss::Scalar;
   robust::Scaled<Loss> scaled{loss, Scalar(1)};
   auto linearize = [&](const lie::Sim3d& T) {
-    std::vector<residual::MomentNormalEquations7<double>> part(std::size_t(policy.num_blocks(M)));
-    policy.blocks(M, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
-      residual::MomentNormalEquations7<double> acc;  // local: no false sharing between the blocks' partial sums
-      for (std::ptrdiff_t k = lo; k < hi; ++k) {
-        residual::accumulate_pose_moments(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(),
-                                          ws.uv_m[k].y(), ws.q[k], acc);
-      }
-      part[std::size_t(b)] = acc;
+    return residual::reduce_normal_equations(policy, M, [&](std::ptrdiff_t k, auto& acc) {
+      residual::accumulate_pose_moments(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(),
+                                        ws.uv_m[k].y(), ws.q[k], acc);
     });
-    residual::MomentNormalEquations7<double> sum;
-    for (const auto& p : part) sum.add(p);  // fixed block order: deterministic
-    return sum.finalize();
   };
 
   double mu = 1.0;
