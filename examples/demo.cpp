@@ -105,8 +105,11 @@ struct Keyframe {
   std::vector<float> conf_avg;
 };
 
+/// Matching and tracking under the execution policy and residual model chosen on the command line.
 struct Frontend {
   virtual ~Frontend() = default;
+  virtual void match(const synth::ImagePrediction& Xff, const synth::ImagePrediction& Xkf, const std::int32_t* init,
+                     std::int32_t* idx, std::uint8_t* valid, float* p_sub) = 0;
   virtual track::TrackResult track(const track::TrackInput& in, const Sim3d& T0) = 0;
 };
 
@@ -114,10 +117,16 @@ template <class Policy, class Model>
 struct FrontendImpl : Frontend {
   Policy policy;
   Model model;
-  track::TrackWorkspace ws;
+  match::MatchWorkspace mws;
+  track::TrackWorkspace tws;
   FrontendImpl(Policy p, Model m) : policy(p), model(m) {}
+  void match(const synth::ImagePrediction& Xff, const synth::ImagePrediction& Xkf, const std::int32_t* init,
+             std::int32_t* idx, std::uint8_t* valid, float* p_sub) override {
+    match::match_into(policy, match::MatchParams{}, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(), init, idx,
+                      valid, p_sub, mws);
+  }
   track::TrackResult track(const track::TrackInput& in, const Sim3d& T0) override {
-    return track::track(policy, track::TrackParams{}, model, robust::Huber<double>{}, in, T0, &ws);
+    return track::track(policy, track::TrackParams{}, model, robust::Huber<double>{}, in, T0, &tws);
   }
 };
 
@@ -174,8 +183,6 @@ int main(int argc, char** argv) {
     std::vector<std::int32_t> prev_idx;
     int lost = 0;
     double frontend_s = 0;
-    const match::MatchParams mprm;
-    match::MatchWorkspace mws;
     for (size_t f = 1; f < gt.size(); ++f) {
       Keyframe& kf = kfs.back();
       // "Network": the pair (frame f, keyframe) predicted in f's frame.
@@ -188,12 +195,7 @@ int main(int argc, char** argv) {
       std::vector<std::uint8_t> valid(N);
       std::vector<float> psub(2 * N), q(N);
       const std::int32_t* init = prev_idx.size() == size_t(N) ? prev_idx.data() : nullptr;
-      if (opt.policy == "seq")
-        match::match_into(exec::seq, mprm, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(), init, idx.data(),
-                          valid.data(), psub.data(), mws);
-      else
-        match::match_into(exec::Par(pool), mprm, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(), init, idx.data(),
-                          valid.data(), psub.data(), mws);
+      fe->match(Xff, Xkf, init, idx.data(), valid.data(), psub.data());
       for (int n = 0; n < N; ++n) q[n] = std::sqrt(Xff.Q[idx[n]] * Xkf.Q[n]);
       kf.conf_avg.resize(N);
       for (int n = 0; n < N; ++n) kf.conf_avg[n] = kf.map.average_conf(n);
