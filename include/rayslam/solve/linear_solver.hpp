@@ -15,6 +15,7 @@
 #endif
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/solve/openmp_serial.hpp"
 
 namespace rayslam {
 namespace solve {
@@ -50,6 +51,10 @@ class LinearSolver {
   }
   LinearSolverKind kind() const { return kind_; }
 
+  /// CHOLMOD's own OpenMP regions (per-supernode copies with a thread count fixed at SuiteSparse's build) run serial
+  /// by default: they cost 4× on the 2-core box (openmp_serial.hpp). BLAS threading is not touched.
+  void set_serial_cholmod(bool serial) { serial_cholmod_ = serial; }
+
   void analyze(const Sparse& H) {
     switch (kind_) {
 #ifdef RAYSLAM_HAS_CHOLMOD
@@ -79,12 +84,16 @@ class LinearSolver {
     if (!analyzed_) analyze(H);
     switch (kind_) {
 #ifdef RAYSLAM_HAS_CHOLMOD
-      case LinearSolverKind::cholmod_supernodal:
+      case LinearSolverKind::cholmod_supernodal: {
+        const ScopedOpenMPSerial serial(serial_cholmod_);
         sn_->factorize(H);
         return sn_->info() == Eigen::Success;
-      case LinearSolverKind::cholmod_simplicial:
+      }
+      case LinearSolverKind::cholmod_simplicial: {
+        const ScopedOpenMPSerial serial(serial_cholmod_);
         sp_->factorize(H);
         return sp_->info() == Eigen::Success;
+      }
 #endif
       case LinearSolverKind::eigen_ldlt: {
         ldlt_->factorize(H);
@@ -125,6 +134,7 @@ class LinearSolver {
 #endif
   LinearSolverKind kind_;
   bool analyzed_ = false;
+  bool serial_cholmod_ = true;
 #ifdef RAYSLAM_HAS_CHOLMOD
   std::unique_ptr<Eigen::CholmodSupernodalLLT<Sparse, Eigen::Upper>> sn_;
   std::unique_ptr<Eigen::CholmodSimplicialLLT<Sparse, Eigen::Upper>> sp_;
