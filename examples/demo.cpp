@@ -1,32 +1,34 @@
-// rayslam-demo — the front end on a synthetic scene placed around a real camera trajectory.
+// rayslam-demo — the whole SLAM system on a synthetic scene placed around a real camera trajectory.
 //
-// A furnished room is built around the trajectory's camera positions; the MASt3R-like predictor renders the pair
-// predictions (frame, keyframe). Per frame: match the keyframe's pixels into the frame, track T_kf ∈ Sim(3) from
-// the previous pose with the ray + distance model (or pixel + log-depth with --calibrated) and Huber, fuse the
-// keyframe's new prediction into its canonical pointmap, and start a new keyframe when
-// min(match fraction, unique fraction) < 0.333. There is no backend yet, so the trajectory drifts like odometry;
-// it is scored with the Sim(3)-aligned ATE.
+// A furnished room is built around the trajectory's camera positions; the MASt3R-like predictor (synth/) plays the
+// network. slam::System runs the reference pipeline per frame — match, track (ray + distance, or pixel + log-depth
+// with --calibrated; Huber), fuse, keyframe test; on each keyframe the consecutive and retrieval (ASMK) edges and the
+// dense Gauss–Newton backend; relocalisation after a tracking loss. The estimate is scored against the trajectory
+// with TUM's protocol (Sim(3)-aligned ATE of keyframes and of every frame).
 //
-// rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti] [--frames N] [--stride K] [--calibrated]
-//              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par] [--seed S]
-//              [--width W --height H] [--out DIR]
-// Progress on stderr; the last line of stdout is one JSON object.
+// rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
+//              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
+//              [--width W --height H] [--window K] [--async] [--out DIR]
+// Progress on stderr; the last line of stdout is one JSON object. With --out DIR it writes DIR/keyframes.tum,
+// DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <list>
 #include <memory>
+#include <mutex>
+#include <sstream>
 #include <string>
 #include <vector>
 
-#include "rayslam/eval/align.hpp"
+#include "rayslam/eval/trajectory_error.hpp"
+#include "rayslam/io/ply.hpp"
+#include "rayslam/io/svg_plot.hpp"
 #include "rayslam/io/trajectory.hpp"
-#include "rayslam/match/match.hpp"
 #include "rayslam/residual/models.hpp"
-#include "rayslam/robust/loss.hpp"
+#include "rayslam/slam/system.hpp"
 #include "rayslam/synth/predictor.hpp"
-#include "rayslam/track/fusion.hpp"
-#include "rayslam/track/tracker.hpp"
 
 using namespace rayslam;
 using lie::SE3d;
@@ -38,10 +40,15 @@ struct Options {
   std::string trajectory =
       std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
-  int frames = 80, stride = 10, width = 256, height = 192;
-  bool calibrated = false;
+  int frames = 80, stride = 10, width = 512, height = 384, window = 0;
+  bool calibrated = false, async = false;
   unsigned seed = 1;
 };
+
+const char* kUsage =
+    "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
+    "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
+    "[--width W --height H] [--window K] [--async] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -51,22 +58,34 @@ Options parse(int argc, char** argv) {
       RAYSLAM_CHECK(i + 1 < argc, a << " needs a value");
       return argv[++i];
     };
+    auto integer = [&]() {
+      const std::string v = value();
+      std::size_t used = 0;
+      int x = 0;
+      try {
+        x = std::stoi(v, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      RAYSLAM_CHECK(used == v.size() && !v.empty(), a << " needs an integer, got '" << v << "'");
+      return x;
+    };
     if (a == "--trajectory") o.trajectory = value();
     else if (a == "--format") o.format = value();
-    else if (a == "--frames") o.frames = std::stoi(value());
-    else if (a == "--stride") o.stride = std::stoi(value());
+    else if (a == "--frames") o.frames = integer();
+    else if (a == "--stride") o.stride = integer();
     else if (a == "--noise") o.noise = value();
     else if (a == "--camera") o.camera = value();
     else if (a == "--policy") o.policy = value();
-    else if (a == "--seed") o.seed = unsigned(std::stoul(value()));
-    else if (a == "--width") o.width = std::stoi(value());
-    else if (a == "--height") o.height = std::stoi(value());
+    else if (a == "--seed") o.seed = unsigned(integer());
+    else if (a == "--width") o.width = integer();
+    else if (a == "--height") o.height = integer();
+    else if (a == "--window") o.window = integer();
     else if (a == "--out") o.out = value();
     else if (a == "--calibrated") o.calibrated = true;
+    else if (a == "--async") o.async = true;
     else if (a == "--help" || a == "-h") {
-      std::printf("rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti] [--frames N] [--stride K] "
-                  "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par] "
-                  "[--seed S] [--width W --height H] [--out DIR]\n");
+      std::printf("%s", kUsage);
       std::exit(0);
     } else {
       throw Error("unknown argument '" + a + "' (try --help)");
@@ -74,8 +93,12 @@ Options parse(int argc, char** argv) {
   }
   RAYSLAM_CHECK(o.frames >= 2 && o.stride >= 1, "need --frames >= 2 and --stride >= 1");
   RAYSLAM_CHECK(o.width >= 16 && o.height >= 16, "--width and --height must be at least 16");
+  RAYSLAM_CHECK(o.window >= 0, "--window must be >= 0 (0: all keyframes)");
   RAYSLAM_CHECK(o.camera == "pinhole" || o.camera == "fisheye", "--camera must be pinhole or fisheye");
-  RAYSLAM_CHECK(o.policy == "seq" || o.policy == "par", "--policy must be seq or par (cuda: not built yet)");
+  RAYSLAM_CHECK(o.noise == "none" || o.noise == "default" || o.noise == "heavy",
+                "--noise must be none, default or heavy");
+  RAYSLAM_CHECK(o.policy == "seq" || o.policy == "par" || o.policy == "cuda", "--policy must be seq, par or cuda");
+  RAYSLAM_CHECK(o.policy != "cuda", "--policy cuda: the CUDA policy is not part of this build yet (seq or par)");
   RAYSLAM_CHECK(!(o.calibrated && o.camera == "fisheye"), "--calibrated needs --camera pinhole");
   return o;
 }
@@ -85,7 +108,8 @@ io::TrajectoryFormat format_of(const std::string& f) {
   if (f == "tum") return io::TrajectoryFormat::tum;
   if (f == "euroc") return io::TrajectoryFormat::euroc;
   if (f == "kitti") return io::TrajectoryFormat::kitti;
-  throw Error("--format must be auto, tum, euroc or kitti");
+  if (f == "index") return io::TrajectoryFormat::index;
+  throw Error("--format must be auto, tum, euroc, kitti or index");
 }
 
 /// A slow loop, for machines without ../shared/data.
@@ -98,37 +122,134 @@ std::vector<io::StampedPose> synthetic_loop(int n) {
   return v;
 }
 
-struct Keyframe {
-  Sim3d T_WC;
-  SE3d T_WC_gt;
-  track::CanonicalMap map;
-  std::vector<float> conf_avg;
+/// The "network": synthetic predictions for the demo's frames, with a small render cache (thread-safe, as the
+/// asynchronous mode needs).
+class SynthNetwork {
+ public:
+  SynthNetwork(const synth::Predictor& p, std::vector<SE3d> poses) : p_(p), poses_(std::move(poses)) {}
+  slam::ImagePrediction mono(int f) { return p_.predict_mono(pose(f), std::uint64_t(f)); }
+  slam::PairPrediction pair(int i, int j) {
+    const auto ri = render(i), rj = render(j);
+    return p_.predict_pair(pose(i), *ri, pose(j), *rj, std::uint64_t(i) * 7919u + std::uint64_t(j) + 1u);
+  }
+
+ private:
+  const SE3d& pose(int f) const {
+    RAYSLAM_CHECK(f >= 0 && f < int(poses_.size()), "SynthNetwork: frame " << f << " out of range");
+    return poses_[std::size_t(f)];
+  }
+  std::shared_ptr<const synth::Render> render(int f) {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      for (auto it = cache_.begin(); it != cache_.end(); ++it)
+        if (it->first == f) {
+          cache_.splice(cache_.begin(), cache_, it);
+          return cache_.front().second;
+        }
+    }
+    auto r = std::make_shared<const synth::Render>(p_.render(pose(f)));
+    std::lock_guard<std::mutex> l(m_);
+    cache_.emplace_front(f, r);
+    if (cache_.size() > 8) cache_.pop_back();
+    return r;
+  }
+  const synth::Predictor& p_;
+  std::vector<SE3d> poses_;
+  std::mutex m_;
+  std::list<std::pair<int, std::shared_ptr<const synth::Render>>> cache_;
 };
 
-/// Matching and tracking under the execution policy and residual model chosen on the command line.
-struct Frontend {
-  virtual ~Frontend() = default;
-  virtual void match(const synth::ImagePrediction& Xff, const synth::ImagePrediction& Xkf, const std::int32_t* init,
-                     std::int32_t* idx, std::uint8_t* valid, float* p_sub) = 0;
-  virtual track::TrackResult track(const track::TrackInput& in, const Sim3d& T0) = 0;
+struct Summary {
+  int frames = 0, keyframes = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
+  double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
+  std::string status;
 };
 
-template <class Policy, class Model>
-struct FrontendImpl : Frontend {
-  Policy policy;
-  Model model;
-  match::MatchWorkspace mws;
-  track::TrackWorkspace tws;
-  FrontendImpl(Policy p, Model m) : policy(p), model(m) {}
-  void match(const synth::ImagePrediction& Xff, const synth::ImagePrediction& Xkf, const std::int32_t* init,
-             std::int32_t* idx, std::uint8_t* valid, float* p_sub) override {
-    match::match_into(policy, match::MatchParams{}, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(), init, idx,
-                      valid, p_sub, mws);
+template <class Model, class Policy>
+Summary run(const Options& opt, SynthNetwork& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
+            const std::string& source) {
+  slam::SystemConfig cfg;
+  cfg.width = opt.width;
+  cfg.height = opt.height;
+  cfg.asynchronous = opt.async;
+  cfg.backend.window = opt.window;
+  slam::System<SynthNetwork, Model, Policy> sys(net, cfg, model, policy);
+  for (std::size_t f = 0; f < gt.size(); ++f) {
+    const auto r = sys.process(int(f), gt[f].timestamp);
+    if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
+        r.outcome == slam::FrameOutcome::new_keyframe || f % 20 == 0)
+      std::fprintf(stderr, "frame %zu/%zu: %s (keyframe %d, match %.2f, %d iterations)\n", f, gt.size() - 1,
+                   slam::to_string(r.outcome), r.keyframe, r.tracking.match_frac, r.tracking.iterations);
   }
-  track::TrackResult track(const track::TrackInput& in, const Sim3d& T0) override {
-    return track::track(policy, track::TrackParams{}, model, robust::Huber<double>{}, in, T0, &tws);
+  sys.wait_backend();
+  const auto st = sys.state();
+  const auto frames = sys.frame_poses();
+
+  std::vector<io::StampedPose> est_all, est_kf, gt_kf;
+  for (const auto& f : frames)
+    if (f.keyframe >= 0) est_all.push_back({f.timestamp, SE3d(f.T_WC.so3(), f.T_WC.translation())});
+  for (const auto& k : st.keyframes) {
+    est_kf.push_back({k.timestamp, SE3d(k.T_WC.so3(), k.T_WC.translation())});
+    gt_kf.push_back(gt[std::size_t(k.frame)]);
   }
-};
+  Summary s;
+  s.frames = int(frames.size());
+  s.keyframes = int(st.keyframes.size());
+  s.lost = st.lost_frames;
+  s.reloc = st.reloc_count;
+  s.loops = st.loop_edges;
+  s.backend_runs = st.timings.backend_runs;
+  for (std::size_t f = 1; f < gt.size(); ++f) s.path += (gt[f].T_WC.translation() - gt[f - 1].T_WC.translation()).norm();
+  const auto ate_all = eval::trajectory_ate(gt, est_all, eval::Alignment::sim3);
+  s.ate_all = ate_all.error.rmse;
+  s.ate_kf = est_kf.size() >= 3 ? eval::trajectory_ate(gt, est_kf, eval::Alignment::sim3).error.rmse : 0.0;
+  const auto rpe = eval::trajectory_rpe(gt, est_all, 1, eval::Alignment::sim3);
+  s.rpe_t = rpe.translation.rmse;
+  s.rpe_r = rpe.rotation.rmse;
+  s.frontend_ms = 1e3 * st.timings.frontend_s / double(std::max(1, st.timings.frames));
+  s.backend_ms = st.timings.backend_runs ? 1e3 * st.timings.backend_s / st.timings.backend_runs : 0.0;
+  s.predict_ms = 1e3 * st.timings.predict_s / double(std::max(1, st.timings.frames));
+  s.status = sys.mode() == slam::Mode::relocalizing ? "lost" : (s.lost > 0 ? "relocalized" : "ok");
+
+  if (!opt.out.empty()) {
+    auto open = [&](const std::string& name) {
+      std::ofstream f(opt.out + "/" + name);
+      RAYSLAM_CHECK(f.good(), "cannot write '" << opt.out << "/" << name << "' (does --out exist?)");
+      return f;
+    };
+    {
+      auto a = open("frames.tum");
+      io::write_tum(a, est_all);
+      auto b = open("keyframes.tum");
+      io::write_tum(b, est_kf);
+    }
+    const auto map = sys.dense_map();
+    io::write_ply(opt.out + "/map.ply", map.points, map.rgb, map.conf, io::PlyFormat::binary);
+    io::TrajectoryPlot plot;
+    plot.title = "rayslam-demo: " + source + " (" + opt.noise + " noise, " + (opt.calibrated ? "calibrated" : "ray") + ")";
+    for (std::size_t k = 0; k < ate_all.association.size(); ++k) {
+      const auto& pr = ate_all.association[k];
+      plot.gt.push_back(gt[std::size_t(pr.first)].T_WC.translation());
+      plot.est.push_back(ate_all.alignment.act(est_all[std::size_t(pr.second)].T_WC.translation()));
+      plot.time.push_back(gt[std::size_t(pr.first)].timestamp - gt.front().timestamp);
+      plot.error.push_back(ate_all.errors[k]);
+    }
+    for (const auto& k : est_kf) plot.keyframes.push_back(ate_all.alignment.act(k.T_WC.translation()));
+    io::write_trajectory_svg(opt.out + "/trajectory.svg", plot);
+    auto rep = open("report.json");
+    rep << "{\n  \"trajectory\": \"" << source << "\",\n  \"frames\": " << s.frames << ",\n  \"keyframes\": "
+        << s.keyframes << ",\n  \"lost_frames\": " << s.lost << ",\n  \"reloc_count\": " << s.reloc
+        << ",\n  \"loop_edges\": " << s.loops << ",\n  \"ate_kf_m\": " << s.ate_kf << ",\n  \"ate_all_m\": "
+        << s.ate_all << ",\n  \"rpe_trans_m\": " << s.rpe_t << ",\n  \"rpe_rot_rad\": " << s.rpe_r
+        << ",\n  \"path_length_m\": " << s.path << ",\n  \"map_points\": " << map.size() << ",\n  \"edges\": [";
+    for (std::size_t e = 0; e < st.edges.size(); ++e)
+      rep << (e ? ", " : "") << "{\"i\": " << st.edges[e].i << ", \"j\": " << st.edges[e].j << ", \"kind\": \""
+          << slam::to_string(st.edges[e].kind) << "\", \"frac_ij\": " << st.edges[e].frac_ij
+          << ", \"frac_ji\": " << st.edges[e].frac_ji << "}";
+    rep << "],\n  \"status\": \"" << s.status << "\"\n}\n";
+  }
+  return s;
+}
 
 }  // namespace
 
@@ -138,7 +259,9 @@ int main(int argc, char** argv) {
     std::vector<io::StampedPose> traj;
     std::string source = opt.trajectory;
     if (std::ifstream(opt.trajectory).good()) {
-      traj = io::read_trajectory(opt.trajectory, format_of(opt.format));
+      int dropped = 0;
+      traj = io::read_trajectory(opt.trajectory, format_of(opt.format), io::TimestampOrder::sort_and_dedupe, &dropped);
+      if (dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", dropped);
     } else {
       std::fprintf(stderr, "rayslam-demo: '%s' not found, using a synthetic trajectory\n", opt.trajectory.c_str());
       traj = synthetic_loop(opt.frames * opt.stride);
@@ -146,129 +269,45 @@ int main(int argc, char** argv) {
     }
     std::vector<io::StampedPose> gt;
     for (size_t i = 0; i < traj.size() && int(gt.size()) < opt.frames; i += size_t(opt.stride)) gt.push_back(traj[i]);
-    RAYSLAM_CHECK(gt.size() >= 2, "trajectory has fewer than 2 frames at stride " << opt.stride);
+    RAYSLAM_CHECK(gt.size() >= 3, "trajectory has fewer than 3 frames at stride " << opt.stride);
 
     std::vector<Eigen::Vector3d> centres;
-    for (const auto& p : gt) centres.push_back(p.T_WC.translation());
+    std::vector<SE3d> poses;
+    for (const auto& p : gt) {
+      centres.push_back(p.T_WC.translation());
+      poses.push_back(p.T_WC);
+    }
     const synth::ImagingModel cam = opt.camera == "fisheye"
                                         ? synth::ImagingModel::fisheye(opt.width, opt.height, 0.45 * opt.width, 1.5)
                                         : synth::ImagingModel::pinhole(opt.width, opt.height, 0.8 * opt.width);
     const synth::Predictor P(synth::Scene::around(centres, opt.seed, 2.0), cam, synth::NoiseModel::preset(opt.noise),
                              opt.seed);
+    SynthNetwork net(P, poses);
 
     exec::ThreadPool pool(2);
-    std::unique_ptr<Frontend> fe;
     residual::PixelLogDepth<double> calib;
     calib.cam = camera::Pinholed::make(cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height);
+    const auto t0 = std::chrono::steady_clock::now();
+    Summary s;
     if (opt.policy == "seq") {
-      if (opt.calibrated) fe.reset(new FrontendImpl<exec::Seq, residual::PixelLogDepth<double>>(exec::seq, calib));
-      else fe.reset(new FrontendImpl<exec::Seq, residual::RayDistance<double>>(exec::seq, {}));
+      if (opt.calibrated) s = run(opt, net, gt, calib, exec::seq, source);
+      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::seq, source);
     } else {
-      if (opt.calibrated) fe.reset(new FrontendImpl<exec::Par, residual::PixelLogDepth<double>>(exec::Par(pool), calib));
-      else fe.reset(new FrontendImpl<exec::Par, residual::RayDistance<double>>(exec::Par(pool), {}));
+      if (opt.calibrated) s = run(opt, net, gt, calib, exec::Par(pool), source);
+      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
     }
-
-    // Keyframe 0: the first frame's mono prediction, at the ground-truth pose (the gauge).
-    std::vector<Keyframe> kfs;
-    auto new_keyframe = [&](const Sim3d& T_WC, const SE3d& T_gt, const synth::ImagePrediction& pred) {
-      Keyframe k;
-      k.T_WC = T_WC;
-      k.T_WC_gt = T_gt;
-      track::fuse(exec::seq, track::FusionMode::weighted_pointmap, k.map, pred.points(), pred.conf());
-      kfs.push_back(std::move(k));
-    };
-    new_keyframe(Sim3d(gt[0].T_WC.so3(), gt[0].T_WC.translation(), 1.0), gt[0].T_WC, P.predict_mono(gt[0].T_WC, 0));
-
-    std::vector<Sim3d> est{kfs[0].T_WC};
-    std::vector<std::int32_t> prev_idx;
-    int lost = 0;
-    double frontend_s = 0;
-    for (size_t f = 1; f < gt.size(); ++f) {
-      Keyframe& kf = kfs.back();
-      // "Network": the pair (frame f, keyframe) predicted in f's frame.
-      const auto pair = P.predict_pair(gt[f].T_WC, kf.T_WC_gt, f * 7919 + kfs.size());
-      const auto t0 = std::chrono::steady_clock::now();
-      const auto& Xff = pair.ii;
-      const auto& Xkf = pair.ji;
-      const int N = Xff.width * Xff.height;
-      std::vector<std::int32_t> idx(N);
-      std::vector<std::uint8_t> valid(N);
-      std::vector<float> psub(2 * N), q(N);
-      const std::int32_t* init = prev_idx.size() == size_t(N) ? prev_idx.data() : nullptr;
-      fe->match(Xff, Xkf, init, idx.data(), valid.data(), psub.data());
-      for (int n = 0; n < N; ++n) q[n] = std::sqrt(Xff.Q[idx[n]] * Xkf.Q[n]);
-      kf.conf_avg.resize(N);
-      for (int n = 0; n < N; ++n) kf.conf_avg[n] = kf.map.average_conf(n);
-      track::TrackInput in;
-      in.X_frame = Xff.points();
-      in.C_frame = Xff.conf();
-      in.X_kf = PointmapView<const float>(kf.map.X.data(), kf.map.width, kf.map.height);
-      in.C_kf = ImageView<const float, 1>(kf.conf_avg.data(), kf.map.width, kf.map.height);
-      in.idx = idx.data();
-      in.valid = valid.data();
-      in.q = q.data();
-      in.p_sub = psub.data();
-      const Sim3d T0 = kf.T_WC.inverse() * est.back();
-      const auto r = fe->track(in, T0);
-      if (r.status != Status::ok) {
-        ++lost;
-        est.push_back(est.back());
-        frontend_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        std::fprintf(stderr, "frame %zu: tracking %s\n", f, to_string(r.status));
-        continue;
-      }
-      const Sim3d T_WCf = kf.T_WC * r.T_kf;
-      est.push_back(T_WCf);
-      // Fuse the keyframe's new prediction, moved into the keyframe's frame.
-      std::vector<float> Xk(3 * size_t(N));
-      for (int n = 0; n < N; ++n) {
-        const Eigen::Vector3d x = r.T_kf.act(point_at(Xkf.points(), n).cast<double>());
-        for (int c = 0; c < 3; ++c) Xk[3 * n + c] = float(x[c]);
-      }
-      track::fuse(exec::seq, track::FusionMode::weighted_pointmap, kf.map,
-                  PointmapView<const float>(Xk.data(), Xff.width, Xff.height), Xkf.conf());
-      prev_idx = idx;
-      frontend_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (r.needs_new_keyframe()) {
-        new_keyframe(T_WCf, gt[f].T_WC, Xff);
-        prev_idx.clear();
-      }
-      if (f % 10 == 0)
-        std::fprintf(stderr, "frame %zu/%zu: %d iterations, match %.2f, keyframes %zu\n", f, gt.size() - 1,
-                     r.iterations, r.match_frac, kfs.size());
-    }
-
-    std::vector<Eigen::Vector3d> e_all, g_all, e_kf, g_kf;
-    double path = 0;
-    for (size_t f = 0; f < gt.size(); ++f) {
-      e_all.push_back(est[f].translation());
-      g_all.push_back(gt[f].T_WC.translation());
-      if (f) path += (g_all[f] - g_all[f - 1]).norm();
-    }
-    for (const auto& k : kfs) {
-      e_kf.push_back(k.T_WC.translation());
-      g_kf.push_back(k.T_WC_gt.translation());
-    }
-    const auto ate_all = eval::ate(e_all, g_all);
-    const double ate_kf = kfs.size() >= 3 ? eval::ate(e_kf, g_kf).rmse : 0.0;
-    if (!opt.out.empty()) {
-      std::vector<io::StampedPose> fr, kv;
-      for (size_t f = 0; f < gt.size(); ++f) fr.push_back({gt[f].timestamp, SE3d(est[f].so3(), est[f].translation())});
-      for (const auto& k : kfs) kv.push_back({0.0, SE3d(k.T_WC.so3(), k.T_WC.translation())});
-      std::ofstream a(opt.out + "/frames.tum"), b(opt.out + "/keyframes.tum");
-      RAYSLAM_CHECK(a.good() && b.good(), "cannot write into --out '" << opt.out << "'");
-      io::write_tum(a, fr);
-      io::write_tum(b, kv);
-    }
-    const bool ok = lost == 0;
-    std::printf("{\"trajectory\": \"%s\", \"frames\": %zu, \"keyframes\": %zu, \"lost_frames\": %d, \"noise\": \"%s\", "
-                "\"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", \"resolution\": \"%dx%d\", "
-                "\"ate_all_m\": %.6f, \"ate_kf_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("{\"trajectory\": \"%s\", \"frames\": %d, \"keyframes\": %d, \"lost_frames\": %d, \"reloc_count\": %d, "
+                "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
+                "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %.6f, \"ate_all_m\": %.6f, "
+                "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
+                "\"backend_ms_per_keyframe\": %.2f, \"predict_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
                 "\"status\": \"%s\"}\n",
-                source.c_str(), gt.size(), kfs.size(), lost, opt.noise.c_str(), opt.camera.c_str(),
-                opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height, ate_all.rmse, ate_kf,
-                path, 1e3 * frontend_s / double(gt.size() - 1), ok ? "ok" : "lost_frames");
-    return ok ? 0 : 2;
+                source.c_str(), s.frames, s.keyframes, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
+                opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
+                opt.async ? "true" : "false", s.ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
+                s.predict_ms, wall, s.status.c_str());
+    return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "rayslam-demo: %s\n", e.what());
     return 1;

@@ -89,15 +89,24 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
   });
 }
 
-/// Optimises T_WC (one Sim3 per keyframe) in place. Invalid arguments throw rayslam::Error.
-template <class Policy, class Model, class Loss>
-DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams& prm, const Model& model,
-                                  const Loss& loss, const std::vector<DenseKeyframe>& kfs,
-                                  const std::vector<DenseEdge>& edges, std::vector<lie::Sim3d>& T_WC) {
+namespace detail {
+
+/// The free/fixed split, the active edges and the block structure of one backend problem (shared by the optimiser
+/// and the covariance query).
+struct DenseProblem {
+  std::vector<bool> fixed;
+  std::vector<const DenseEdge*> active;
+  BlockSparseSystem<7> sys;
+};
+
+inline DenseProblem dense_problem(const DenseBackendParams& prm, const std::vector<DenseKeyframe>& kfs,
+                                  const std::vector<const DenseEdge*>& edges, std::size_t num_poses) {
   const int n = int(kfs.size());
-  RAYSLAM_CHECK(int(T_WC.size()) == n, "dense backend: " << T_WC.size() << " poses for " << n << " keyframes");
+  RAYSLAM_CHECK(int(num_poses) == n, "dense backend: " << num_poses << " poses for " << n << " keyframes");
   for (int k = 0; k < n; ++k) kfs[std::size_t(k)].X.check("dense backend: keyframe pointmap");
-  for (const auto& e : edges) {
+  for (const DenseEdge* ep : edges) {
+    RAYSLAM_CHECK(ep, "dense backend: null edge");
+    const DenseEdge& e = *ep;
     RAYSLAM_CHECK(e.i >= 0 && e.i < n && e.j >= 0 && e.j < n && e.i != e.j,
                   "dense backend: edge (" << e.i << ", " << e.j << ") is not between two of the " << n << " keyframes");
     const std::size_t N = std::size_t(kfs[std::size_t(e.j)].X.size());
@@ -105,71 +114,149 @@ DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams
                   "dense backend: edge (" << e.i << ", " << e.j << ") arrays do not match keyframe " << e.j << "'s "
                                           << N << " pixels");
   }
-  DenseBackendResult res;
-  std::vector<bool> fixed(std::size_t(n), false);
+  DenseProblem P;
+  P.fixed.assign(std::size_t(n), false);
   for (int p : prm.pinned) {
     RAYSLAM_CHECK(p >= 0 && p < n, "dense backend: pinned keyframe " << p << " outside " << n);
-    fixed[std::size_t(p)] = true;
+    P.fixed[std::size_t(p)] = true;
   }
   if (prm.window > 0)
-    for (int k = 0; k < n - prm.window; ++k) fixed[std::size_t(k)] = true;
-  std::vector<const DenseEdge*> active;
+    for (int k = 0; k < n - prm.window; ++k) P.fixed[std::size_t(k)] = true;
   std::vector<std::pair<int, int>> pairs;
-  for (const auto& e : edges) {
-    if (fixed[std::size_t(e.i)] && fixed[std::size_t(e.j)]) continue;  // outside the window: left out
-    active.push_back(&e);
-    pairs.emplace_back(e.i, e.j);
+  for (const DenseEdge* e : edges) {
+    if (P.fixed[std::size_t(e->i)] && P.fixed[std::size_t(e->j)]) continue;  // outside the window: left out
+    P.active.push_back(e);
+    pairs.emplace_back(e->i, e->j);
   }
-  BlockSparseSystem<7> sys;
-  sys.set_structure(n, pairs, fixed);
-  if (sys.dim() == 0 || active.empty()) return res;  // one keyframe, everything pinned, or no edges: no-op
+  P.sys.set_structure(n, pairs, P.fixed);
+  return P;
+}
+
+inline std::vector<const DenseEdge*> pointers(const std::vector<DenseEdge>& edges) {
+  std::vector<const DenseEdge*> v;
+  v.reserve(edges.size());
+  for (const auto& e : edges) v.push_back(&e);
+  return v;
+}
+
+/// Assembles H, g at T_WC; returns the cost and the number of edges with usable correspondences.
+template <class Policy, class Model, class Loss>
+double assemble_dense(const Policy& policy, const DenseBackendParams& prm, const Model& model, const Loss& loss,
+                      const std::vector<DenseKeyframe>& kfs, const std::vector<lie::Sim3d>& T_WC, DenseProblem& P,
+                      int* used_edges) {
+  P.sys.clear();
+  double cost = 0;
+  int used = 0;
+  for (const DenseEdge* e : P.active) {
+    const lie::Sim3d Ti_inv = T_WC[std::size_t(e->i)].inverse();
+    const lie::Sim3d T_ij = Ti_inv * T_WC[std::size_t(e->j)];
+    const auto ne = linearize_dense_edge(policy, prm, model, loss, kfs[std::size_t(e->i)], kfs[std::size_t(e->j)], *e, T_ij);
+    if (ne.rows == 0) continue;
+    ++used;
+    cost += ne.cost;
+    const Eigen::Matrix<double, 7, 7> M = Ti_inv.Adj();
+    const Eigen::Matrix<double, 7, 7> Hm = M.transpose() * ne.H * M;
+    const Eigen::Matrix<double, 7, 1> gm = M.transpose() * ne.g;
+    P.sys.add(e->j, e->j, Hm);
+    P.sys.add(e->i, e->i, Hm);
+    P.sys.add(e->i, e->j, -Hm);
+    P.sys.add_gradient(e->j, gm);
+    P.sys.add_gradient(e->i, -gm);
+  }
+  if (used_edges) *used_edges = used;
+  return cost;
+}
+
+}  // namespace detail
+
+/// Optimises T_WC (one Sim3 per keyframe) in place. Invalid arguments throw rayslam::Error. The edges are given by
+/// pointer (they may live in any container) or as a vector.
+template <class Policy, class Model, class Loss>
+DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams& prm, const Model& model,
+                                  const Loss& loss, const std::vector<DenseKeyframe>& kfs,
+                                  const std::vector<const DenseEdge*>& edges, std::vector<lie::Sim3d>& T_WC) {
+  const int n = int(kfs.size());
+  detail::DenseProblem P = detail::dense_problem(prm, kfs, edges, T_WC.size());
+  DenseBackendResult res;
+  if (P.sys.dim() == 0 || P.active.empty()) return res;  // one keyframe, everything pinned, or no edges: no-op
 
   LinearSolver solver(prm.linear_solver);
   bool analyzed = false;
   for (int it = 0; it < prm.max_iters; ++it) {
-    sys.clear();
-    double cost = 0;
     int used = 0;
-    for (const DenseEdge* e : active) {
-      const lie::Sim3d Ti_inv = T_WC[std::size_t(e->i)].inverse();
-      const lie::Sim3d T_ij = Ti_inv * T_WC[std::size_t(e->j)];
-      const auto ne = linearize_dense_edge(policy, prm, model, loss, kfs[std::size_t(e->i)], kfs[std::size_t(e->j)], *e, T_ij);
-      if (ne.rows == 0) continue;
-      ++used;
-      cost += ne.cost;
-      const Eigen::Matrix<double, 7, 7> M = Ti_inv.Adj();
-      const Eigen::Matrix<double, 7, 7> Hm = M.transpose() * ne.H * M;
-      const Eigen::Matrix<double, 7, 1> gm = M.transpose() * ne.g;
-      sys.add(e->j, e->j, Hm);
-      sys.add(e->i, e->i, Hm);
-      sys.add(e->i, e->j, -Hm);
-      sys.add_gradient(e->j, gm);
-      sys.add_gradient(e->i, -gm);
-    }
+    const double cost = detail::assemble_dense(policy, prm, model, loss, kfs, T_WC, P, &used);
     if (it == 0) res.initial_cost = cost;
     res.final_cost = cost;
     res.used_edges = used;
     if (!analyzed) {
-      solver.analyze(sys.H());
+      solver.analyze(P.sys.H());
       analyzed = true;
     }
-    if (!solver.factorize(sys.H())) {
+    if (!solver.factorize(P.sys.H())) {
       res.status = Status::singular;
       return res;
     }
-    const Eigen::VectorXd dx = -solver.solve(sys.g());
+    const Eigen::VectorXd dx = -solver.solve(P.sys.g());
     if (!dx.allFinite()) {
       res.status = Status::diverged;
       return res;
     }
     for (int k = 0; k < n; ++k) {
-      const int c = sys.column(k);
+      const int c = P.sys.column(k);
       if (c >= 0) T_WC[std::size_t(k)] = lie::Sim3d::exp(dx.segment<7>(7 * c)) * T_WC[std::size_t(k)];
     }
     res.iterations = it + 1;
     if (dx.norm() < prm.delta_norm) break;
   }
   return res;
+}
+
+template <class Policy, class Model, class Loss>
+DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams& prm, const Model& model,
+                                  const Loss& loss, const std::vector<DenseKeyframe>& kfs,
+                                  const std::vector<DenseEdge>& edges, std::vector<lie::Sim3d>& T_WC) {
+  return optimize_dense(policy, prm, model, loss, kfs, detail::pointers(edges), T_WC);
+}
+
+/// Marginal covariances (7×7 blocks of H⁻¹, tangent order [τ, ω, σ], left perturbation) of the keyframes `which`
+/// at the poses T_WC, under the same edges, pinning and window as optimize_dense. Pinned (or windowed-out)
+/// keyframes get zero; a singular H throws rayslam::Error.
+template <class Policy, class Model, class Loss>
+std::vector<Eigen::Matrix<double, 7, 7>> dense_marginal_covariances(
+    const Policy& policy, const DenseBackendParams& prm, const Model& model, const Loss& loss,
+    const std::vector<DenseKeyframe>& kfs, const std::vector<const DenseEdge*>& edges,
+    const std::vector<lie::Sim3d>& T_WC, const std::vector<int>& which) {
+  detail::DenseProblem P = detail::dense_problem(prm, kfs, edges, T_WC.size());
+  std::vector<Eigen::Matrix<double, 7, 7>> out;
+  for (int k : which) RAYSLAM_CHECK(k >= 0 && k < int(kfs.size()), "dense covariance: keyframe " << k << " out of range");
+  if (P.sys.dim() == 0 || P.active.empty()) {
+    out.assign(which.size(), Eigen::Matrix<double, 7, 7>::Zero());
+    return out;
+  }
+  detail::assemble_dense(policy, prm, model, loss, kfs, T_WC, P, nullptr);
+  LinearSolver solver(prm.linear_solver);
+  RAYSLAM_CHECK(solver.factorize(P.sys.H()), "dense covariance: the information matrix is singular "
+                                             "(a keyframe without usable edges?)");
+  for (int k : which) {
+    Eigen::Matrix<double, 7, 7> cov = Eigen::Matrix<double, 7, 7>::Zero();
+    const int c = P.sys.column(k);
+    if (c >= 0)
+      for (int r = 0; r < 7; ++r) {
+        Eigen::VectorXd e = Eigen::VectorXd::Zero(P.sys.dim());
+        e[7 * c + r] = 1.0;
+        cov.col(r) = solver.solve(e).segment<7>(7 * c);
+      }
+    out.push_back(0.5 * (cov + cov.transpose()));
+  }
+  return out;
+}
+
+template <class Policy, class Model, class Loss>
+std::vector<Eigen::Matrix<double, 7, 7>> dense_marginal_covariances(
+    const Policy& policy, const DenseBackendParams& prm, const Model& model, const Loss& loss,
+    const std::vector<DenseKeyframe>& kfs, const std::vector<DenseEdge>& edges, const std::vector<lie::Sim3d>& T_WC,
+    const std::vector<int>& which) {
+  return dense_marginal_covariances(policy, prm, model, loss, kfs, detail::pointers(edges), T_WC, which);
 }
 
 }  // namespace solve

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "rayslam/core/image.hpp"
+#include "rayslam/slam/prediction.hpp"
 #include "rayslam/synth/scene.hpp"
 
 namespace rayslam {
@@ -50,24 +51,8 @@ struct NoiseModel {
 };
 
 /// One image's prediction, H×W, row-major, float32 (the network's layout).
-struct ImagePrediction {
-  int width = 0, height = 0;
-  std::vector<float> X;  ///< H·W·3
-  std::vector<float> C;  ///< H·W
-  std::vector<float> D;  ///< H·W·24
-  std::vector<float> Q;  ///< H·W
-
-  PointmapView<const float> points() const { return {X.data(), width, height}; }
-  ImageView<const float, 1> conf() const { return {C.data(), width, height}; }
-  ImageView<const float, 24> desc() const { return {D.data(), width, height}; }
-  ImageView<const float, 1> desc_conf() const { return {Q.data(), width, height}; }
-};
-
-/// The pair (i, j): ii = image i, ji = image j, both in frame i.
-struct PairPrediction {
-  ImagePrediction ii, ji;
-  double scale = 1.0;  ///< the scale factor this pair was given
-};
+using slam::ImagePrediction;
+using slam::PairPrediction;
 
 class Predictor {
  public:

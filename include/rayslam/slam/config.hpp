@@ -1,0 +1,123 @@
+#pragma once
+/// \file config.hpp
+/// The SLAM system's configuration (one struct, the reference defaults of §1) and its reported types.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "rayslam/graph/kmeans.hpp"
+#include "rayslam/graph/retrieval.hpp"
+#include "rayslam/lie/sim3.hpp"
+#include "rayslam/match/projective.hpp"
+#include "rayslam/slam/prediction.hpp"
+#include "rayslam/solve/dense_backend.hpp"
+#include "rayslam/track/fusion.hpp"
+#include "rayslam/track/tracker.hpp"
+
+namespace rayslam {
+namespace slam {
+
+struct SystemConfig {
+  int width = 512, height = 384;  ///< prediction size every call must return
+
+  match::MatchParams matching;    ///< §2
+  track::TrackParams tracking;    ///< §3; tracking.min_match_frac (0.05) is the tracking-loss threshold
+  double keyframe_threshold = 0.333;  ///< new keyframe when min(kf match fraction, unique fraction) falls below
+  track::FusionMode fusion = track::FusionMode::weighted_pointmap;
+  bool subpixel = true;           ///< sub-pixel measurement points in tracking and backend (beyond the reference)
+
+  solve::DenseBackendParams backend;  ///< §5: 10 GN iterations per insertion, Q_conf 1.5, first keyframe pinned
+  double edge_min_match_frac = 0.1;   ///< an edge is kept when both directions reach this fraction (consecutive: always)
+
+  int retrieval_k = 3;                ///< §6
+  double retrieval_min_score = 5e-3;
+  graph::AsmkParams retrieval;
+  /// Retrieval features of a keyframe; default: its descriptors D at a `feature_stride` grid, the `max_features`
+  /// with the highest Q (the analogue of the encoder tokens ASMK uses in the reference).
+  std::function<graph::FeatureSet(int frame, const ImagePrediction&)> features;
+  int feature_stride = 16, max_features = 300;
+
+  double reloc_min_match_frac = 0.3;  ///< §6: relocalisation edge acceptance
+  bool reloc_strict = true;           ///< every candidate edge must pass
+  /// Beyond the reference: the relocalised keyframe's initial pose is tracked against the best candidate (the
+  /// reference copies the candidate's pose and leaves the rest to the backend). Falls back to the copy on failure.
+  bool reloc_track_pose = true;
+
+  float map_conf_threshold = 1.5f;    ///< dense map export: average confidence C/N above this
+  /// Asynchronous mode: the backend (edge construction and optimisation) runs on its own thread and the front end
+  /// never waits for it; the predictor is then called from two threads and must be thread-safe. Off = synchronous
+  /// and deterministic (the reference's eval configs, single_thread = True).
+  bool asynchronous = false;
+};
+
+enum class Mode { initializing, tracking, relocalizing };
+inline const char* to_string(Mode m) {
+  switch (m) {
+    case Mode::initializing: return "initializing";
+    case Mode::tracking: return "tracking";
+    case Mode::relocalizing: return "relocalizing";
+  }
+  return "?";
+}
+
+enum class FrameOutcome { initialized, tracked, new_keyframe, lost, relocalized };
+inline const char* to_string(FrameOutcome o) {
+  switch (o) {
+    case FrameOutcome::initialized: return "initialized";
+    case FrameOutcome::tracked: return "tracked";
+    case FrameOutcome::new_keyframe: return "new_keyframe";
+    case FrameOutcome::lost: return "lost";
+    case FrameOutcome::relocalized: return "relocalized";
+  }
+  return "?";
+}
+
+enum class EdgeKind { consecutive, loop, reloc };
+inline const char* to_string(EdgeKind k) {
+  switch (k) {
+    case EdgeKind::consecutive: return "consecutive";
+    case EdgeKind::loop: return "loop";
+    case EdgeKind::reloc: return "reloc";
+  }
+  return "?";
+}
+
+struct FrameResult {
+  FrameOutcome outcome = FrameOutcome::lost;
+  int keyframe = -1;            ///< the keyframe the frame is expressed in (−1: lost)
+  lie::Sim3d T_WC;              ///< the frame's pose at the time it was processed
+  track::TrackResult tracking;  ///< the tracker's result (when tracked)
+};
+
+/// An undirected keyframe edge (both directed edges exist in the backend).
+struct EdgeInfo {
+  int i = 0, j = 0;
+  EdgeKind kind = EdgeKind::consecutive;
+  double frac_ij = 0, frac_ji = 0;  ///< match fractions (j's pixels in i, i's pixels in j)
+};
+
+struct KeyframeInfo {
+  int frame = 0;
+  double timestamp = 0;
+  lie::Sim3d T_WC;
+};
+
+struct Timings {
+  double predict_s = 0;   ///< inside the predictor (the "network")
+  double frontend_s = 0;  ///< matching, tracking, fusion, keyframe test, relocalisation matching
+  double backend_s = 0;   ///< edge matching and global optimisation
+  int frames = 0, backend_runs = 0;
+};
+
+/// A copy of the system's state for inspection.
+struct SystemState {
+  Mode mode = Mode::initializing;
+  int frames = 0, lost_frames = 0, reloc_count = 0, loop_edges = 0;
+  std::vector<KeyframeInfo> keyframes;
+  std::vector<EdgeInfo> edges;
+  Timings timings;
+  int backend_pending = 0;  ///< asynchronous mode: keyframes queued for the backend
+};
+
+}  // namespace slam
+}  // namespace rayslam

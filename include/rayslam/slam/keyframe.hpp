@@ -1,0 +1,100 @@
+#pragma once
+/// \file keyframe.hpp
+/// Keyframes of the SLAM system (canonical pointmap, pose, retrieval features) and the directed dense edge built
+/// from one pair prediction.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <mutex>
+#include <numeric>
+#include <vector>
+
+#include "rayslam/graph/kmeans.hpp"
+#include "rayslam/match/match.hpp"
+#include "rayslam/slam/config.hpp"
+#include "rayslam/slam/prediction.hpp"
+#include "rayslam/solve/dense_backend.hpp"
+#include "rayslam/track/fusion.hpp"
+
+namespace rayslam {
+namespace slam {
+
+struct Keyframe {
+  int frame = 0;
+  double timestamp = 0;
+  track::CanonicalMap map;     ///< canonical pointmap in the keyframe's frame (fused while it is the current one)
+  std::vector<float> conf_avg;  ///< C/N, refreshed with the map
+  std::vector<float> rgb;       ///< optional colour (H·W·3 in [0, 1]) for the map export
+  /// Guards map/conf_avg while the keyframe is the front end's current one (asynchronous mode).
+  mutable std::mutex map_mutex;
+
+  void refresh_conf() {
+    conf_avg.resize(std::size_t(map.width) * std::size_t(map.height));
+    for (std::size_t n = 0; n < conf_avg.size(); ++n) conf_avg[n] = map.average_conf(int(n));
+  }
+  solve::DenseKeyframe view() const {
+    return {PointmapView<const float>(map.X.data(), map.width, map.height),
+            ImageView<const float, 1>(conf_avg.data(), map.width, map.height)};
+  }
+};
+
+/// Default retrieval features: descriptors at the centre of every stride×stride cell, the `max_features` with the
+/// highest descriptor confidence Q (ties by pixel order), re-normalised.
+inline graph::FeatureSet descriptor_features(const ImagePrediction& p, int stride, int max_features) {
+  struct Cand {
+    float q;
+    int n;
+  };
+  std::vector<Cand> c;
+  for (int v = stride / 2; v < p.height; v += stride)
+    for (int u = stride / 2; u < p.width; u += stride) {
+      const int n = v * p.width + u;
+      if (p.Q[std::size_t(n)] > 0 && p.C[std::size_t(n)] > 0) c.push_back({p.Q[std::size_t(n)], n});
+    }
+  std::stable_sort(c.begin(), c.end(), [](const Cand& a, const Cand& b) { return a.q > b.q; });
+  if (int(c.size()) > max_features) c.resize(std::size_t(max_features));
+  graph::FeatureSet f;
+  f.dim = ImagePrediction::desc_dim;
+  for (const Cand& k : c) {
+    const float* d = p.D.data() + std::size_t(ImagePrediction::desc_dim) * std::size_t(k.n);
+    float s = 0;
+    for (int i = 0; i < f.dim; ++i) s += d[i] * d[i];
+    if (!(s > 0)) continue;
+    const float inv = 1.f / std::sqrt(s);
+    for (int i = 0; i < f.dim; ++i) f.data.push_back(d[i] * inv);
+  }
+  return f;
+}
+
+/// The directed edge (i ← j) from the pair prediction (i, j): for each pixel of j its match in i, q = √(Q_i[idx]·Q_j)
+/// and the match fraction mean(valid ∧ q > Q_conf) (§5, add_factors).
+struct DirectedEdge {
+  solve::DenseEdge edge;
+  double frac = 0;
+};
+
+template <class Policy>
+DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const PairPrediction& p, int i, int j,
+                        match::MatchWorkspace& ws) {
+  const int N = p.ii.size();
+  DirectedEdge d;
+  d.edge.i = i;
+  d.edge.j = j;
+  d.edge.idx.resize(std::size_t(N));
+  d.edge.valid.resize(std::size_t(N));
+  d.edge.q.resize(std::size_t(N));
+  std::vector<float> psub(2 * std::size_t(N));
+  match::match_into(policy, cfg.matching, p.ii.points(), p.ji.points(), p.ii.desc(), p.ji.desc(), nullptr,
+                    d.edge.idx.data(), d.edge.valid.data(), psub.data(), ws);
+  int good = 0;
+  for (int n = 0; n < N; ++n) {
+    d.edge.q[std::size_t(n)] = std::sqrt(p.ii.Q[std::size_t(d.edge.idx[std::size_t(n)])] * p.ji.Q[std::size_t(n)]);
+    good += d.edge.valid[std::size_t(n)] && d.edge.q[std::size_t(n)] > cfg.backend.Q_conf;
+  }
+  if (cfg.subpixel) d.edge.p_sub = std::move(psub);
+  d.frac = N > 0 ? double(good) / N : 0.0;
+  return d;
+}
+
+}  // namespace slam
+}  // namespace rayslam
