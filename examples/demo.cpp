@@ -15,10 +15,6 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <list>
-#include <memory>
-#include <mutex>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -28,7 +24,7 @@
 #include "rayslam/io/trajectory.hpp"
 #include "rayslam/residual/models.hpp"
 #include "rayslam/slam/system.hpp"
-#include "rayslam/synth/predictor.hpp"
+#include "rayslam/synth/network.hpp"
 
 using namespace rayslam;
 using lie::SE3d;
@@ -122,43 +118,6 @@ std::vector<io::StampedPose> synthetic_loop(int n) {
   return v;
 }
 
-/// The "network": synthetic predictions for the demo's frames, with a small render cache (thread-safe, as the
-/// asynchronous mode needs).
-class SynthNetwork {
- public:
-  SynthNetwork(const synth::Predictor& p, std::vector<SE3d> poses) : p_(p), poses_(std::move(poses)) {}
-  slam::ImagePrediction mono(int f) { return p_.predict_mono(pose(f), std::uint64_t(f)); }
-  slam::PairPrediction pair(int i, int j) {
-    const auto ri = render(i), rj = render(j);
-    return p_.predict_pair(pose(i), *ri, pose(j), *rj, std::uint64_t(i) * 7919u + std::uint64_t(j) + 1u);
-  }
-
- private:
-  const SE3d& pose(int f) const {
-    RAYSLAM_CHECK(f >= 0 && f < int(poses_.size()), "SynthNetwork: frame " << f << " out of range");
-    return poses_[std::size_t(f)];
-  }
-  std::shared_ptr<const synth::Render> render(int f) {
-    {
-      std::lock_guard<std::mutex> l(m_);
-      for (auto it = cache_.begin(); it != cache_.end(); ++it)
-        if (it->first == f) {
-          cache_.splice(cache_.begin(), cache_, it);
-          return cache_.front().second;
-        }
-    }
-    auto r = std::make_shared<const synth::Render>(p_.render(pose(f)));
-    std::lock_guard<std::mutex> l(m_);
-    cache_.emplace_front(f, r);
-    if (cache_.size() > 8) cache_.pop_back();
-    return r;
-  }
-  const synth::Predictor& p_;
-  std::vector<SE3d> poses_;
-  std::mutex m_;
-  std::list<std::pair<int, std::shared_ptr<const synth::Render>>> cache_;
-};
-
 struct Summary {
   int frames = 0, keyframes = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
   double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
@@ -166,14 +125,14 @@ struct Summary {
 };
 
 template <class Model, class Policy>
-Summary run(const Options& opt, SynthNetwork& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
+Summary run(const Options& opt, synth::Network& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
             const std::string& source) {
   slam::SystemConfig cfg;
   cfg.width = opt.width;
   cfg.height = opt.height;
   cfg.asynchronous = opt.async;
   cfg.backend.window = opt.window;
-  slam::System<SynthNetwork, Model, Policy> sys(net, cfg, model, policy);
+  slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);
     if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
@@ -239,7 +198,7 @@ Summary run(const Options& opt, SynthNetwork& net, const std::vector<io::Stamped
     auto rep = open("report.json");
     rep << "{\n  \"trajectory\": \"" << source << "\",\n  \"frames\": " << s.frames << ",\n  \"keyframes\": "
         << s.keyframes << ",\n  \"lost_frames\": " << s.lost << ",\n  \"reloc_count\": " << s.reloc
-        << ",\n  \"loop_edges\": " << s.loops << ",\n  \"ate_kf_m\": " << s.ate_kf << ",\n  \"ate_all_m\": "
+        << ",\n  \"loop_edges\": " << s.loops << ",\n  \"ate_kf_m\": " << (s.keyframes >= 3 ? std::to_string(s.ate_kf) : "null") << ",\n  \"ate_all_m\": "
         << s.ate_all << ",\n  \"rpe_trans_m\": " << s.rpe_t << ",\n  \"rpe_rot_rad\": " << s.rpe_r
         << ",\n  \"path_length_m\": " << s.path << ",\n  \"map_points\": " << map.size() << ",\n  \"edges\": [";
     for (std::size_t e = 0; e < st.edges.size(); ++e)
@@ -282,7 +241,7 @@ int main(int argc, char** argv) {
                                         : synth::ImagingModel::pinhole(opt.width, opt.height, 0.8 * opt.width);
     const synth::Predictor P(synth::Scene::around(centres, opt.seed, 2.0), cam, synth::NoiseModel::preset(opt.noise),
                              opt.seed);
-    SynthNetwork net(P, poses);
+    synth::Network net(P, poses);
 
     exec::ThreadPool pool(2);
     residual::PixelLogDepth<double> calib;
@@ -297,15 +256,19 @@ int main(int argc, char** argv) {
       else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
     }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    // The keyframe ATE needs 3 keyframes (Sim(3) alignment): null below that.
+    char ate_kf[32];
+    if (s.keyframes >= 3) std::snprintf(ate_kf, sizeof ate_kf, "%.6f", s.ate_kf);
+    else std::snprintf(ate_kf, sizeof ate_kf, "null");
     std::printf("{\"trajectory\": \"%s\", \"frames\": %d, \"keyframes\": %d, \"lost_frames\": %d, \"reloc_count\": %d, "
                 "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
-                "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %.6f, \"ate_all_m\": %.6f, "
+                "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %s, \"ate_all_m\": %.6f, "
                 "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
                 "\"backend_ms_per_keyframe\": %.2f, \"predict_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
                 "\"status\": \"%s\"}\n",
                 source.c_str(), s.frames, s.keyframes, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
                 opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
-                opt.async ? "true" : "false", s.ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
+                opt.async ? "true" : "false", ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
                 s.predict_ms, wall, s.status.c_str());
     return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {
