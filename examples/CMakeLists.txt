@@ -5,3 +5,6 @@ set_target_properties(rayslam-demo PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT
 add_executable(rayslam-pgo pgo.cpp)
 target_link_libraries(rayslam-pgo PRIVATE rayslam::rayslam)
 set_target_properties(rayslam-pgo PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+add_executable(rayslam-ate ate.cpp)
+target_link_libraries(rayslam-ate PRIVATE rayslam::rayslam)
+set_target_properties(rayslam-ate PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

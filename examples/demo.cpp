@@ -8,7 +8,8 @@
 //
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
-//              [--width W --height H] [--window K] [--async] [--out DIR]
+//              [--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]
+// (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison.)
 // Progress on stderr; the last line of stdout is one JSON object. With --out DIR it writes DIR/keyframes.tum,
 // DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
 #include <chrono>
@@ -36,7 +37,7 @@ struct Options {
   std::string trajectory =
       std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
-  int frames = 80, stride = 10, width = 512, height = 384, window = 0;
+  int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10;
   bool calibrated = false, async = false;
   unsigned seed = 1;
 };
@@ -44,7 +45,7 @@ struct Options {
 const char* kUsage =
     "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
     "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
-    "[--width W --height H] [--window K] [--async] [--out DIR]\n";
+    "[--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -77,6 +78,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--width") o.width = integer();
     else if (a == "--height") o.height = integer();
     else if (a == "--window") o.window = integer();
+    else if (a == "--backend-iters") o.backend_iters = integer();
     else if (a == "--out") o.out = value();
     else if (a == "--calibrated") o.calibrated = true;
     else if (a == "--async") o.async = true;
@@ -90,6 +92,7 @@ Options parse(int argc, char** argv) {
   RAYSLAM_CHECK(o.frames >= 2 && o.stride >= 1, "need --frames >= 2 and --stride >= 1");
   RAYSLAM_CHECK(o.width >= 16 && o.height >= 16, "--width and --height must be at least 16");
   RAYSLAM_CHECK(o.window >= 0, "--window must be >= 0 (0: all keyframes)");
+  RAYSLAM_CHECK(o.backend_iters >= 0, "--backend-iters must be >= 0");
   RAYSLAM_CHECK(o.camera == "pinhole" || o.camera == "fisheye", "--camera must be pinhole or fisheye");
   RAYSLAM_CHECK(o.noise == "none" || o.noise == "default" || o.noise == "heavy",
                 "--noise must be none, default or heavy");
@@ -132,6 +135,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   cfg.height = opt.height;
   cfg.asynchronous = opt.async;
   cfg.backend.window = opt.window;
+  cfg.backend.max_iters = opt.backend_iters;
   slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);

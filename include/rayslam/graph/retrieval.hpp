@@ -7,8 +7,9 @@
 /// ASMK: features are quantised to a codebook of visual words; per image and word c the residuals are aggregated,
 /// V_c = Σ_{x→c} (x − μ_c), and binarised, b_c = sign(V_c). Two images score
 ///   S(X, Y) = γ(X)·γ(Y)·Σ_{c ∈ X∩Y} σ_α(u_c),  u_c = 1 − 2·hamming(b_c^X, b_c^Y)/dim,  σ_α(u) = u^α if u > τ else 0,
-/// with γ(X) = (#words of X)^(−1/2) (σ_α(1) = 1 for each of X's own words), so S(X, X) = 1. Queries use multiple
-/// assignment (each feature to its `query_assignments` nearest words), inserts one word (as the reference).
+/// with γ(X) = (#words of X)^(−1/2) (σ_α(1) = 1 for each of X's own words), so S(X, X) = 1 under single assignment.
+/// Queries use multiple assignment (each feature to its `query_assignments` nearest words), inserts one word (as the
+/// reference).
 ///
 /// The codebook is given, or learned online by k-means: it is (re)learned from all stored features whenever their
 /// number has doubled since the last training, up to `max_training_features`, after which it stays fixed; every
