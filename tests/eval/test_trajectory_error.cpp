@@ -2,11 +2,13 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <fstream>
 #include <random>
 #include <vector>
 
 #include "support/property.hpp"
 #include "rayslam/eval/trajectory_error.hpp"
+#include "rayslam/io/trajectory.hpp"
 
 using namespace rayslam;
 using lie::SE3d;
@@ -114,4 +116,28 @@ TEST_CASE("RPE: zero for a globally transformed copy; a known per-step error oth
   CHECK(d.translation.rmse == doctest::Approx(0.01).epsilon(1e-9));
   CHECK(d.rotation.max < 1e-12);
   CHECK_THROWS_AS(eval::trajectory_rpe(gt, drift, 0), Error);
+}
+
+TEST_CASE("ATE and RPE agree with evo 1.38.1 on real TUM estimates") {
+  // Values printed by (evo 1.38.1, pip):
+  //   evo_ape tum fr1_xyz_groundtruth.txt freiburg1_xyz-rgbdslam.txt -a --t_max_diff 0.02      → rmse 0.013473, max 0.034727
+  //   evo_ape tum fr1_xyz_groundtruth.txt freiburg1_xyz-ORB_kf_mono.txt -as --t_max_diff 0.01  → rmse 0.009755, median 0.007909
+  //   evo_rpe tum fr1_xyz_groundtruth.txt freiburg1_xyz-rgbdslam.txt -a --t_max_diff 0.02      → rmse 0.005759
+  const std::string dir = std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/";
+  if (!std::ifstream(dir + "fr1_xyz_groundtruth.txt").good()) {
+    MESSAGE("skipped: ../shared/data not found");
+    return;
+  }
+  const auto gt = io::read_trajectory(dir + "fr1_xyz_groundtruth.txt");
+  const auto rgbd = io::read_trajectory(dir + "estimates_evo/freiburg1_xyz-rgbdslam.txt");
+  const auto orb = io::read_trajectory(dir + "estimates_evo/freiburg1_xyz-ORB_kf_mono.txt");
+  const auto a = eval::trajectory_ate(gt, rgbd, eval::Alignment::se3, 0.02);
+  CHECK(a.error.rmse == doctest::Approx(0.013473).epsilon(1e-4));
+  CHECK(a.error.max == doctest::Approx(0.034727).epsilon(1e-4));
+  const auto b = eval::trajectory_ate(gt, orb, eval::Alignment::sim3, 0.01);
+  CHECK(b.pairs == 32);
+  CHECK(b.error.rmse == doctest::Approx(0.009755).epsilon(1e-4));
+  CHECK(b.error.median == doctest::Approx(0.007909).epsilon(1e-4));
+  const auto r = eval::trajectory_rpe(gt, rgbd, 1, eval::Alignment::se3, 0.02);
+  CHECK(r.translation.rmse == doctest::Approx(0.005759).epsilon(2e-4));
 }

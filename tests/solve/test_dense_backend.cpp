@@ -162,7 +162,7 @@ TEST_CASE("dense backend: one keyframe, an edge without matches, a disconnected 
   const robust::Huber<double> loss;
   SUBCASE("one keyframe: a clean no-op") {
     std::vector<Sim3d> T = {g.truth[0]};
-    const auto r = solve::optimize_dense(exec::seq, prm, model, loss, {g.kfs[0]}, {}, T);
+    const auto r = solve::optimize_dense(exec::seq, prm, model, loss, {g.kfs[0]}, std::vector<solve::DenseEdge>{}, T);
     CHECK(r.status == Status::ok);
     CHECK(r.iterations == 0);
   }

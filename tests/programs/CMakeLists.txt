@@ -1,0 +1,34 @@
+# Contract tests of the programs in build/bin (their command lines and JSON outputs are interfaces).
+set(RUN ${CMAKE_CURRENT_SOURCE_DIR}/run_program.cmake)
+set(DATA ${PROJECT_SOURCE_DIR}/../shared/data)
+set(OUT ${CMAKE_CURRENT_BINARY_DIR}/demo_out)
+add_test(NAME "program: rayslam-demo writes its outputs and JSON contract"
+         COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo>
+                 "-DARGS=--frames;12;--width;128;--height;96;--noise;none;--out;${OUT}"
+                 "-DKEYS=frames;keyframes;lost_frames;reloc_count;loop_edges;ate_kf_m;ate_all_m;path_length_m;frontend_ms_per_frame;backend_ms_per_keyframe;status"
+                 "-DEXPECT=frames=12;lost_frames=0;status=ok"
+                 "-DFILES=${OUT}/keyframes.tum;${OUT}/frames.tum;${OUT}/map.ply;${OUT}/report.json;${OUT}/trajectory.svg"
+                 -DOUTDIR=${OUT} -P ${RUN})
+add_test(NAME "program: rayslam-demo rejects bad arguments"
+         COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo> "-DARGS=--noise;loud" -DEXIT=1 -DKEYS= -P ${RUN})
+if(EXISTS ${DATA}/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt)
+  set(TUM ${DATA}/trajectories/tum_rgbd)
+  add_test(NAME "program: rayslam-ate on TUM fr1_xyz RGBD-SLAM (evo: rmse 0.013473)"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate>
+                   "-DARGS=${TUM}/fr1_xyz_groundtruth.txt;${TUM}/estimates_evo/freiburg1_xyz-rgbdslam.txt;--align;se3"
+                   "-DKEYS=pairs;rmse;mean;median;max;scale" "-DEXPECT=pairs=786" -P ${RUN})
+  add_test(NAME "program: rayslam-ate on the demo's output"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate>
+                   "-DARGS=${TUM}/fr1_xyz_groundtruth.txt;${OUT}/frames.tum" "-DKEYS=pairs;rmse;scale" -P ${RUN})
+  set_tests_properties("program: rayslam-ate on the demo's output" PROPERTIES
+                       DEPENDS "program: rayslam-demo writes its outputs and JSON contract")
+endif()
+if(EXISTS ${DATA}/posegraph/tinyGrid3D.g2o)
+  add_test(NAME "program: rayslam-pgo on tinyGrid3D"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-pgo> "-DARGS=${DATA}/posegraph/tinyGrid3D.g2o"
+                   "-DKEYS=poses;edges;iterations;initial_sesync;final_sesync;final_chi2;time_s;status"
+                   "-DEXPECT=status=ok" -P ${RUN})
+endif()
+add_test(NAME "program: rayslam-ate rejects a missing file"
+         COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate> "-DARGS=/nonexistent.txt;/nonexistent2.txt"
+                 -DEXIT=1 -DKEYS= -P ${RUN})
