@@ -32,3 +32,43 @@ TEST_CASE("README usage example") {
   CHECK(J.allFinite());
   CHECK(w == 1.0f);
 }
+
+#include <rayslam/slam.hpp>
+#include <rayslam/synth/network.hpp>
+
+namespace {
+/// The README's MyNetwork, here backed by the synthetic predictor.
+struct MyNetwork {
+  rayslam::synth::Network* net;
+  rayslam::slam::ImagePrediction mono(int frame) { return net->mono(frame); }
+  rayslam::slam::PairPrediction pair(int i, int j) { return net->pair(i, j); }
+};
+}  // namespace
+
+TEST_CASE("README system example") {
+  using namespace rayslam;
+  std::vector<lie::SE3d> T;
+  std::vector<Eigen::Vector3d> c;
+  std::vector<double> timestamp;
+  for (int i = 0; i < 6; ++i) {
+    T.emplace_back(lie::SO3d::exp(Eigen::Vector3d(0, 0.02 * i, 0)), Eigen::Vector3d(0.02 * i, 0, 0));
+    c.push_back(T.back().translation());
+    timestamp.push_back(0.1 * i);
+  }
+  const synth::Predictor P(synth::Scene::around(c, 1), synth::ImagingModel::pinhole(64, 48, 50), synth::NoiseModel::none());
+  synth::Network synthetic(P, T);
+  const int n = 6;
+  // ---- begin README snippet (system) ----
+  MyNetwork net{&synthetic};
+  slam::SystemConfig cfg;
+  cfg.width = 64;   // (not in the README: the synthetic images here are small)
+  cfg.height = 48;
+  exec::ThreadPool pool(4);
+  slam::System<MyNetwork, residual::RayDistance<double>, exec::Par> sys(net, cfg, {}, exec::Par(pool));
+  for (int f = 0; f < n; ++f) sys.process(f, timestamp[f]);
+  const auto poses = sys.frame_poses();
+  const auto map = sys.dense_map();
+  // ---- end README snippet (system) ----
+  CHECK(poses.size() == 6);
+  CHECK(map.size() > 0);
+}
