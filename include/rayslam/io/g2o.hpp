@@ -48,8 +48,8 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
     ls >> tag;
     const std::vector<double> v = detail::parse_numbers(ls, name + ":" + std::to_string(lineno));
     auto integer = [&](double x, const char* what) {
-      RAYSLAM_CHECK(x == std::floor(x) && std::abs(x) < 1e15, name << ":" << lineno << ": " << what << " '" << x
-                                                                    << "' is not an integer id");
+      RAYSLAM_CHECK(x == std::floor(x) && std::abs(x) <= 2147483647.0,
+                    name << ":" << lineno << ": " << what << " '" << x << "' is not an integer id in the 32-bit range");
       return long(x);
     };
     if (tag == "VERTEX_SE3:QUAT") {

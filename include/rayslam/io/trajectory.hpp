@@ -33,27 +33,54 @@ inline std::vector<double> numbers(std::string line, const std::string& where) {
   return parse_numbers(line, where);
 }
 inline bool skip(const std::string& line) { return blank_or_comment(line, "#%"); }
-/// fn(numbers, "file:line") for every data line of a text file (comments and blank lines skipped).
+/// fn(numbers, "name:line") for every data line of a text stream (comments and blank lines skipped).
+template <class Fn>
+void for_each_data_line(std::istream& in, const std::string& name, Fn&& fn) {
+  std::string line;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    if (skip(line)) continue;
+    const std::string where = name + ":" + std::to_string(lineno);
+    fn(numbers(line, where), where);
+  }
+}
+/// The same over a file.
 template <class Fn>
 void for_each_data_line(const std::string& path, Fn&& fn) {
   std::ifstream f(path);
   RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
-  std::string line;
-  for (int lineno = 1; std::getline(f, line); ++lineno) {
-    if (skip(line)) continue;
-    const std::string where = path + ":" + std::to_string(lineno);
-    fn(numbers(line, where), where);
-  }
+  for_each_data_line(f, path, std::forward<Fn>(fn));
 }
 }  // namespace detail
 
-inline std::vector<StampedPose> read_euroc(const std::string& path) {
+/// EuRoC text from a stream (`name` for messages); read_euroc opens a file.
+inline std::vector<StampedPose> parse_euroc(std::istream& in, const std::string& name) {
   std::vector<StampedPose> out;
-  detail::for_each_data_line(path, [&](const std::vector<double>& v, const std::string& where) {
+  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
     RAYSLAM_CHECK(v.size() >= 8, where << ": expected at least 8 fields (t[ns] px py pz qw qx qy qz), got " << v.size());
     const Eigen::Quaterniond q(v[4], v[5], v[6], v[7]);
     RAYSLAM_CHECK(q.norm() > 1e-12, where << ": zero quaternion");
     out.push_back({v[0] * 1e-9, lie::SE3d(q, Eigen::Vector3d(v[1], v[2], v[3]))});
+  });
+  return out;
+}
+inline std::vector<StampedPose> read_euroc(const std::string& path) {
+  std::ifstream f(path);
+  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  return parse_euroc(f, path);
+}
+
+/// KITTI poses from a stream; `times` (optional) gives one timestamp per pose, else the index is used.
+inline std::vector<StampedPose> parse_kitti(std::istream& in, const std::string& name,
+                                            const std::vector<double>& times = {}, const std::string& times_name = "") {
+  std::vector<StampedPose> out;
+  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
+    RAYSLAM_CHECK(v.size() == 12, where << ": expected 12 fields (row-major 3x4 [R|t]), got " << v.size());
+    RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
+                  where << ": more poses than timestamps in '" << times_name << "'");
+    Eigen::Matrix<double, 3, 4> m;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) m(r, c) = v[std::size_t(4 * r + c)];
+    out.push_back({times.empty() ? double(out.size()) : times[out.size()], lie::SE3d::from_matrix(m)});
   });
   return out;
 }
@@ -66,28 +93,25 @@ inline std::vector<StampedPose> read_kitti(const std::string& path, const std::s
       times.push_back(v[0]);
     });
   }
-  std::vector<StampedPose> out;
-  detail::for_each_data_line(path, [&](const std::vector<double>& v, const std::string& where) {
-    RAYSLAM_CHECK(v.size() == 12, where << ": expected 12 fields (row-major 3x4 [R|t]), got " << v.size());
-    RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
-                  where << ": more poses than timestamps in '" << times_path << "'");
-    Eigen::Matrix<double, 3, 4> m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) m(r, c) = v[std::size_t(4 * r + c)];
-    out.push_back({times.empty() ? double(out.size()) : times[out.size()], lie::SE3d::from_matrix(m)});
-  });
-  return out;
+  std::ifstream f(path);
+  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  return parse_kitti(f, path, times, times_path);
 }
 
-inline std::vector<StampedPose> read_index_stamped(const std::string& path) {
+inline std::vector<StampedPose> parse_index_stamped(std::istream& in, const std::string& name) {
   std::vector<StampedPose> out;
-  detail::for_each_data_line(path, [&](const std::vector<double>& v, const std::string& where) {
+  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
     RAYSLAM_CHECK(v.size() == 7, where << ": expected 7 fields (tx ty tz qx qy qz qw), got " << v.size());
     const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
     RAYSLAM_CHECK(q.norm() > 1e-12, where << ": zero quaternion");
     out.push_back({double(out.size()), lie::SE3d(q, Eigen::Vector3d(v[0], v[1], v[2]))});
   });
   return out;
+}
+inline std::vector<StampedPose> read_index_stamped(const std::string& path) {
+  std::ifstream f(path);
+  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  return parse_index_stamped(f, path);
 }
 
 /// Checks (strict) or restores (sort_and_dedupe) strictly increasing timestamps; returns how many poses were dropped
