@@ -9,9 +9,11 @@
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
 //              [--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]
-// (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison.)
+// (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
+//  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr.)
 // Progress on stderr; the last line of stdout is one JSON object. With --out DIR it writes DIR/keyframes.tum,
 // DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -37,7 +39,7 @@ struct Options {
   std::string trajectory =
       std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
-  int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10;
+  int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
   bool calibrated = false, async = false;
   unsigned seed = 1;
 };
@@ -45,7 +47,7 @@ struct Options {
 const char* kUsage =
     "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
     "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
-    "[--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]\n";
+    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -79,6 +81,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--height") o.height = integer();
     else if (a == "--window") o.window = integer();
     else if (a == "--backend-iters") o.backend_iters = integer();
+    else if (a == "--memory-every") o.memory_every = integer();
     else if (a == "--out") o.out = value();
     else if (a == "--calibrated") o.calibrated = true;
     else if (a == "--async") o.async = true;
@@ -121,10 +124,26 @@ std::vector<io::StampedPose> synthetic_loop(int n) {
   return v;
 }
 
+/// Resident set size in MiB (Linux /proc; 0 elsewhere).
+double rss_mib() {
+  std::ifstream f("/proc/self/status");
+  std::string key;
+  while (f >> key) {
+    if (key == "VmRSS:") {
+      double kb = 0;
+      f >> kb;
+      return kb / 1024.0;
+    }
+    std::getline(f, key);
+  }
+  return 0.0;
+}
+
 struct Summary {
   int frames = 0, keyframes = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
   double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
   std::string status;
+  std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes, RSS MiB)
 };
 
 template <class Model, class Policy>
@@ -137,8 +156,13 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   cfg.backend.window = opt.window;
   cfg.backend.max_iters = opt.backend_iters;
   slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
+  std::vector<std::array<double, 3>> memory;
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);
+    if (opt.memory_every > 0 && (f % std::size_t(opt.memory_every) == 0 || f + 1 == gt.size())) {
+      memory.push_back({double(f), double(sys.num_keyframes()), rss_mib()});
+      std::fprintf(stderr, "memory: frame %zu, %d keyframes, RSS %.1f MiB\n", f, sys.num_keyframes(), memory.back()[2]);
+    }
     if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
         r.outcome == slam::FrameOutcome::new_keyframe || f % 20 == 0)
       std::fprintf(stderr, "frame %zu/%zu: %s (keyframe %d, match %.2f, %d iterations)\n", f, gt.size() - 1,
@@ -156,6 +180,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
     gt_kf.push_back(gt[std::size_t(k.frame)]);
   }
   Summary s;
+  s.memory = memory;
   s.frames = int(frames.size());
   s.keyframes = int(st.keyframes.size());
   s.lost = st.lost_frames;
@@ -209,6 +234,9 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
       rep << (e ? ", " : "") << "{\"i\": " << st.edges[e].i << ", \"j\": " << st.edges[e].j << ", \"kind\": \""
           << slam::to_string(st.edges[e].kind) << "\", \"frac_ij\": " << st.edges[e].frac_ij
           << ", \"frac_ji\": " << st.edges[e].frac_ji << "}";
+    rep << "],\n  \"memory_curve\": [";
+    for (std::size_t k = 0; k < s.memory.size(); ++k)
+      rep << (k ? ", " : "") << "[" << s.memory[k][0] << ", " << s.memory[k][1] << ", " << s.memory[k][2] << "]";
     rep << "],\n  \"status\": \"" << s.status << "\"\n}\n";
   }
   return s;

@@ -433,7 +433,8 @@ TEST_CASE("bad input 32: a truncated g2o file → Error with file:line") {
 
 TEST_CASE("bad input 33: binary bytes in a g2o file → Error") {
   CHECK_THROWS_AS(parse_g2o(std::string("\x7f" "ELF\x02\x01\x01\x00\xff\xfe", 10)), Error);
-  CHECK_THROWS_AS(parse_g2o(std::string("VERTEX_SE3:QUAT 0 0 0 \x00\x01 0 0 0 1\n", 36)), Error);
+  static const char with_nul[] = "VERTEX_SE3:QUAT 0 0 0 \x00\x01 0 0 0 1\n";
+  CHECK_THROWS_AS(parse_g2o(std::string(with_nul, sizeof with_nul - 1)), Error);
 }
 
 TEST_CASE("bad input 34: huge numbers and ids in g2o → Error (overflow, ids beyond 32 bits)") {

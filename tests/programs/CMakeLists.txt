@@ -32,3 +32,9 @@ endif()
 add_test(NAME "program: rayslam-ate rejects a missing file"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate> "-DARGS=/nonexistent.txt;/nonexistent2.txt"
                  -DEXIT=1 -DKEYS= -P ${RUN})
+foreach(policy seq par)
+  add_test(NAME "program: rayslam-demo --policy ${policy} is bitwise deterministic across runs"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo>
+                   "-DARGS=--frames;16;--width;96;--height;72;--noise;heavy;--policy;${policy}"
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/determinism_${policy} -P ${CMAKE_CURRENT_SOURCE_DIR}/determinism.cmake)
+endforeach()

@@ -27,7 +27,9 @@ inline std::vector<double> parse_numbers(std::istream& in, const std::string& wh
   while (in >> tok) {
     char* end = nullptr;
     const double x = std::strtod(tok.c_str(), &end);
-    RAYSLAM_CHECK(end && *end == '\0', where << ": field " << v.size() + 1 << " '" << tok << "' is not a number");
+    // The whole token must be the number: an embedded NUL (binary input) must not end the conversion early.
+    RAYSLAM_CHECK(end == tok.c_str() + tok.size() && end != tok.c_str(),
+                  where << ": field " << v.size() + 1 << " is not a number");
     RAYSLAM_CHECK(std::isfinite(x), where << ": field " << v.size() + 1 << " '" << tok << "' is not finite");
     v.push_back(x);
   }

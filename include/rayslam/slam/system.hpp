@@ -139,7 +139,8 @@ class System {
     std::vector<solve::DenseKeyframe> views;
     for (const auto& k : kfs_) views.push_back(k->view());
     std::vector<const solve::DenseEdge*> edges;
-    for (const auto& e : edges_) edges.push_back(&e);
+    for (const auto& e : edges_)
+      if (!e.idx.empty()) edges.push_back(&e);
     return solve::dense_marginal_covariances(policy_, cfg_.backend, model_, loss_, views, edges, T_WC_, which);
   }
 
@@ -526,7 +527,8 @@ class System {
       std::lock_guard<std::mutex> l(state_m_);
       for (const auto& k : kfs_) kfs.push_back(k.get());
       T = T_WC_;
-      for (const auto& e : edges_) edge_ptrs.push_back(&e);
+      for (const auto& e : edges_)
+        if (!e.idx.empty()) edge_ptrs.push_back(&e);  // released edges (outside the window for good) are skipped
       current = cur_;
     }
     if (kfs.size() < 2 || edge_ptrs.empty()) return;
@@ -547,12 +549,29 @@ class System {
     const auto res = solve::optimize_dense(policy_, cfg_.backend, model_, loss_, views, edge_ptrs, T);
     std::lock_guard<std::mutex> l(state_m_);
     last_backend_ = res;
+    release_inactive_edges(int(T.size()));
     const std::size_t n = T.size();
     for (std::size_t k = 0; k < n; ++k) T_WC_[k] = T[k];
     // Keyframes created while this ran were placed from their parent's old pose: carry the correction over.
     for (std::size_t k = n; k < T_WC_.size(); ++k) {
       const int p = parent_[k];
       if (p >= 0 && std::size_t(p) < n) T_WC_[k] = T[std::size_t(p)] * T_before[std::size_t(p)].inverse() * T_WC_[k];
+    }
+  }
+
+  /// Windowed backend: an edge whose two keyframes are both older than the window can never be optimised again
+  /// (the window only moves forward), so its per-pixel arrays are freed; memory then grows with keyframes by their
+  /// canonical maps and features only. The edge's EdgeInfo stays. Called under state_m_.
+  void release_inactive_edges(int n) {
+    if (cfg_.backend.window <= 0) return;
+    const int oldest_free = n - cfg_.backend.window;
+    for (auto& e : edges_) {
+      if (e.idx.empty() || e.i >= oldest_free || e.j >= oldest_free) continue;
+      std::vector<std::int32_t>().swap(e.idx);
+      std::vector<std::uint8_t>().swap(e.valid);
+      std::vector<float>().swap(e.q);
+      std::vector<float>().swap(e.p_sub);
+      ++released_edges_;
     }
   }
 
@@ -582,7 +601,7 @@ class System {
   std::vector<EdgeInfo> edge_info_;
   std::vector<FramePose> records_;
   graph::AsmkRetrieval retrieval_;
-  int lost_ = 0, reloc_count_ = 0;
+  int lost_ = 0, reloc_count_ = 0, released_edges_ = 0;
   double backend_s_ = 0;
   int backend_runs_ = 0;
   solve::DenseBackendResult last_backend_;

@@ -1,0 +1,17 @@
+# Runs rayslam-demo twice with the same arguments into two folders and requires bitwise-identical trajectories and
+# maps (the seq policy and the synchronous system are deterministic).  -DPROGRAM=... -DARGS=... -DOUT=dir
+foreach(run a b)
+  file(REMOVE_RECURSE "${OUT}/${run}")
+  file(MAKE_DIRECTORY "${OUT}/${run}")
+  execute_process(COMMAND "${PROGRAM}" ${ARGS} --out "${OUT}/${run}" RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "run ${run} failed (${rc}): ${err}")
+  endif()
+endforeach()
+foreach(f frames.tum keyframes.tum map.ply)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files "${OUT}/a/${f}" "${OUT}/b/${f}" RESULT_VARIABLE diff)
+  if(NOT diff EQUAL 0)
+    message(FATAL_ERROR "${f} differs between two identical runs")
+  endif()
+endforeach()
+message(STATUS "two runs: identical frames.tum, keyframes.tum, map.ply")
