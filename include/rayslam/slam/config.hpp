@@ -33,9 +33,10 @@ struct SystemConfig {
   double retrieval_min_score = 5e-3;
   graph::AsmkParams retrieval;
   /// Retrieval features of a keyframe; default: its descriptors D at a `feature_stride` grid, the `max_features`
-  /// with the highest Q (the analogue of the encoder tokens ASMK uses in the reference).
+  /// with the highest Q (the analogue of the encoder tokens ASMK uses in the reference: 16×16 patches at 512×384).
+  /// feature_stride 0 = automatic: width / 32 (16 at 512 wide), at least 1, so small images keep a 32-column grid.
   std::function<graph::FeatureSet(int frame, const ImagePrediction&)> features;
-  int feature_stride = 16, max_features = 300;
+  int feature_stride = 0, max_features = 300;
 
   double reloc_min_match_frac = 0.3;  ///< §6: relocalisation edge acceptance
   bool reloc_strict = true;           ///< every candidate edge must pass

@@ -48,8 +48,9 @@ class System {
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
       : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss), retrieval_(cfg_.retrieval) {
     RAYSLAM_CHECK(cfg_.width >= 1 && cfg_.height >= 1, "System: image size " << cfg_.width << "x" << cfg_.height);
-    RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 1 && cfg_.max_features >= 0,
-                  "System: retrieval_k, feature_stride and max_features must be non-negative (stride ≥ 1)");
+    RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 0 && cfg_.max_features >= 0,
+                  "System: retrieval_k, feature_stride and max_features must be non-negative");
+    if (cfg_.feature_stride == 0) cfg_.feature_stride = std::max(1, cfg_.width / 32);
     if (cfg_.asynchronous) worker_ = std::thread([this] { backend_loop(); });
   }
   System(const System&) = delete;
