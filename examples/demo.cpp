@@ -11,7 +11,8 @@
 //              [--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
 //  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr.)
-// Progress on stderr; the last line of stdout is one JSON object. With --out DIR it writes DIR/keyframes.tum,
+// Progress on stderr; the last line of stdout is one JSON object. `--trajectory synthetic:circuit` drives laps of a
+// 1 m circle instead of a file (long runs). With --out DIR it writes DIR/keyframes.tum,
 // DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
 #include <array>
 #include <chrono>
@@ -112,6 +113,18 @@ io::TrajectoryFormat format_of(const std::string& f) {
   if (f == "kitti") return io::TrajectoryFormat::kitti;
   if (f == "index") return io::TrajectoryFormat::index;
   throw Error("--format must be auto, tum, euroc, kitti or index");
+}
+
+/// Laps of a 1 m circle (one per 400 frames), the camera looking along the path and slightly inward: a bounded,
+/// revisiting trajectory of any length (`--trajectory synthetic:circuit`), for long runs.
+std::vector<io::StampedPose> synthetic_circuit(int n) {
+  std::vector<io::StampedPose> v;
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * M_PI * i / 400.0;
+    const Eigen::Vector3d c(std::cos(a), 0.05 * std::sin(3.0 * a), std::sin(a));
+    v.push_back({i / 30.0, SE3d(lie::SO3d::exp(Eigen::Vector3d(0, -a - 0.35, 0)), c)});
+  }
+  return v;
 }
 
 /// A slow loop, for machines without ../shared/data.
@@ -249,7 +262,10 @@ int main(int argc, char** argv) {
     const Options opt = parse(argc, argv);
     std::vector<io::StampedPose> traj;
     std::string source = opt.trajectory;
-    if (std::ifstream(opt.trajectory).good()) {
+    if (opt.trajectory == "synthetic:circuit") {
+      traj = synthetic_circuit(opt.frames * opt.stride);
+      source = "synthetic circuit";
+    } else if (std::ifstream(opt.trajectory).good()) {
       int dropped = 0;
       traj = io::read_trajectory(opt.trajectory, format_of(opt.format), io::TimestampOrder::sort_and_dedupe, &dropped);
       if (dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", dropped);
