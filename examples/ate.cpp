@@ -14,14 +14,6 @@
 using namespace rayslam;
 
 namespace {
-io::TrajectoryFormat format_of(const std::string& f) {
-  if (f == "auto") return io::TrajectoryFormat::automatic;
-  if (f == "tum") return io::TrajectoryFormat::tum;
-  if (f == "euroc") return io::TrajectoryFormat::euroc;
-  if (f == "kitti") return io::TrajectoryFormat::kitti;
-  if (f == "index") return io::TrajectoryFormat::index;
-  throw Error("format must be auto, tum, euroc, kitti or index, got '" + f + "'");
-}
 const char* kUsage =
     "rayslam-ate GT EST [--align sim3|se3|none] [--max-dt S] [--format auto|tum|euroc|kitti|index] "
     "[--est-format auto|tum|euroc|kitti|index] [--rpe-delta N] [--strict]\n";
@@ -61,8 +53,8 @@ int main(int argc, char** argv) {
     RAYSLAM_CHECK(!gt_path.empty() && !est_path.empty(), "need GT and EST files\n" << kUsage);
     const auto order = strict ? io::TimestampOrder::strict : io::TimestampOrder::sort_and_dedupe;
     int dg = 0, de = 0;
-    const auto gt = io::read_trajectory(gt_path, format_of(fmt), order, &dg);
-    const auto est = io::read_trajectory(est_path, format_of(est_fmt), order, &de);
+    const auto gt = io::read_trajectory(gt_path, io::trajectory_format_from_string(fmt), order, &dg);
+    const auto est = io::read_trajectory(est_path, io::trajectory_format_from_string(est_fmt), order, &de);
     if (dg) std::fprintf(stderr, "rayslam-ate: %s: dropped %d duplicate timestamps\n", gt_path.c_str(), dg);
     if (de) std::fprintf(stderr, "rayslam-ate: %s: dropped %d duplicate timestamps\n", est_path.c_str(), de);
     const auto mode = eval::alignment_from_string(align);

@@ -106,15 +106,6 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-io::TrajectoryFormat format_of(const std::string& f) {
-  if (f == "auto") return io::TrajectoryFormat::automatic;
-  if (f == "tum") return io::TrajectoryFormat::tum;
-  if (f == "euroc") return io::TrajectoryFormat::euroc;
-  if (f == "kitti") return io::TrajectoryFormat::kitti;
-  if (f == "index") return io::TrajectoryFormat::index;
-  throw Error("--format must be auto, tum, euroc, kitti or index");
-}
-
 /// Laps of a 1 m circle (one per 400 frames), the camera looking along the path and slightly inward: a bounded,
 /// revisiting trajectory of any length (`--trajectory synthetic:circuit`), for long runs.
 std::vector<io::StampedPose> synthetic_circuit(int n) {
@@ -267,7 +258,7 @@ int main(int argc, char** argv) {
       source = "synthetic circuit";
     } else if (std::ifstream(opt.trajectory).good()) {
       int dropped = 0;
-      traj = io::read_trajectory(opt.trajectory, format_of(opt.format), io::TimestampOrder::sort_and_dedupe, &dropped);
+      traj = io::read_trajectory(opt.trajectory, io::trajectory_format_from_string(opt.format), io::TimestampOrder::sort_and_dedupe, &dropped);
       if (dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", dropped);
     } else {
       std::fprintf(stderr, "rayslam-demo: '%s' not found, using a synthetic trajectory\n", opt.trajectory.c_str());

@@ -25,6 +25,16 @@ namespace io {
 enum class TrajectoryFormat { automatic, tum, euroc, kitti, index };
 enum class TimestampOrder { strict, sort_and_dedupe, as_is };
 
+/// "auto", "tum", "euroc", "kitti" or "index" (command-line spelling); anything else is an Error.
+inline TrajectoryFormat trajectory_format_from_string(const std::string& f) {
+  if (f == "auto") return TrajectoryFormat::automatic;
+  if (f == "tum") return TrajectoryFormat::tum;
+  if (f == "euroc") return TrajectoryFormat::euroc;
+  if (f == "kitti") return TrajectoryFormat::kitti;
+  if (f == "index") return TrajectoryFormat::index;
+  throw Error("trajectory format must be auto, tum, euroc, kitti or index, got '" + f + "'");
+}
+
 namespace detail {
 /// Numbers of one line, commas treated as spaces (EuRoC's csv).
 inline std::vector<double> numbers(std::string line, const std::string& where) {
