@@ -18,3 +18,11 @@ if(Ceres_FOUND)  # found by the top-level CMakeLists, before CHOLMOD
 else()
   message(STATUS "rayslam: Ceres not found, bench_pose_graph (the side-by-side pose-graph benchmark) is skipped")
 endif()
+
+if(RAYSLAM_WITH_CUDA)
+  add_executable(bench_gpu bench_gpu.cu)
+  target_link_libraries(bench_gpu PRIVATE rayslam::rayslam rayslam_cuda_flags benchmark::benchmark)
+  target_include_directories(bench_gpu PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  set_target_properties(bench_gpu PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
+                                             RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+endif()

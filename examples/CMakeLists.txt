@@ -8,3 +8,11 @@ set_target_properties(rayslam-pgo PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_
 add_executable(rayslam-ate ate.cpp)
 target_link_libraries(rayslam-ate PRIVATE rayslam::rayslam)
 set_target_properties(rayslam-ate PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+
+# With nvcc, the demo is compiled as CUDA so that --policy cuda runs the System on exec::Cuda.
+if(RAYSLAM_WITH_CUDA)
+  set_source_files_properties(demo.cpp PROPERTIES LANGUAGE CUDA)
+  target_compile_definitions(rayslam-demo PRIVATE RAYSLAM_DEMO_CUDA=1)
+  target_link_libraries(rayslam-demo PRIVATE rayslam_cuda_flags)
+  set_target_properties(rayslam-demo PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON)
+endif()

@@ -29,6 +29,9 @@
 #include "rayslam/residual/models.hpp"
 #include "rayslam/slam/system.hpp"
 #include "rayslam/synth/network.hpp"
+#ifdef RAYSLAM_DEMO_CUDA
+#include "rayslam/cuda.cuh"  // this build compiles the demo as CUDA: --policy cuda is available
+#endif
 
 using namespace rayslam;
 using lie::SE3d;
@@ -101,7 +104,10 @@ Options parse(int argc, char** argv) {
   RAYSLAM_CHECK(o.noise == "none" || o.noise == "default" || o.noise == "heavy",
                 "--noise must be none, default or heavy");
   RAYSLAM_CHECK(o.policy == "seq" || o.policy == "par" || o.policy == "cuda", "--policy must be seq, par or cuda");
-  RAYSLAM_CHECK(o.policy != "cuda", "--policy cuda: the CUDA policy is not part of this build yet (seq or par)");
+#ifndef RAYSLAM_DEMO_CUDA
+  RAYSLAM_CHECK(o.policy != "cuda", "--policy cuda: this build has no CUDA (configure with nvcc on the PATH); use seq "
+                                    "or par");
+#endif
   RAYSLAM_CHECK(!(o.calibrated && o.camera == "fisheye"), "--calibrated needs --camera pinhole");
   return o;
 }
@@ -290,6 +296,13 @@ int main(int argc, char** argv) {
     if (opt.policy == "seq") {
       if (opt.calibrated) s = run(opt, net, gt, calib, exec::seq, source);
       else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::seq, source);
+    } else if (opt.policy == "cuda") {
+#ifdef RAYSLAM_DEMO_CUDA
+      cuda::Context ctx;
+      std::fprintf(stderr, "CUDA device: %s\n", ctx.name().c_str());
+      if (opt.calibrated) s = run(opt, net, gt, calib, exec::Cuda(ctx), source);
+      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+#endif
     } else {
       if (opt.calibrated) s = run(opt, net, gt, calib, exec::Par(pool), source);
       else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);

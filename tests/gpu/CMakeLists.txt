@@ -1,8 +1,18 @@
 # GPU tests: compiled whenever nvcc is found (also on CI machines without a GPU); they exit 77 without a device and
 # CTest reports them as skipped.
-add_executable(test_gpu_foundation_smoke test_gpu_foundation_smoke.cu)
-target_link_libraries(test_gpu_foundation_smoke PRIVATE rayslam::rayslam rayslam_cuda_flags)
-target_include_directories(test_gpu_foundation_smoke PRIVATE ${PROJECT_SOURCE_DIR}/cuda)
-set_target_properties(test_gpu_foundation_smoke PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON)
-add_test(NAME gpu_foundation_smoke COMMAND test_gpu_foundation_smoke)
-set_tests_properties(gpu_foundation_smoke PROPERTIES SKIP_RETURN_CODE 77 LABELS gpu)
+function(rayslam_add_gpu_test name source)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE rayslam::rayslam rayslam_cuda_flags ${ARGN})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cuda ${PROJECT_SOURCE_DIR}/tests)
+  set_target_properties(${name} PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON)
+  string(REGEX REPLACE "^test_" "" short ${name})
+  add_test(NAME ${short} COMMAND ${name})
+  set_tests_properties(${short} PROPERTIES SKIP_RETURN_CODE 77 LABELS gpu)
+endfunction()
+
+# The foundation (groups, cameras, losses) per element, GPU against CPU.
+rayslam_add_gpu_test(test_gpu_foundation_smoke test_gpu_foundation_smoke.cu)
+# exec::Cuda against exec::seq: matching, tracking, fusion, backend blocks; runtime errors.
+rayslam_add_gpu_test(test_gpu_parity test_gpu_parity.cu doctest::doctest)
+# slam::System on exec::Cuda against exec::seq.
+rayslam_add_gpu_test(test_gpu_system test_gpu_system.cu doctest::doctest)

@@ -51,7 +51,7 @@ struct Pinhole {
     return k;
   }
 
-  RAYSLAM_HD bool valid_point(const Vector3& X) const { return X.allFinite() && X.z() > depth_eps; }
+  RAYSLAM_HD bool valid_point(const Vector3& X) const { return sm::all_finite(X) && X.z() > depth_eps; }
 
   /// π(X). Call only on valid points (z ≤ 0 gives a meaningless but finite-or-Inf result, never a crash).
   RAYSLAM_HD Measurement project(const Vector3& X, ProjectJacobian* J_m_X = nullptr) const {

@@ -11,6 +11,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/hd.hpp"
+#include "rayslam/core/scalar.hpp"
 
 namespace rayslam {
 
@@ -95,7 +96,9 @@ RAYSLAM_HD inline bool bilinear_point(const ImageView<T, 3>& v, double x, double
                               : (r10 < r01 ? (r10 < r11 ? r10 : r11) : (r01 < r11 ? r01 : r11));
   const double hi = r00 > r10 ? (r00 > r01 ? (r00 > r11 ? r00 : r11) : (r01 > r11 ? r01 : r11))
                               : (r10 > r01 ? (r10 > r11 ? r10 : r11) : (r01 > r11 ? r01 : r11));
-  const bool ok = out->allFinite() && hi - lo <= max_rel_range_step * out->norm();
+  const Eigen::Vector3d& o = *out;
+  const bool finite = sm::isfinite(o.x()) && sm::isfinite(o.y()) && sm::isfinite(o.z());
+  const bool ok = finite && hi - lo <= max_rel_range_step * sm::sqrt(o.squaredNorm());
   if (!ok) out->setConstant(std::numeric_limits<double>::quiet_NaN());
   return ok;
 }

@@ -22,6 +22,15 @@ template <class S> RAYSLAM_HD inline S atan2(const S& y, const S& x) { using std
 template <class S> RAYSLAM_HD inline S abs(const S& x) { using std::abs; return abs(x); }
 template <class S> RAYSLAM_HD inline bool isfinite(const S& x) { using std::isfinite; return isfinite(x); }
 
+/// Every coefficient finite. Eigen's allFinite() is host-only code under nvcc; this one is device-callable.
+template <class Derived>
+RAYSLAM_HD inline bool all_finite(const Eigen::DenseBase<Derived>& m) {
+  for (Eigen::Index c = 0; c < m.cols(); ++c)
+    for (Eigen::Index r = 0; r < m.rows(); ++r)
+      if (!isfinite(m(r, c))) return false;
+  return true;
+}
+
 /// Machine epsilon of the scalar (for Jets: of the underlying real, compared through the Jet's value).
 template <class S> RAYSLAM_HD inline S epsilon() { return Eigen::NumTraits<S>::epsilon(); }
 

@@ -13,6 +13,7 @@
 #include <functional>
 #include <mutex>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 #include "rayslam/core/error.hpp"
@@ -116,6 +117,14 @@ struct Par {
 };
 
 inline constexpr Seq seq{};
+
+/// True for policies whose work runs on a device (they declare `static constexpr bool is_device = true`). The
+/// algorithms forward such policies to device_* overloads found by argument-dependent lookup in the policy's
+/// namespace (rayslam::cuda for exec::Cuda), so the CPU headers never include device code.
+template <class P, class = void>
+struct is_device_policy : std::false_type {};
+template <class P>
+struct is_device_policy<P, std::void_t<decltype(P::is_device)>> : std::bool_constant<P::is_device> {};
 
 /// fn(i) for every i in [0, n).
 template <class Policy, class Fn>

@@ -89,18 +89,25 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
     D11.check("match: D11", X11.width, X11.height);
     D21.check("match: D21", X11.width, X11.height);
   }
-  const int W = X11.width, H = X11.height, N = W * H;
-  ws.rays.resize(std::size_t(N) * 9);
-  float* rays = ws.rays.data();
-  exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_rays(X11, int(k % W), int(k / W), rays + 9 * k); });
-  const ImageView<float, 9> rw(rays, W, H);
-  exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_gradients(rw, int(k % W), int(k / W)); });
-  const ImageView<const float, 9> rv(rays, W, H);
-  const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();
-  const ImageView<const T, F> d21 = refine ? D21 : ImageView<const T, F>();
-  exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-    match_pixel<S, T, F>(int(n), rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
-  });
+  if constexpr (exec::is_device_policy<Policy>::value) {
+    // Host views through the device policy: rayslam/cuda/match.cuh uploads, runs the same per-pixel steps, downloads.
+    (void)ws;
+    device_match_into(policy, prm, X11, X21, refine ? D11 : ImageView<const T, F>(), refine ? D21 : ImageView<const T, F>(),
+                      idx_init, idx_out, valid_out, p_out);
+  } else {
+    const int W = X11.width, H = X11.height, N = W * H;
+    ws.rays.resize(std::size_t(N) * 9);
+    float* rays = ws.rays.data();
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_rays(X11, int(k % W), int(k / W), rays + 9 * k); });
+    const ImageView<float, 9> rw(rays, W, H);
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_gradients(rw, int(k % W), int(k / W)); });
+    const ImageView<const float, 9> rv(rays, W, H);
+    const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();
+    const ImageView<const T, F> d21 = refine ? D21 : ImageView<const T, F>();
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+      match_pixel<S, T, F>(int(n), rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
+    });
+  }
 }
 
 /// Convenience form returning a MatchResult. `idx_init` (optional) holds X21.size() initial matches.

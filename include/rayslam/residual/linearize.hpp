@@ -47,29 +47,113 @@ RAYSLAM_HD inline bool residual_and_jacobian(const Model& model, const lie::Sim3
   return true;
 }
 
+/// The correspondence's rows scaled by √(s²ρ′): Jw (Dim×7) and rw = √(s²ρ′)·r, and its robust cost ½Σρ, at P = T·X_s.
+/// False when the model rejects it or a value is non-finite. Shared by every accumulator below.
 template <class Model, class Loss, class S>
-RAYSLAM_HD inline bool accumulate_pose(const Model& model, const Loss& loss, robust::Weighting mode,
-                                       const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
-                                       const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q, NormalEquations7<S>& ne) {
+RAYSLAM_HD inline bool weighted_pose_rows(const Model& model, const Loss& loss, robust::Weighting mode,
+                                          const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
+                                          const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
+                                          Eigen::Matrix<S, Model::Dim, 7>& Jw, typename Model::Residual& rws, S& cost) {
   typename Model::Residual r, s;
   Eigen::Matrix<S, Model::Dim, 7> J;
   if (!residual_and_jacobian(model, T, Xs, Xm, um, vm, q, &r, &J, &s)) return false;
   const typename Model::Residual w = s.cwiseProduct(r);
-  if (!w.allFinite() || !J.allFinite()) return false;
+  if (!sm::all_finite(w) || !sm::all_finite(J)) return false;
   const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
-  ne.cost += robust::robust_cost(loss, w, mode);
-  // Rows scaled by √(s²ρ′): H += JwᵀJw, g += Jwᵀ(√(s²ρ′)·r).
-  Eigen::Matrix<S, Model::Dim, 7> Jw;
-  typename Model::Residual rws;
+  cost = robust::robust_cost(loss, w, mode);
   for (int k = 0; k < Model::Dim; ++k) {
     const S a = s[k] * sm::sqrt(rw[k]);
     Jw.row(k) = a * J.row(k);
     rws[k] = a * r[k];
   }
+  return true;
+}
+
+template <class Model, class Loss, class S>
+RAYSLAM_HD inline bool accumulate_pose(const Model& model, const Loss& loss, robust::Weighting mode,
+                                       const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
+                                       const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q, NormalEquations7<S>& ne) {
+  Eigen::Matrix<S, Model::Dim, 7> Jw;
+  typename Model::Residual rws;
+  S cost;
+  if (!weighted_pose_rows(model, loss, mode, T, Xs, Xm, um, vm, q, Jw, rws, cost)) return false;
+  ne.cost += cost;
   ne.H.noalias() += Jw.transpose() * Jw;
   ne.g.noalias() += Jw.transpose() * rws;
   ++ne.rows;
   return true;
+}
+
+/// NormalEquations7 with H's upper triangle packed row by row (28 values), then g (7), cost and rows: the 37 values
+/// a device thread keeps in registers and a block reduces. Same sums as accumulate_pose.
+template <class S>
+struct PackedNormalEquations7 {
+  static constexpr int kSize = 37;
+  S v[kSize];
+
+  RAYSLAM_HD void set_zero() {
+    for (int k = 0; k < kSize; ++k) v[k] = S(0);
+  }
+  RAYSLAM_HD void add(const PackedNormalEquations7& o) {
+    for (int k = 0; k < kSize; ++k) v[k] += o.v[k];
+  }
+  RAYSLAM_HD NormalEquations7<S> unpack() const {
+    NormalEquations7<S> ne;
+    int k = 0;
+    for (int r = 0; r < 7; ++r)
+      for (int c = r; c < 7; ++c) ne.H(r, c) = ne.H(c, r) = v[k++];
+    for (int r = 0; r < 7; ++r) ne.g[r] = v[28 + r];
+    ne.cost = v[35];
+    ne.rows = int(v[36]);
+    return ne;
+  }
+};
+
+template <class Model, class Loss, class S>
+RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& loss, robust::Weighting mode,
+                                              const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
+                                              const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
+                                              PackedNormalEquations7<S>& acc) {
+  Eigen::Matrix<S, Model::Dim, 7> Jw;
+  typename Model::Residual rws;
+  S cost;
+  if (!weighted_pose_rows(model, loss, mode, T, Xs, Xm, um, vm, q, Jw, rws, cost)) return false;
+  int k = 0;
+  for (int r = 0; r < 7; ++r)
+    for (int c = r; c < 7; ++c) {
+      S h(0);
+      for (int d = 0; d < Model::Dim; ++d) h += Jw(d, r) * Jw(d, c);
+      acc.v[k++] += h;
+    }
+  for (int r = 0; r < 7; ++r) {
+    S gr(0);
+    for (int d = 0; d < Model::Dim; ++d) gr += Jw(d, r) * rws[d];
+    acc.v[28 + r] += gr;
+  }
+  acc.v[35] += cost;
+  acc.v[36] += S(1);
+  return true;
+}
+
+/// One directed edge's contribution in world-pose coordinates (dense_backend.hpp): with the edge's normal equations
+/// (H, g) of T_ij and M = Adj(T_WC_i⁻¹), H_m = MᵀHM and g_m = Mᵀg; the 14×14 block over (i, j) is
+/// [[H_m, −H_m], [−H_m, H_m]] and the gradient (−g_m, g_m).
+template <class S>
+struct EdgeBlocks {
+  Eigen::Matrix<S, 7, 7> Hm;
+  Eigen::Matrix<S, 7, 1> gm;
+  S cost = S(0);
+  int rows = 0;
+};
+
+template <class S>
+RAYSLAM_HD inline EdgeBlocks<S> edge_blocks(const NormalEquations7<S>& ne, const Eigen::Matrix<S, 7, 7>& M) {
+  EdgeBlocks<S> b;
+  b.Hm.noalias() = M.transpose() * ne.H * M;
+  b.gm.noalias() = M.transpose() * ne.g;
+  b.cost = ne.cost;
+  b.rows = ne.rows;
+  return b;
 }
 
 /// The same normal equations accumulated through moments of the point (for many correspondences of one pose).
@@ -152,7 +236,7 @@ RAYSLAM_HD inline bool accumulate_pose_moments(const Model& model, const Loss& l
   typename Model::Jacobian J_r_P;
   if (!model.evaluate(P, Xm, um, vm, q, &r, &J_r_P, &s)) return false;
   const typename Model::Residual w = s.cwiseProduct(r);
-  if (!w.allFinite() || !J_r_P.allFinite()) return false;
+  if (!sm::all_finite(w) || !sm::all_finite(J_r_P)) return false;
   const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
   acc.cost += robust::robust_cost(loss, w, mode);
   const typename Model::Residual a = s.cwiseProduct(s).cwiseProduct(rw);

@@ -102,7 +102,7 @@ struct PointError {
 
   RAYSLAM_HD bool evaluate(const Vec3& P, const Vec3& Xm, S, S, S q, Residual* r, Jacobian* J,
                            Residual* sqrt_info) const {
-    if (!P.allFinite() || !Xm.allFinite() || !(q > S(0))) return false;
+    if (!sm::all_finite(P) || !sm::all_finite(Xm) || !(q > S(0))) return false;
     *r = P - Xm;
     J->setIdentity();
     sqrt_info->setConstant(sm::sqrt(q) / sigma_point);

@@ -49,7 +49,7 @@ struct G2oError {
       JD.bottomRightCorner<3, 3>() = 0.5 * (qw * Eigen::Matrix3d::Identity() - lie::details::hat3(v));
       set_edge_jacobians(e.sqrt_information * JD, AZ, J_a, J_b);
     }
-    return r->allFinite();
+    return sm::all_finite(*r);
   }
 };
 
@@ -71,7 +71,7 @@ struct LogErrorT {
     if (J_a || J_b) {
       set_edge_jacobians(e.sqrt_information * Jl_inv, AZ, J_a, J_b);
     }
-    return r->allFinite();
+    return sm::all_finite(*r);
   }
 };
 using LogError = LogErrorT<lie::SE3d, graph::PoseEdge, graph::PoseGraph>;
@@ -109,7 +109,7 @@ struct Chordal {
         for (int c = 0; c < 3; ++c) J_b->block<3, 1>(3 + 3 * c, 3 + k) = sk * G.col(c);
       }
     }
-    return r->allFinite();
+    return sm::all_finite(*r);
   }
 };
 

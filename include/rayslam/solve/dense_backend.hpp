@@ -62,30 +62,50 @@ struct DenseBackendResult {
   int used_edges = 0;  ///< edges with at least one usable correspondence
 };
 
+/// Pixel k of source keyframe j in the edge (i ← j): the prepared source and measurement points and the
+/// measurement pixel, or false when the pixel gives no usable correspondence. Device-callable; the edge's arrays
+/// are raw pointers (p_sub may be null) so CPU and GPU share it.
+template <class Model>
+RAYSLAM_HD inline bool dense_edge_correspondence(const Model& model, float C_conf, float Q_conf,
+                                                 const PointmapView<const float>& Xi, const ImageView<const float, 1>& Ci,
+                                                 const PointmapView<const float>& Xj, const ImageView<const float, 1>& Cj,
+                                                 const std::int32_t* idx, const std::uint8_t* valid, const float* q,
+                                                 const float* p_sub, int k, Eigen::Vector3d& xs_out,
+                                                 Eigen::Vector3d& xm_out, double& um, double& vm) {
+  if (!valid[k] || !(q[k] > Q_conf)) return false;
+  const int m = idx[k], Ni = Xi.size(), Wi = Xi.width, W = Xj.width;
+  if (m < 0 || m >= Ni) return false;
+  if (!(Ci.at(m)[0] > C_conf) || !(Cj.at(k)[0] > C_conf)) return false;
+  um = m % Wi;
+  vm = m / Wi;
+  Eigen::Vector3d xm = point_at(Xi, m).template cast<double>();
+  if (p_sub) {
+    um = p_sub[2 * k];
+    vm = p_sub[2 * k + 1];
+    if (!bilinear_point(Xi, um, vm, &xm)) return false;
+  }
+  const Eigen::Vector3d xs = point_at(Xj, k).template cast<double>();
+  if (!sm::all_finite(xs) || !sm::all_finite(xm)) return false;
+  xs_out = model.prepare_source(xs, double(k % W), double(k / W));
+  xm_out = model.prepare_measurement(xm, um, vm);
+  return true;
+}
+
 /// Linearises one directed edge at the current poses into the 7×7 normal equations of T_ij.
 template <class Policy, class Model, class Loss>
 residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, const DenseBackendParams& prm,
                                                         const Model& model, const Loss& loss,
                                                         const DenseKeyframe& Ki, const DenseKeyframe& Kj,
                                                         const DenseEdge& e, const lie::Sim3d& T_ij) {
-  const int W = Kj.X.width, N = Kj.X.size(), Ni = Ki.X.size(), Wi = Ki.X.width;
+  const int N = Kj.X.size();
+  const float* p_sub = e.p_sub.empty() ? nullptr : e.p_sub.data();
   return residual::reduce_normal_equations(policy, N, [&](std::ptrdiff_t k, auto& acc) {
-    if (!e.valid[std::size_t(k)] || !(e.q[std::size_t(k)] > prm.Q_conf)) return;
-    const int m = e.idx[std::size_t(k)];
-    if (m < 0 || m >= Ni) return;
-    if (!(Ki.C.at(m)[0] > prm.C_conf) || !(Kj.C.at(int(k))[0] > prm.C_conf)) return;
-    double um = m % Wi, vm = m / Wi;
-    Eigen::Vector3d xm = point_at(Ki.X, m).template cast<double>();
-    if (!e.p_sub.empty()) {
-      um = e.p_sub[2 * std::size_t(k)];
-      vm = e.p_sub[2 * std::size_t(k) + 1];
-      if (!bilinear_point(Ki.X, um, vm, &xm)) return;
-    }
-    const Eigen::Vector3d xs = point_at(Kj.X, int(k)).template cast<double>();
-    if (!xs.allFinite() || !xm.allFinite()) return;
-    residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij,
-                                      model.prepare_source(xs, double(k % W), double(k / W)),
-                                      model.prepare_measurement(xm, um, vm), um, vm, double(e.q[std::size_t(k)]), acc);
+    Eigen::Vector3d xs, xm;
+    double um, vm;
+    if (!dense_edge_correspondence(model, prm.C_conf, prm.Q_conf, Ki.X, Ki.C, Kj.X, Kj.C, e.idx.data(), e.valid.data(),
+                                   e.q.data(), p_sub, int(k), xs, xm, um, vm))
+      return;
+    residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij, xs, xm, um, vm, double(e.q[std::size_t(k)]), acc);
   });
 }
 
@@ -139,29 +159,62 @@ inline std::vector<const DenseEdge*> pointers(const std::vector<DenseEdge>& edge
   return v;
 }
 
-/// Assembles H, g at T_WC; returns the cost and the number of edges with usable correspondences.
-template <class Policy, class Model, class Loss>
-double assemble_dense(const Policy& policy, const DenseBackendParams& prm, const Model& model, const Loss& loss,
-                      const std::vector<DenseKeyframe>& kfs, const std::vector<lie::Sim3d>& T_WC, DenseProblem& P,
-                      int* used_edges) {
+/// The CPU policies' edge linearizer: one policy-parallel reduction per active edge.
+template <class Policy>
+struct HostDenseLinearizer {
+  const Policy& policy;
+  const DenseBackendParams& prm;
+  const std::vector<DenseKeyframe>& kfs;
+  const std::vector<const DenseEdge*>& active;
+
+  template <class Model, class Loss>
+  std::vector<residual::EdgeBlocks<double>> linearize(const Model& model, const Loss& loss,
+                                                      const std::vector<lie::Sim3d>& T_WC) const {
+    std::vector<residual::EdgeBlocks<double>> out;
+    out.reserve(active.size());
+    for (const DenseEdge* e : active) {
+      const lie::Sim3d Ti_inv = T_WC[std::size_t(e->i)].inverse();
+      const lie::Sim3d T_ij = Ti_inv * T_WC[std::size_t(e->j)];
+      const auto ne = linearize_dense_edge(policy, prm, model, loss, kfs[std::size_t(e->i)], kfs[std::size_t(e->j)], *e, T_ij);
+      out.push_back(residual::edge_blocks(ne, Ti_inv.Adj()));
+    }
+    return out;
+  }
+};
+
+/// The linearizer of the active edges for `policy`. Device policies get theirs from device_dense_linearizer (found
+/// by argument-dependent lookup), which uploads the keyframes and edges once; kfs and edges must not change while
+/// it lives (one optimisation or covariance query).
+template <class Policy>
+auto make_dense_linearizer(const Policy& policy, const DenseBackendParams& prm, const std::vector<DenseKeyframe>& kfs,
+                           const std::vector<const DenseEdge*>& active) {
+  if constexpr (exec::is_device_policy<Policy>::value) {
+    return device_dense_linearizer(policy, prm, kfs, active);
+  } else {
+    return HostDenseLinearizer<Policy>{policy, prm, kfs, active};
+  }
+}
+
+/// Assembles H, g at T_WC from the linearizer's per-edge blocks; returns the cost and the number of edges with
+/// usable correspondences.
+template <class Linearizer, class Model, class Loss>
+double assemble_dense(const Linearizer& lin, const Model& model, const Loss& loss, const std::vector<lie::Sim3d>& T_WC,
+                      DenseProblem& P, int* used_edges) {
   P.sys.clear();
+  const std::vector<residual::EdgeBlocks<double>> blocks = lin.linearize(model, loss, T_WC);
   double cost = 0;
   int used = 0;
-  for (const DenseEdge* e : P.active) {
-    const lie::Sim3d Ti_inv = T_WC[std::size_t(e->i)].inverse();
-    const lie::Sim3d T_ij = Ti_inv * T_WC[std::size_t(e->j)];
-    const auto ne = linearize_dense_edge(policy, prm, model, loss, kfs[std::size_t(e->i)], kfs[std::size_t(e->j)], *e, T_ij);
-    if (ne.rows == 0) continue;
+  for (std::size_t k = 0; k < P.active.size(); ++k) {
+    const DenseEdge* e = P.active[k];
+    const residual::EdgeBlocks<double>& b = blocks[k];
+    if (b.rows == 0) continue;
     ++used;
-    cost += ne.cost;
-    const Eigen::Matrix<double, 7, 7> M = Ti_inv.Adj();
-    const Eigen::Matrix<double, 7, 7> Hm = M.transpose() * ne.H * M;
-    const Eigen::Matrix<double, 7, 1> gm = M.transpose() * ne.g;
-    P.sys.add(e->j, e->j, Hm);
-    P.sys.add(e->i, e->i, Hm);
-    P.sys.add(e->i, e->j, -Hm);
-    P.sys.add_gradient(e->j, gm);
-    P.sys.add_gradient(e->i, -gm);
+    cost += b.cost;
+    P.sys.add(e->j, e->j, b.Hm);
+    P.sys.add(e->i, e->i, b.Hm);
+    P.sys.add(e->i, e->j, -b.Hm);
+    P.sys.add_gradient(e->j, b.gm);
+    P.sys.add_gradient(e->i, -b.gm);
   }
   if (used_edges) *used_edges = used;
   return cost;
@@ -180,11 +233,12 @@ DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams
   DenseBackendResult res;
   if (P.sys.dim() == 0 || P.active.empty()) return res;  // one keyframe, everything pinned, or no edges: no-op
 
+  const auto lin = detail::make_dense_linearizer(policy, prm, kfs, P.active);
   LinearSolver solver(prm.linear_solver);
   bool analyzed = false;
   for (int it = 0; it < prm.max_iters; ++it) {
     int used = 0;
-    const double cost = detail::assemble_dense(policy, prm, model, loss, kfs, T_WC, P, &used);
+    const double cost = detail::assemble_dense(lin, model, loss, T_WC, P, &used);
     if (it == 0) res.initial_cost = cost;
     res.final_cost = cost;
     res.used_edges = used;
@@ -233,7 +287,7 @@ std::vector<Eigen::Matrix<double, 7, 7>> dense_marginal_covariances(
     out.assign(which.size(), Eigen::Matrix<double, 7, 7>::Zero());
     return out;
   }
-  detail::assemble_dense(policy, prm, model, loss, kfs, T_WC, P, nullptr);
+  detail::assemble_dense(detail::make_dense_linearizer(policy, prm, kfs, P.active), model, loss, T_WC, P, nullptr);
   LinearSolver solver(prm.linear_solver);
   RAYSLAM_CHECK(solver.factorize(P.sys.H()), "dense covariance: the information matrix is singular "
                                              "(a keyframe without usable edges?)");

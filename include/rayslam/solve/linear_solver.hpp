@@ -102,9 +102,13 @@ class LinearSolver {
         return d.size() == 0 || d.minCoeff() > 0.0;
       }
       case LinearSolverKind::dense: {
+#if RAYSLAM_DEVICE_PASS
+        return false;  // never runs: a CUDA TU's device pass, where Eigen's dynamic LLT is not device code
+#else
         const Eigen::MatrixXd M = Eigen::MatrixXd(H).selfadjointView<Eigen::Upper>();
         dense_.compute(M);
         return dense_.info() == Eigen::Success;
+#endif
       }
       default:
         return false;
@@ -118,7 +122,9 @@ class LinearSolver {
       case LinearSolverKind::cholmod_simplicial: return sp_->solve(b);
 #endif
       case LinearSolverKind::eigen_ldlt: return ldlt_->solve(b);
+#if !RAYSLAM_DEVICE_PASS
       case LinearSolverKind::dense: return dense_.solve(b);
+#endif
       default: return Eigen::VectorXd::Zero(b.size());
     }
   }

@@ -99,6 +99,39 @@ inline float map_score(const ImageView<const float, 1>& C, FusionScore how) {
   return v[v.size() / 2];
 }
 
+/// The per-pixel operation of one fusion step.
+enum class FusionOp : int { copy, weighted_pointmap, weighted_spherical, replace, indep_conf };
+
+/// Applies `op` to pixel n of the map (X: 3 floats, C: 1) from the new prediction. Device-callable, shared by every
+/// policy.
+RAYSLAM_HD inline void fuse_pixel(FusionOp op, float* X, float* C, const float* Xn, float Cn) {
+  switch (op) {
+    case FusionOp::copy:
+      for (int k = 0; k < 3; ++k) X[k] = Xn[k];
+      *C = Cn;
+      break;
+    case FusionOp::weighted_pointmap: fuse_weighted_pointmap(X, C, Xn, Cn); break;
+    case FusionOp::weighted_spherical: fuse_weighted_spherical(X, C, Xn, Cn); break;
+    case FusionOp::replace: fuse_replace(X, C, Xn, Cn); break;
+    case FusionOp::indep_conf: fuse_indep_conf(X, C, Xn, Cn); break;
+  }
+}
+
+namespace detail {
+template <class Policy>
+void fuse_all(const Policy& policy, FusionOp op, CanonicalMap& map, const PointmapView<const float>& X_new,
+              const ImageView<const float, 1>& C_new) {
+  const int N = X_new.width * X_new.height;
+  if constexpr (exec::is_device_policy<Policy>::value) {
+    device_fuse_pixels(policy, op, map.X.data(), map.C.data(), X_new, C_new);  // rayslam/cuda/fusion.cuh
+  } else {
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
+      fuse_pixel(op, &map.X[3 * std::size_t(n)], &map.C[std::size_t(n)], X_new.at(int(n)), C_new.at(int(n))[0]);
+    });
+  }
+}
+}  // namespace detail
+
 /// Fuses (X_new, C_new), both in the keyframe's frame, into `map`. The first call initialises the map.
 template <class Policy>
 void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const PointmapView<const float>& X_new,
@@ -111,11 +144,7 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
     map.height = H;
     map.X.resize(std::size_t(3) * N);
     map.C.resize(std::size_t(N));
-    exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-      const float* x = X_new.at(int(n));
-      for (int k = 0; k < 3; ++k) map.X[3 * n + k] = x[k];
-      map.C[n] = C_new.at(int(n))[0];
-    });
+    detail::fuse_all(policy, FusionOp::copy, map, X_new, C_new);
     map.count = 1;
     map.updates = 1;
     map.score = map_score(C_new, score);
@@ -127,17 +156,13 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
   switch (mode) {
     case FusionMode::weighted_pointmap:
     case FusionMode::weighted_spherical:
-      exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-        if (mode == FusionMode::weighted_pointmap)
-          fuse_weighted_pointmap(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
-        else
-          fuse_weighted_spherical(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
-      });
+      detail::fuse_all(policy, mode == FusionMode::weighted_pointmap ? FusionOp::weighted_pointmap
+                                                                     : FusionOp::weighted_spherical,
+                       map, X_new, C_new);
       ++map.count;
       break;
     case FusionMode::recent:
-      exec::for_each_index(policy, N,
-                           [&](std::ptrdiff_t n) { fuse_replace(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]); });
+      detail::fuse_all(policy, FusionOp::replace, map, X_new, C_new);
       map.count = 1;
       break;
     case FusionMode::first:
@@ -145,18 +170,14 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
     case FusionMode::best_score: {
       const float s = map_score(C_new, score);
       if (s > map.score) {
-        exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-          fuse_replace(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
-        });
+        detail::fuse_all(policy, FusionOp::replace, map, X_new, C_new);
         map.score = s;
         map.count = 1;
       }
       break;
     }
     case FusionMode::indep_conf:
-      exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-        fuse_indep_conf(&map.X[3 * n], &map.C[n], X_new.at(int(n)), C_new.at(int(n))[0]);
-      });
+      detail::fuse_all(policy, FusionOp::indep_conf, map, X_new, C_new);
       map.count = 1;
       break;
   }

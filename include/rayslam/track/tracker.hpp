@@ -79,105 +79,68 @@ struct TrackWorkspace {
   std::vector<double> q;
 };
 
-/// Tracks frame f against keyframe k from T_init. Model and Loss use double (the CPU policies accumulate in double).
-/// Invalid arguments throw rayslam::Error; numerical outcomes are in TrackResult::status.
-template <class Policy, class Model, class Loss>
-TrackResult track(const Policy& policy, const TrackParams& prm, const Model& model, const Loss& loss,
-                  const TrackInput& in, const lie::Sim3d& T_init, TrackWorkspace* workspace = nullptr) {
-  static_assert(std::is_same<typename Model::Scalar, double>::value && std::is_same<typename Loss::Scalar, double>::value,
-                "the CPU tracker evaluates models and losses in double");
+/// Keyframe pixel n's correspondence if the tracker uses it: the prepared source / measurement points, the
+/// measurement pixel and q. `j` is its (already range-checked) frame pixel idx[n]. Device-callable, shared by every
+/// policy.
+template <class Model>
+RAYSLAM_HD inline bool track_correspondence(const Model& model, const TrackParams& prm, const TrackInput& in, int n,
+                                            int j, Eigen::Vector3d& xs_out, Eigen::Vector3d& xm_out, double& um,
+                                            double& vm) {
+  const int W = in.X_kf.width;
+  if (!(in.q[n] > prm.Q_conf)) return false;
+  if (!(in.C_frame.at(j)[0] > prm.C_conf) || !(in.C_kf.at(n)[0] > prm.C_conf)) return false;
+  Eigen::Vector3d xs = point_at(in.X_frame, j).template cast<double>();
+  double us = j % W, vs = j / W;
+  if (in.p_sub) {
+    us = in.p_sub[2 * n];
+    vs = in.p_sub[2 * n + 1];
+    if (!bilinear_point(in.X_frame, us, vs, &xs)) return false;
+  }
+  const Eigen::Vector3d xm = point_at(in.X_kf, n).template cast<double>();
+  if (!sm::all_finite(xs) || !sm::all_finite(xm)) return false;
+  um = n % W;
+  vm = n / W;
+  xs_out = model.prepare_source(xs, us, vs);
+  xm_out = model.prepare_measurement(xm, um, vm);
+  return true;
+}
+
+namespace detail {
+
+inline void check_track_arguments(const TrackParams& prm, const TrackInput& in, const lie::Sim3d& T_init) {
   in.X_kf.check("track: X_kf");
-  const int W = in.X_kf.width, H = in.X_kf.height, N = W * H;
+  const int W = in.X_kf.width, H = in.X_kf.height;
   in.X_frame.check("track: X_frame", W, H);
   in.C_frame.check("track: C_frame", W, H);
   in.C_kf.check("track: C_kf", W, H);
   RAYSLAM_CHECK(in.idx && in.valid && in.q, "track: idx, valid and q must be given");
   RAYSLAM_CHECK(prm.max_iters >= 0, "track: max_iters must be non-negative");
   RAYSLAM_CHECK(T_init.params().allFinite() && T_init.scale() > 0, "track: initial pose is not a valid Sim3");
+}
 
-  TrackResult res;
-  res.T_kf = T_init;
-  TrackWorkspace local;
-  TrackWorkspace& ws = workspace ? *workspace : local;
-  ws.Xs.clear();
-  ws.Xm.clear();
-  ws.uv_m.clear();
-  ws.q.clear();
-  std::vector<std::uint8_t> seen(std::size_t(N), 0);
-  int n_kf = 0, n_unique = 0;
-  for (int n = 0; n < N; ++n) {
-    if (!in.valid[n]) continue;
-    const int j = in.idx[n];
-    RAYSLAM_CHECK(j >= 0 && j < N, "track: idx[" << n << "] = " << j << " is outside the frame (" << N << " pixels)");
-    if (!seen[j]) {
-      seen[j] = 1;
-      ++n_unique;
-    }
-    const float q = in.q[n];
-    if (!(q > prm.Q_conf)) continue;
-    ++n_kf;
-    if (!(in.C_frame.at(j)[0] > prm.C_conf) || !(in.C_kf.at(n)[0] > prm.C_conf)) continue;
-    Eigen::Vector3d xs = point_at(in.X_frame, j).cast<double>();
-    double us = j % W, vs = j / W;
-    if (in.p_sub) {
-      us = in.p_sub[2 * n];
-      vs = in.p_sub[2 * n + 1];
-      if (!bilinear_point(in.X_frame, us, vs, &xs)) continue;
-    }
-    const Eigen::Vector3d xm = point_at(in.X_kf, n).cast<double>();
-    if (!xs.allFinite() || !xm.allFinite()) continue;
-    const double um = n % W, vm = n / W;
-    ws.Xs.push_back(model.prepare_source(xs, us, vs));
-    ws.Xm.push_back(model.prepare_measurement(xm, um, vm));
-    ws.uv_m.emplace_back(um, vm);
-    ws.q.push_back(q);
-  }
-  res.kf_match_frac = double(n_kf) / N;
-  res.unique_frac = double(n_unique) / N;
-  res.match_frac = double(ws.Xs.size()) / N;
-  if (res.match_frac < prm.min_match_frac || ws.Xs.empty()) {
-    res.status = Status::too_few_matches;
-    return res;
-  }
+/// μ₀ of the graduated robust scale from the |whitened residual rows| at T_init (TrackParams::anneal_robust_scale).
+inline double anneal_start(std::vector<double>& a) {
+  if (a.empty()) return 1.0;
+  const std::size_t k = a.size() * 9 / 10;
+  std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(k), a.end());
+  return std::max(1.0, a[k]);
+}
 
-  const std::ptrdiff_t M = std::ptrdiff_t(ws.Xs.size());
-  using Scalar = typename Loss::Scalar;
-  robust::Scaled<Loss> scaled{loss, Scalar(1)};
-  auto linearize = [&](const lie::Sim3d& T) {
-    return residual::reduce_normal_equations(policy, M, [&](std::ptrdiff_t k, auto& acc) {
-      residual::accumulate_pose_moments(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(),
-                                        ws.uv_m[k].y(), ws.q[k], acc);
-    });
-  };
-
-  double mu = 1.0;
-  if (prm.anneal_robust_scale) {
-    std::vector<double> a;
-    a.reserve(std::size_t(M));
-    for (std::ptrdiff_t k = 0; k < M; ++k) {
-      typename Model::Residual r, s;
-      Eigen::Matrix<double, Model::Dim, 7> J;
-      if (!residual::residual_and_jacobian(model, T_init, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(), ws.q[k],
-                                           &r, &J, &s))
-        continue;
-      for (int i = 0; i < Model::Dim; ++i) a.push_back(std::abs(s[i] * r[i]));
-    }
-    if (!a.empty()) {
-      const std::size_t k = a.size() * 9 / 10;
-      std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(k), a.end());
-      mu = std::max(1.0, a[k]);
-    }
-  }
-  if (mu > 1.0) res.initial_cost = linearize(T_init).cost;  // at μ = 1 (otherwise the first iteration's)
+/// The IRLS Gauss–Newton iterations from T_init, shared by every policy. `linearize(T, μ²)` returns the normal
+/// equations of all usable correspondences at T with the loss scaled by μ². Fills res (T_kf, status, costs,
+/// iterations); res's match fractions are the caller's.
+template <class Linearize>
+void track_iterations(const TrackParams& prm, const lie::Sim3d& T_init, double mu, Linearize&& linearize,
+                      TrackResult& res) {
+  if (mu > 1.0) res.initial_cost = linearize(T_init, 1.0).cost;  // at μ = 1 (otherwise the first iteration's)
   double prev_cost = -1.0;
   lie::Sim3d T = T_init;
   for (int it = 0; it < prm.max_iters; ++it) {
-    scaled.mu2 = Scalar(mu * mu);
-    const auto ne = linearize(T);
+    const residual::NormalEquations7<double> ne = linearize(T, mu * mu);
     if (it == 0 && mu == 1.0) res.initial_cost = ne.cost;
     if (!std::isfinite(ne.cost) || !ne.H.allFinite()) {
       res.status = Status::diverged;
-      return res;
+      return;
     }
     res.cost = ne.cost;
     // Singular (or too few usable rows): a status, never a crash or a silent zero step.
@@ -185,12 +148,12 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     const auto D = ldlt.vectorD();
     if (ldlt.info() != Eigen::Success || ne.rows < 3 || !(D.minCoeff() > 1e-12 * std::max(1.0, D.maxCoeff()))) {
       res.status = Status::singular;
-      return res;
+      return;
     }
     const Eigen::Matrix<double, 7, 1> delta = -ldlt.solve(ne.g);
     if (!delta.allFinite()) {
       res.status = Status::diverged;
-      return res;
+      return;
     }
     T = lie::Sim3d::exp(delta) * T;
     res.iterations = it + 1;
@@ -206,7 +169,84 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     res.status = Status::diverged;
     res.T_kf = T_init;
   }
-  return res;
+}
+
+}  // namespace detail
+
+/// Tracks frame f against keyframe k from T_init. Model and Loss use double (the CPU policies accumulate in double;
+/// device policies too). Invalid arguments throw rayslam::Error; numerical outcomes are in TrackResult::status.
+/// Device policies run it through device_track (rayslam/cuda/track.cuh); the workspace is then unused.
+template <class Policy, class Model, class Loss>
+TrackResult track(const Policy& policy, const TrackParams& prm, const Model& model, const Loss& loss,
+                  const TrackInput& in, const lie::Sim3d& T_init, TrackWorkspace* workspace = nullptr) {
+  static_assert(std::is_same<typename Model::Scalar, double>::value && std::is_same<typename Loss::Scalar, double>::value,
+                "the tracker evaluates models and losses in double");
+  if constexpr (exec::is_device_policy<Policy>::value) {
+    (void)workspace;
+    return device_track(policy, prm, model, loss, in, T_init);
+  } else {
+    detail::check_track_arguments(prm, in, T_init);
+    const int W = in.X_kf.width, H = in.X_kf.height, N = W * H;
+    TrackResult res;
+    res.T_kf = T_init;
+    TrackWorkspace local;
+    TrackWorkspace& ws = workspace ? *workspace : local;
+    ws.Xs.clear();
+    ws.Xm.clear();
+    ws.uv_m.clear();
+    ws.q.clear();
+    std::vector<std::uint8_t> seen(std::size_t(N), 0);
+    int n_kf = 0, n_unique = 0;
+    for (int n = 0; n < N; ++n) {
+      if (!in.valid[n]) continue;
+      const int j = in.idx[n];
+      RAYSLAM_CHECK(j >= 0 && j < N, "track: idx[" << n << "] = " << j << " is outside the frame (" << N << " pixels)");
+      if (!seen[j]) {
+        seen[j] = 1;
+        ++n_unique;
+      }
+      if (in.q[n] > prm.Q_conf) ++n_kf;
+      Eigen::Vector3d xs, xm;
+      double um, vm;
+      if (!track_correspondence(model, prm, in, n, j, xs, xm, um, vm)) continue;
+      ws.Xs.push_back(xs);
+      ws.Xm.push_back(xm);
+      ws.uv_m.emplace_back(um, vm);
+      ws.q.push_back(in.q[n]);
+    }
+    res.kf_match_frac = double(n_kf) / N;
+    res.unique_frac = double(n_unique) / N;
+    res.match_frac = double(ws.Xs.size()) / N;
+    if (res.match_frac < prm.min_match_frac || ws.Xs.empty()) {
+      res.status = Status::too_few_matches;
+      return res;
+    }
+
+    const std::ptrdiff_t M = std::ptrdiff_t(ws.Xs.size());
+    using Scalar = typename Loss::Scalar;
+    double mu = 1.0;
+    if (prm.anneal_robust_scale) {
+      std::vector<double> a;
+      a.reserve(std::size_t(M));
+      for (std::ptrdiff_t k = 0; k < M; ++k) {
+        typename Model::Residual r, s;
+        Eigen::Matrix<double, Model::Dim, 7> J;
+        if (!residual::residual_and_jacobian(model, T_init, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(),
+                                             ws.q[k], &r, &J, &s))
+          continue;
+        for (int i = 0; i < Model::Dim; ++i) a.push_back(std::abs(s[i] * r[i]));
+      }
+      mu = detail::anneal_start(a);
+    }
+    detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
+      const robust::Scaled<Loss> scaled{loss, Scalar(mu2)};
+      return residual::reduce_normal_equations(policy, M, [&](std::ptrdiff_t k, auto& acc) {
+        residual::accumulate_pose_moments(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(),
+                                          ws.uv_m[k].y(), ws.q[k], acc);
+      });
+    }, res);
+    return res;
+  }
 }
 
 }  // namespace track

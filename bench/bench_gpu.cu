@@ -1,0 +1,366 @@
+// GPU benchmarks at 512×384 (MASt3R's resolution), exec::Cuda against exec::Par on the same machine's CPUs in the
+// same run: matching (projection + refinement), tracking to convergence, one backend iteration for 20 keyframes /
+// 58 directed edges. The device-resident entry points are timed (a system keeps the network's outputs on the GPU);
+// the host-view forms, which add the PCIe copies, are timed beside them.
+//   build/bin/bench_gpu --benchmark_min_time=0.5
+#include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <memory>
+#include <random>
+#include <thread>
+
+#include "rayslam/cuda.cuh"
+#include "rayslam/residual/models.hpp"
+#include "support/synth_pairs.hpp"
+
+using namespace rayslam;
+using lie::Sim3d;
+
+namespace {
+
+constexpr int W = 512, H = 384;
+constexpr int kKeyframes = 20;
+
+exec::ThreadPool& pool() {
+  static exec::ThreadPool p(int(std::max(1u, std::thread::hardware_concurrency())));
+  return p;
+}
+
+cuda::Context& ctx() {
+  static cuda::Context c;
+  return c;
+}
+
+template <class T>
+cuda::DeviceBuffer<T> to_device(const std::vector<T>& v) {
+  cuda::DeviceBuffer<T> d;
+  d.upload(v, ctx().stream());
+  return d;
+}
+
+struct Fixture {
+  synth::Predictor P = rayslam_test::make_predictor(synth::NoiseModel::standard(), W, H);
+  // Matching / tracking: frame f = image 1, keyframe = image 2.
+  rayslam_test::SynthPair pair;
+  match::MatchResult m;
+  synth::ImagePrediction kf;
+  std::vector<float> q;
+  std::vector<Eigen::half> d1h, d2h;
+  // Backend: 20 keyframes on an arc, consecutive pairs and 10 loop pairs, both directions: 58 edges.
+  std::vector<synth::ImagePrediction> kfs;
+  std::vector<solve::DenseEdge> edges;
+  std::vector<Sim3d> T_init;
+
+  // Device copies.
+  cuda::DeviceBuffer<float> X1, X2, D1, D2, Xf, Cf, Xk, Ck, qd;
+  cuda::DeviceBuffer<Eigen::half> D1h, D2h;
+  cuda::DeviceBuffer<std::int32_t> idx_out, idx;
+  cuda::DeviceBuffer<std::uint8_t> valid_out, valid;
+  cuda::DeviceBuffer<float> p_out;
+  std::vector<cuda::DeviceBuffer<float>> kX, kC, eq;
+  std::vector<cuda::DeviceBuffer<std::int32_t>> eidx;
+  std::vector<cuda::DeviceBuffer<std::uint8_t>> evalid;
+
+  Fixture() {
+    std::mt19937_64 rng(1);
+    pair = rayslam_test::make_pair(P, rng, 5.0, 0.08, 1);
+    m = match::match(exec::Par(pool()), match::MatchParams{}, pair.pred.ii.points(), pair.pred.ji.points(),
+                     pair.pred.ii.desc(), pair.pred.ji.desc());
+    kf = P.predict_mono(pair.T_WCj, 2);
+    q.resize(m.idx.size());
+    for (size_t n = 0; n < q.size(); ++n) q[n] = std::sqrt(pair.pred.ii.Q[m.idx[n]] * kf.Q[n]);
+    for (float x : pair.pred.ii.D) d1h.push_back(Eigen::half(x));
+    for (float x : pair.pred.ji.D) d2h.push_back(Eigen::half(x));
+
+    std::vector<lie::SE3d> T;
+    std::vector<synth::Render> r;
+    for (int k = 0; k < kKeyframes; ++k) {
+      const double a = 0.6 * k / (kKeyframes - 1);
+      T.emplace_back(lie::SO3d::exp(Eigen::Vector3d(0.0, a, 0.0)), Eigen::Vector3d(0.4 * a, 0.0, 0.05 * a));
+      r.push_back(P.render(T.back()));
+      kfs.push_back(P.predict_mono(T.back(), 100 + k));
+      T_init.emplace_back(T.back().so3(), T.back().translation(), 1.0);
+    }
+    std::vector<std::pair<int, int>> pairs;
+    for (int k = 0; k + 1 < kKeyframes; ++k) pairs.emplace_back(k, k + 1);
+    for (int k = 0; k < 10; ++k) pairs.emplace_back(k, k + 2 + (k % 3));
+    for (const auto& ij : pairs)
+      for (int dir = 0; dir < 2; ++dir) {
+        const int i = dir ? ij.second : ij.first, j = dir ? ij.first : ij.second;
+        const auto pp = P.predict_pair(T[i], r[i], T[j], r[j], std::uint64_t(100 * i + j));
+        const auto mm = match::match(exec::Par(pool()), match::MatchParams{}, pp.ii.points(), pp.ji.points(),
+                                     pp.ii.desc(), pp.ji.desc());
+        solve::DenseEdge e;
+        e.i = i;
+        e.j = j;
+        e.idx = mm.idx;
+        e.valid = mm.valid;
+        e.q.resize(mm.idx.size());
+        for (size_t n = 0; n < e.q.size(); ++n) e.q[n] = std::sqrt(kfs[i].Q[mm.idx[n]] * kfs[j].Q[n]);
+        edges.push_back(std::move(e));
+      }
+    std::normal_distribution<double> g(0.0, 0.005);
+    for (int k = 1; k < kKeyframes; ++k) {
+      Sim3d::Tangent d;
+      for (int c = 0; c < 7; ++c) d[c] = g(rng);
+      T_init[k] = Sim3d::exp(d) * T_init[k];
+    }
+
+    const std::size_t N = std::size_t(W) * H;
+    X1 = to_device(pair.pred.ii.X);
+    X2 = to_device(pair.pred.ji.X);
+    D1 = to_device(pair.pred.ii.D);
+    D2 = to_device(pair.pred.ji.D);
+    D1h = to_device(d1h);
+    D2h = to_device(d2h);
+    idx_out.reserve(2 * N);
+    valid_out.reserve(2 * N);
+    p_out.reserve(4 * N);
+    Xf = to_device(pair.pred.ii.X);
+    Cf = to_device(pair.pred.ii.C);
+    Xk = to_device(kf.X);
+    Ck = to_device(kf.C);
+    idx = to_device(m.idx);
+    valid = to_device(m.valid);
+    qd = to_device(q);
+    for (const auto& k : kfs) {
+      kX.push_back(to_device(k.X));
+      kC.push_back(to_device(k.C));
+    }
+    for (const auto& e : edges) {
+      eidx.push_back(to_device(e.idx));
+      evalid.push_back(to_device(e.valid));
+      eq.push_back(to_device(e.q));
+    }
+    ctx().synchronize();
+    std::printf("fixture: %dx%d, %d keyframes, %zu directed edges, device %s\n", W, H, kKeyframes, edges.size(),
+                ctx().name().c_str());
+  }
+
+  template <class T>
+  cuda::MatchPair<float, T, 24> device_pair(const cuda::DeviceBuffer<T>& a, const cuda::DeviceBuffer<T>& b, int slot) {
+    const std::size_t N = std::size_t(W) * H;
+    cuda::MatchPair<float, T, 24> p;
+    p.X11 = PointmapView<const float>(slot ? X2.data() : X1.data(), W, H);
+    p.X21 = PointmapView<const float>(slot ? X1.data() : X2.data(), W, H);
+    p.D11 = ImageView<const T, 24>(slot ? b.data() : a.data(), W, H);
+    p.D21 = ImageView<const T, 24>(slot ? a.data() : b.data(), W, H);
+    p.idx_out = idx_out.data() + slot * N;
+    p.valid_out = valid_out.data() + slot * N;
+    p.p_out = p_out.data() + 2 * slot * N;
+    return p;
+  }
+  track::TrackInput host_track_input() const {
+    track::TrackInput in;
+    in.X_frame = pair.pred.ii.points();
+    in.C_frame = pair.pred.ii.conf();
+    in.X_kf = kf.points();
+    in.C_kf = kf.conf();
+    in.idx = m.idx.data();
+    in.valid = m.valid.data();
+    in.q = q.data();
+    return in;
+  }
+  track::TrackInput device_track_input() const {
+    track::TrackInput in;
+    in.X_frame = PointmapView<const float>(Xf.data(), W, H);
+    in.C_frame = ImageView<const float, 1>(Cf.data(), W, H);
+    in.X_kf = PointmapView<const float>(Xk.data(), W, H);
+    in.C_kf = ImageView<const float, 1>(Ck.data(), W, H);
+    in.idx = idx.data();
+    in.valid = valid.data();
+    in.q = qd.data();
+    return in;
+  }
+  std::vector<solve::DenseKeyframe> host_keyframes() const {
+    std::vector<solve::DenseKeyframe> v;
+    for (const auto& k : kfs) v.push_back({k.points(), k.conf()});
+    return v;
+  }
+  std::vector<cuda::DeviceEdgeView> device_edges() const {
+    std::vector<cuda::DeviceEdgeView> v;
+    for (std::size_t k = 0; k < edges.size(); ++k) {
+      cuda::DeviceEdgeView e;
+      e.i = edges[k].i;
+      e.j = edges[k].j;
+      e.Xi = PointmapView<const float>(kX[e.i].data(), W, H);
+      e.Ci = ImageView<const float, 1>(kC[e.i].data(), W, H);
+      e.Xj = PointmapView<const float>(kX[e.j].data(), W, H);
+      e.Cj = ImageView<const float, 1>(kC[e.j].data(), W, H);
+      e.idx = eidx[k].data();
+      e.valid = evalid[k].data();
+      e.q = eq[k].data();
+      v.push_back(e);
+    }
+    return v;
+  }
+};
+
+Fixture& fx() {
+  static Fixture f;
+  return f;
+}
+
+// --- matching ---
+template <class T>
+void BM_match_gpu(benchmark::State& st, bool half) {
+  Fixture& f = fx();
+  const int pairs = int(st.range(0));
+  std::vector<cuda::MatchPair<float, T, 24>> batch;
+  for (int k = 0; k < pairs; ++k) {
+    if constexpr (std::is_same<T, float>::value) batch.push_back(f.device_pair(f.D1, f.D2, k));
+    else batch.push_back(f.device_pair(f.D1h, f.D2h, k));
+  }
+  (void)half;
+  for (auto _ : st) {
+    cuda::match_batch_device(ctx(), match::MatchParams{}, batch);
+    ctx().synchronize();
+  }
+  st.counters["ms_per_pair"] = benchmark::Counter(pairs * 1e-3, benchmark::Counter::kIsIterationInvariantRate |
+                                                                    benchmark::Counter::kInvert);
+}
+void BM_match_gpu_float(benchmark::State& st) { BM_match_gpu<float>(st, false); }
+void BM_match_gpu_half(benchmark::State& st) { BM_match_gpu<Eigen::half>(st, true); }
+
+void BM_match_gpu_host_views(benchmark::State& st) {
+  Fixture& f = fx();
+  exec::Cuda gpu(ctx());
+  match::MatchWorkspace ws;
+  std::vector<std::int32_t> idx(f.m.idx.size());
+  std::vector<std::uint8_t> valid(idx.size());
+  std::vector<float> p(2 * idx.size());
+  for (auto _ : st)
+    match::match_into(gpu, match::MatchParams{}, f.pair.pred.ii.points(), f.pair.pred.ji.points(), f.pair.pred.ii.desc(),
+                      f.pair.pred.ji.desc(), nullptr, idx.data(), valid.data(), p.data(), ws);
+}
+
+void BM_match_par(benchmark::State& st) {
+  Fixture& f = fx();
+  match::MatchWorkspace ws;
+  std::vector<std::int32_t> idx(f.m.idx.size());
+  std::vector<std::uint8_t> valid(idx.size());
+  std::vector<float> p(2 * idx.size());
+  exec::Par par(pool());
+  for (auto _ : st)
+    match::match_into(par, match::MatchParams{}, f.pair.pred.ii.points(), f.pair.pred.ji.points(), f.pair.pred.ii.desc(),
+                      f.pair.pred.ji.desc(), nullptr, idx.data(), valid.data(), p.data(), ws);
+  st.counters["threads"] = pool().size();
+}
+
+// --- tracking ---
+void BM_track_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  const auto in = f.device_track_input();
+  int iters = 0;
+  for (auto _ : st) {
+    const auto r = cuda::track_device(ctx(), track::TrackParams{}, residual::RayDistance<double>{}, robust::Huber<double>{},
+                                      in, Sim3d());
+    iters = r.iterations;
+    benchmark::DoNotOptimize(r);
+  }
+  st.counters["gn_iterations"] = iters;
+}
+
+void BM_track_gpu_host_views(benchmark::State& st) {
+  Fixture& f = fx();
+  exec::Cuda gpu(ctx());
+  for (auto _ : st) {
+    const auto r = track::track(gpu, track::TrackParams{}, residual::RayDistance<double>{}, robust::Huber<double>{},
+                                f.host_track_input(), Sim3d());
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+void BM_track_par(benchmark::State& st) {
+  Fixture& f = fx();
+  exec::Par par(pool());
+  track::TrackWorkspace ws;
+  int iters = 0;
+  for (auto _ : st) {
+    const auto r = track::track(par, track::TrackParams{}, residual::RayDistance<double>{}, robust::Huber<double>{},
+                                f.host_track_input(), Sim3d(), &ws);
+    iters = r.iterations;
+    benchmark::DoNotOptimize(r);
+  }
+  st.counters["gn_iterations"] = iters;
+  st.counters["threads"] = pool().size();
+}
+
+// --- backend: one Gauss–Newton iteration (linearise all edges, assemble, factorise, solve) ---
+template <class Linearizer>
+void backend_iterations(benchmark::State& st, const Linearizer& lin) {
+  Fixture& f = fx();
+  solve::DenseBackendParams prm;
+  const auto kfs = f.host_keyframes();
+  std::vector<const solve::DenseEdge*> ptrs;
+  for (const auto& e : f.edges) ptrs.push_back(&e);
+  auto P = solve::detail::dense_problem(prm, kfs, ptrs, f.T_init.size());
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  solve::LinearSolver solver(prm.linear_solver);
+  solve::detail::assemble_dense(lin, model, loss, f.T_init, P, nullptr);
+  solver.analyze(P.sys.H());
+  for (auto _ : st) {
+    int used = 0;
+    const double cost = solve::detail::assemble_dense(lin, model, loss, f.T_init, P, &used);
+    const bool ok = solver.factorize(P.sys.H());
+    const Eigen::VectorXd dx = -solver.solve(P.sys.g());
+    benchmark::DoNotOptimize(cost);
+    benchmark::DoNotOptimize(dx.data());
+    if (!ok || used != int(f.edges.size())) st.SkipWithError("backend iteration failed");
+  }
+  st.counters["edges"] = double(f.edges.size());
+}
+
+void BM_backend_iteration_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges());
+  backend_iterations(st, lin);
+}
+
+void BM_backend_linearize_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges());
+  for (auto _ : st) {
+    const auto b = lin.linearize(residual::RayDistance<double>{}, robust::Huber<double>{}, f.T_init);
+    benchmark::DoNotOptimize(b.data());
+  }
+}
+
+void BM_backend_iteration_par(benchmark::State& st) {
+  Fixture& f = fx();
+  const auto kfs = f.host_keyframes();
+  std::vector<const solve::DenseEdge*> ptrs;
+  for (const auto& e : f.edges) ptrs.push_back(&e);
+  const exec::Par par(pool());
+  const solve::DenseBackendParams prm;
+  const solve::detail::HostDenseLinearizer<exec::Par> lin{par, prm, kfs, ptrs};
+  backend_iterations(st, lin);
+  st.counters["threads"] = pool().size();
+}
+
+}  // namespace
+
+BENCHMARK(BM_match_gpu_float)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_gpu_half)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_track_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_track_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_track_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_linearize_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_iteration_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_iteration_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+int main(int argc, char** argv) {
+  if (!cuda::device_available()) {
+    std::printf("SKIPPED: no CUDA device\n");
+    return 0;
+  }
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,0 +1,234 @@
+#pragma once
+/// \file backend.cuh
+/// The dense backend's linearisation on the GPU: every directed edge's normal equations at the current poses in
+/// one launch (grid.y = edge), through dense_backend.hpp's dense_edge_correspondence and
+/// residual::accumulate_pose_packed, then one block per edge sums its partials in order and forms the world-pose
+/// blocks H_m = MᵀHM, g_m = Mᵀg (residual::edge_blocks) — the 14×14 block [[H_m, −H_m], [−H_m, H_m]] and the
+/// gradient (−g_m, g_m) of the pair. 58 numbers per edge come back; the sparse solve stays with the host's
+/// linear solver (CHOLMOD), which the measured sizes (≤ a few hundred keyframes × 7) favour.
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "rayslam/cuda/reduce.cuh"
+#include "rayslam/cuda/runtime.cuh"
+#include "rayslam/cuda/track.cuh"
+#include "rayslam/solve/dense_backend.hpp"
+
+namespace rayslam {
+namespace cuda {
+
+/// One directed edge (i ← j) over device memory: the keyframes' canonical maps and the edge's per-pixel arrays
+/// (one entry per pixel of j; p_sub may be null).
+struct DeviceEdgeView {
+  int i = 0, j = 0;
+  PointmapView<const float> Xi, Xj;
+  ImageView<const float, 1> Ci, Cj;
+  const std::int32_t* idx = nullptr;
+  const std::uint8_t* valid = nullptr;
+  const float* q = nullptr;
+  const float* p_sub = nullptr;
+};
+
+/// Per edge: T_ij and M = Adj(T_WC_i⁻¹) (row-major 7×7).
+struct EdgePoses {
+  Sim3Params T_ij;
+  double M[49];
+};
+
+constexpr int kEdgeOut = 58;  ///< per edge: H_m (49, row-major), g_m (7), cost, rows
+
+namespace kernels {
+
+template <class Model, class Loss>
+__global__ void __launch_bounds__(kThreads) edge_linearize(Model model, Loss loss, robust::Weighting mode, float C_conf,
+                                                            float Q_conf, const DeviceEdgeView* edges,
+                                                            const EdgePoses* poses, double* partials) {
+  const DeviceEdgeView e = edges[blockIdx.y];
+  const lie::Sim3d T = poses[blockIdx.y].T_ij.get();
+  const int N = e.Xj.width * e.Xj.height;
+  residual::PackedNormalEquations7<double> acc;
+  acc.set_zero();
+  for (int k = blockIdx.x * blockDim.x + threadIdx.x; k < N; k += gridDim.x * blockDim.x) {
+    Eigen::Vector3d xs, xm;
+    double um, vm;
+    if (!solve::dense_edge_correspondence(model, C_conf, Q_conf, e.Xi, e.Ci, e.Xj, e.Cj, e.idx, e.valid, e.q, e.p_sub,
+                                          k, xs, xm, um, vm))
+      continue;
+    residual::accumulate_pose_packed(model, loss, mode, T, xs, xm, um, vm, double(e.q[k]), acc);
+  }
+  block_sum_to<37>(acc.v, partials + (std::size_t(blockIdx.y) * gridDim.x + blockIdx.x) * 37);
+}
+
+template <int Unused = 0>  // a template, so the header can be included by several translation units
+__global__ void edge_finalize(const double* partials, int nparts, const EdgePoses* poses, double* out) {
+  __shared__ double s[37];
+  const std::size_t e = blockIdx.x;
+  for (int k = threadIdx.x; k < 37; k += blockDim.x) {
+    double x = 0.0;
+    for (int b = 0; b < nparts; ++b) x += partials[(e * nparts + b) * 37 + k];
+    s[k] = x;
+  }
+  __syncthreads();
+  if (threadIdx.x != 0) return;
+  residual::PackedNormalEquations7<double> p;
+  for (int k = 0; k < 37; ++k) p.v[k] = s[k];
+  Eigen::Matrix<double, 7, 7> M;
+  for (int r = 0; r < 7; ++r)
+    for (int c = 0; c < 7; ++c) M(r, c) = poses[e].M[7 * r + c];
+  const residual::EdgeBlocks<double> b = residual::edge_blocks(p.unpack(), M);
+  double* o = out + e * kEdgeOut;
+  for (int r = 0; r < 7; ++r)
+    for (int c = 0; c < 7; ++c) o[7 * r + c] = b.Hm(r, c);
+  for (int r = 0; r < 7; ++r) o[49 + r] = b.gm[r];
+  o[56] = b.cost;
+  o[57] = double(b.rows);
+}
+
+}  // namespace kernels
+
+/// Linearises a fixed set of edges at any poses. Built over device views (edge_views) or, through
+/// device_dense_linearizer, over host keyframes and edges it uploads once and owns.
+class DenseLinearizer {
+ public:
+  DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges)
+      : ctx_(&ctx), prm_(prm), edges_(std::move(edges)) {
+    int maxN = 0;
+    for (const auto& e : edges_) {
+      RAYSLAM_CHECK(e.Xi.data && e.Xj.data && e.Ci.data && e.Cj.data && e.idx && e.valid && e.q,
+                    "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") has a null buffer");
+      RAYSLAM_CHECK(e.Cj.width == e.Xj.width && e.Cj.height == e.Xj.height && e.Ci.width == e.Xi.width &&
+                        e.Ci.height == e.Xi.height,
+                    "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") confidences differ in size");
+      maxN = std::max(maxN, e.Xj.size());
+    }
+    RAYSLAM_CHECK(edges_.size() <= 65535u, "cuda dense linearizer: at most 65535 edges, got " << edges_.size());
+    // Blocks per edge: the device filled about twice over by all edges together, at least one.
+    const int E = int(edges_.size() ? edges_.size() : 1);
+    bpe_ = std::max(1, std::min(int(blocks_for(maxN)), (2 * ctx.sm_count() + E - 1) / E));
+    std::lock_guard<std::mutex> lock(ctx.mutex());
+    dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
+    ctx.synchronize();
+  }
+  DenseLinearizer(DenseLinearizer&&) = default;
+
+  int blocks_per_edge() const { return bpe_; }
+  std::size_t num_edges() const { return edges_.size(); }
+
+  /// Blocks of every edge (in construction order) at the world poses T_WC.
+  template <class Model, class Loss>
+  std::vector<residual::EdgeBlocks<double>> linearize(const Model& model, const Loss& loss,
+                                                      const std::vector<lie::Sim3d>& T_WC) const {
+    static_assert(std::is_same<typename Model::Scalar, double>::value, "the backend evaluates models in double");
+    const std::size_t E = edges_.size();
+    std::vector<residual::EdgeBlocks<double>> out(E);
+    if (E == 0) return out;
+    std::vector<EdgePoses> poses(E);
+    for (std::size_t k = 0; k < E; ++k) {
+      const auto& e = edges_[k];
+      RAYSLAM_CHECK(e.i >= 0 && e.j >= 0 && std::size_t(e.i) < T_WC.size() && std::size_t(e.j) < T_WC.size(),
+                    "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") outside " << T_WC.size() << " poses");
+      const lie::Sim3d Ti_inv = T_WC[std::size_t(e.i)].inverse();
+      poses[k].T_ij = Sim3Params::of(Ti_inv * T_WC[std::size_t(e.j)]);
+      const Eigen::Matrix<double, 7, 7> M = Ti_inv.Adj();
+      for (int r = 0; r < 7; ++r)
+        for (int c = 0; c < 7; ++c) poses[k].M[7 * r + c] = M(r, c);
+    }
+    Context& ctx = *ctx_;
+    std::lock_guard<std::mutex> lock(ctx.mutex());
+    const cudaStream_t st = ctx.stream();
+    auto* dposes = ctx.scratch<EdgePoses>(Slot::edge_poses, E);
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dposes, poses.data(), E * sizeof(EdgePoses), cudaMemcpyHostToDevice, st));
+    double* partials = ctx.scratch<double>(Slot::edge_partials, E * std::size_t(bpe_) * 37);
+    double* dout = ctx.scratch<double>(Slot::edge_out, E * kEdgeOut);
+    kernels::edge_linearize<Model, Loss><<<dim3(unsigned(bpe_), unsigned(E)), kThreads, 0, st>>>(
+        model, loss, prm_.weighting, prm_.C_conf, prm_.Q_conf, dedges_.data(), dposes, partials);
+    RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_linearize kernel");
+    kernels::edge_finalize<><<<unsigned(E), 64, 0, st>>>(partials, bpe_, dposes, dout);
+    RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_finalize kernel");
+    double* h = ctx.pinned<double>(E * kEdgeOut);
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h, dout, E * kEdgeOut * sizeof(double), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+    for (std::size_t k = 0; k < E; ++k) {
+      const double* o = h + k * kEdgeOut;
+      for (int r = 0; r < 7; ++r)
+        for (int c = 0; c < 7; ++c) out[k].Hm(r, c) = o[7 * r + c];
+      for (int r = 0; r < 7; ++r) out[k].gm[r] = o[49 + r];
+      out[k].cost = o[56];
+      out[k].rows = int(o[57]);
+    }
+    return out;
+  }
+
+  /// Device copies this linearizer owns (host uploads); kept alive with it.
+  std::vector<DeviceBuffer<unsigned char>>& owned() { return owned_; }
+
+ private:
+  Context* ctx_;
+  solve::DenseBackendParams prm_;
+  std::vector<DeviceEdgeView> edges_;
+  DeviceBuffer<DeviceEdgeView> dedges_;
+  std::vector<DeviceBuffer<unsigned char>> owned_;
+  int bpe_ = 1;
+};
+
+/// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: uploads the keyframes the active edges
+/// use and the edges' arrays once, for all iterations.
+inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve::DenseBackendParams& prm,
+                                               const std::vector<solve::DenseKeyframe>& kfs,
+                                               const std::vector<const solve::DenseEdge*>& active) {
+  Context& ctx = policy.context();
+  std::vector<DeviceBuffer<unsigned char>> owned;
+  std::vector<std::pair<PointmapView<const float>, ImageView<const float, 1>>> dk(kfs.size());
+  std::vector<bool> need(kfs.size(), false);
+  for (const auto* e : active) need[std::size_t(e->i)] = need[std::size_t(e->j)] = true;
+  std::vector<DeviceEdgeView> views;
+  views.reserve(active.size());
+  {
+    std::lock_guard<std::mutex> lock(ctx.mutex());
+    const cudaStream_t st = ctx.stream();
+    auto put = [&](const void* src, std::size_t bytes) -> unsigned char* {
+      if (!src || bytes == 0) return nullptr;
+      owned.emplace_back(bytes);
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(owned.back().data(), src, bytes, cudaMemcpyHostToDevice, st));
+      return owned.back().data();
+    };
+    auto put_view = [&](const auto& v) {
+      using V = std::decay_t<decltype(v)>;
+      using T = std::remove_const_t<typename V::Element>;
+      const std::size_t row = std::size_t(v.width) * V::channels;
+      owned.emplace_back(row * std::size_t(v.height) * sizeof(T));
+      RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(owned.back().data(), row * sizeof(T), v.data,
+                                           std::size_t(v.row_stride) * sizeof(T), row * sizeof(T),
+                                           std::size_t(v.height), cudaMemcpyHostToDevice, st));
+      return ImageView<const T, V::channels>(reinterpret_cast<const T*>(owned.back().data()), v.width, v.height);
+    };
+    for (std::size_t k = 0; k < kfs.size(); ++k) {
+      if (!need[k]) continue;
+      kfs[k].C.check("dense backend: keyframe confidence", kfs[k].X.width, kfs[k].X.height);
+      dk[k] = {put_view(kfs[k].X), put_view(kfs[k].C)};
+    }
+    for (const auto* e : active) {
+      DeviceEdgeView v;
+      v.i = e->i;
+      v.j = e->j;
+      v.Xi = dk[std::size_t(e->i)].first;
+      v.Ci = dk[std::size_t(e->i)].second;
+      v.Xj = dk[std::size_t(e->j)].first;
+      v.Cj = dk[std::size_t(e->j)].second;
+      v.idx = reinterpret_cast<const std::int32_t*>(put(e->idx.data(), e->idx.size() * sizeof(std::int32_t)));
+      v.valid = reinterpret_cast<const std::uint8_t*>(put(e->valid.data(), e->valid.size()));
+      v.q = reinterpret_cast<const float*>(put(e->q.data(), e->q.size() * sizeof(float)));
+      v.p_sub = e->p_sub.empty() ? nullptr
+                                 : reinterpret_cast<const float*>(put(e->p_sub.data(), e->p_sub.size() * sizeof(float)));
+      views.push_back(v);
+    }
+    ctx.synchronize();
+  }  // the linearizer's constructor takes the lock itself
+  DenseLinearizer lin(ctx, prm, std::move(views));
+  lin.owned() = std::move(owned);
+  return lin;
+}
+
+}  // namespace cuda
+}  // namespace rayslam

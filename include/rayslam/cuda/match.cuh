@@ -1,0 +1,129 @@
+#pragma once
+/// \file match.cuh
+/// Dense matching on the GPU: the ray image (rays, then gradients) and the per-pixel projective LM + descriptor
+/// refinement + occlusion test, all through match.hpp's device-callable functions (ray_image_rays,
+/// ray_image_gradients, match_pixel), so every pixel gets the numbers the CPU policies compute (up to the float
+/// summation order of float-descriptor dot products, which Eigen vectorises on the host).
+///
+/// match_batch_device matches several pairs in one launch per stage (grid.y = pair), as the backend needs for both
+/// directions of every new edge; all views point to device memory.
+#include <cstdint>
+#include <vector>
+
+#include "rayslam/cuda/runtime.cuh"
+#include "rayslam/match/match.hpp"
+
+namespace rayslam {
+namespace cuda {
+
+/// One pair for the batched matcher; every pointer is device memory. D11/D21 may be empty (no refinement);
+/// idx_init and p_out may be null.
+template <class S, class T, int F>
+struct MatchPair {
+  PointmapView<const S> X11, X21;
+  ImageView<const T, F> D11, D21;
+  const std::int32_t* idx_init = nullptr;
+  std::int32_t* idx_out = nullptr;
+  std::uint8_t* valid_out = nullptr;
+  float* p_out = nullptr;
+};
+
+namespace kernels {
+
+template <class S, class T, int F>
+__global__ void ray_image_rays(const MatchPair<S, T, F>* pairs, float* rays, int N) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n >= N) return;
+  const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
+  const int W = pr.X11.width;
+  match::ray_image_rays(pr.X11, n % W, n / W, rays + (std::size_t(blockIdx.y) * N + n) * 9);
+}
+
+template <class S, class T, int F>
+__global__ void ray_image_gradients(const MatchPair<S, T, F>* pairs, float* rays, int N) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n >= N) return;
+  const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
+  const ImageView<float, 9> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
+  match::ray_image_gradients(img, n % pr.X11.width, n / pr.X11.width);
+}
+
+template <class S, class T, int F>
+__global__ void match_pixels(const MatchPair<S, T, F>* pairs, const float* rays, int N, match::MatchParams prm) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n >= N) return;
+  const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
+  const ImageView<const float, 9> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
+  match::match_pixel<S, T, F>(n, img, pr.X11, pr.X21, pr.D11, pr.D21, pr.idx_init, prm, pr.idx_out, pr.valid_out,
+                              pr.p_out);
+}
+
+}  // namespace kernels
+
+/// Matches `pairs` (host array of descriptors over device memory, all of one size) on ctx's stream. Asynchronous:
+/// outputs are ready after ctx.synchronize(). Throws rayslam::Error on inconsistent sizes or a CUDA failure.
+template <class S, class T, int F>
+void match_batch_device(Context& ctx, const match::MatchParams& prm, const std::vector<MatchPair<S, T, F>>& pairs) {
+  if (pairs.empty()) return;
+  RAYSLAM_CHECK(prm.max_iter >= 0 && prm.radius >= 0 && prm.dilation_max >= 0,
+                "match: max_iter, radius and dilation_max must be non-negative");
+  RAYSLAM_CHECK(pairs.size() <= 65535u, "match: at most 65535 pairs per batch, got " << pairs.size());
+  const int W = pairs[0].X11.width, H = pairs[0].X11.height, N = W * H;
+  RAYSLAM_CHECK(W > 0 && H > 0, "match: empty image");
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const auto& p = pairs[k];
+    RAYSLAM_CHECK(p.X11.data && p.X21.data && p.idx_out && p.valid_out, "match: pair " << k << " has a null buffer");
+    RAYSLAM_CHECK(p.X11.width == W && p.X11.height == H && p.X21.width == W && p.X21.height == H,
+                  "match: pair " << k << " is not " << W << "x" << H);
+    RAYSLAM_CHECK(!p.D11.data || (p.D11.width == W && p.D11.height == H && p.D21.data && p.D21.width == W &&
+                                  p.D21.height == H),
+                  "match: pair " << k << " descriptors are not " << W << "x" << H);
+  }
+  const cudaStream_t st = ctx.stream();
+  auto* dpairs = ctx.scratch<MatchPair<S, T, F>>(Slot::match_pairs, pairs.size());
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dpairs, pairs.data(), pairs.size() * sizeof(MatchPair<S, T, F>),
+                                     cudaMemcpyHostToDevice, st));
+  float* rays = ctx.scratch<float>(Slot::match_rays, pairs.size() * std::size_t(N) * 9);
+  const dim3 grid(blocks_for(N), unsigned(pairs.size()));
+  kernels::ray_image_rays<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N);
+  RAYSLAM_CUDA_CHECK_LAUNCH("match: ray_image_rays kernel");
+  kernels::ray_image_gradients<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N);
+  RAYSLAM_CUDA_CHECK_LAUNCH("match: ray_image_gradients kernel");
+  kernels::match_pixels<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N, prm);
+  RAYSLAM_CUDA_CHECK_LAUNCH("match: match_pixels kernel");
+}
+
+/// One pair, device memory (see match_batch_device).
+template <class S, class T, int F>
+void match_device(Context& ctx, const match::MatchParams& prm, const MatchPair<S, T, F>& pair) {
+  match_batch_device(ctx, prm, std::vector<MatchPair<S, T, F>>{pair});
+}
+
+/// exec::Cuda through match::match_into (host views, already checked there): upload, match, download.
+template <class S, class T, int F>
+void device_match_into(const Policy& policy, const match::MatchParams& prm, const PointmapView<const S>& X11,
+                       const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
+                       const ImageView<const T, F>& D21, const std::int32_t* idx_init, std::int32_t* idx_out,
+                       std::uint8_t* valid_out, float* p_out) {
+  Context& ctx = policy.context();
+  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const std::size_t N = std::size_t(X11.width) * X11.height;
+  MatchPair<S, T, F> p;
+  p.X11 = ctx.upload(Slot::match_x11, X11);
+  p.X21 = ctx.upload(Slot::match_x21, X21);
+  p.D11 = ctx.upload(Slot::match_d11, D11);
+  p.D21 = ctx.upload(Slot::match_d21, D21);
+  p.idx_init = ctx.upload(Slot::match_init, idx_init, N);
+  p.idx_out = ctx.scratch<std::int32_t>(Slot::match_idx, N);
+  p.valid_out = ctx.scratch<std::uint8_t>(Slot::match_valid, N);
+  p.p_out = p_out ? ctx.scratch<float>(Slot::match_p, 2 * N) : nullptr;
+  match_device(ctx, prm, p);
+  const cudaStream_t st = ctx.stream();
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(idx_out, p.idx_out, N * sizeof(std::int32_t), cudaMemcpyDeviceToHost, st));
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(valid_out, p.valid_out, N, cudaMemcpyDeviceToHost, st));
+  if (p_out) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(p_out, p.p_out, 2 * N * sizeof(float), cudaMemcpyDeviceToHost, st));
+  ctx.synchronize();
+}
+
+}  // namespace cuda
+}  // namespace rayslam

@@ -1,0 +1,243 @@
+#pragma once
+/// \file runtime.cuh
+/// The CUDA execution policy and what it runs on: runtime errors as rayslam::Error, an RAII device buffer (no
+/// managed memory), a context that owns a stream and per-algorithm scratch memory.
+///
+///   rayslam::cuda::Context ctx;                 // device 0, its own non-blocking stream
+///   rayslam::exec::Cuda gpu(ctx);              // the policy: pass it wherever exec::seq / exec::Par go
+///   match::match_into(gpu, prm, X11, X21, …);  // host views: uploaded, matched on the GPU, downloaded
+///
+/// The algorithms' host-view entry points (match_into, track, fuse, optimize_dense) take the same arguments as
+/// under the CPU policies; device-resident entry points (match_device, track_device, …) take views over device
+/// memory and skip the copies. One context serialises the calls made through it (a mutex), so a System's front end
+/// and backend thread may share it.
+#include <cuda_runtime.h>
+
+#include <cstddef>
+#include <cstring>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/image.hpp"
+
+namespace rayslam {
+namespace cuda {
+
+/// Throws rayslam::Error naming the runtime call and CUDA's message when `e` is not cudaSuccess.
+inline void check(cudaError_t e, const char* call, const char* file, int line) {
+  if (e == cudaSuccess) return;
+  std::ostringstream os;
+  os << "CUDA call " << call << " failed: " << cudaGetErrorName(e) << ": " << cudaGetErrorString(e);
+  ::rayslam::detail::throw_error(file, line, os.str());
+}
+
+}  // namespace cuda
+}  // namespace rayslam
+
+#define RAYSLAM_CUDA_CHECK(call) ::rayslam::cuda::check((call), #call, __FILE__, __LINE__)
+/// After a kernel launch: the launch error, if any, as rayslam::Error.
+#define RAYSLAM_CUDA_CHECK_LAUNCH(what) ::rayslam::cuda::check(cudaGetLastError(), what, __FILE__, __LINE__)
+
+namespace rayslam {
+namespace cuda {
+
+/// True when a CUDA device is usable (for tests and programs that skip without one).
+inline bool device_available() {
+  int n = 0;
+  const bool ok = cudaGetDeviceCount(&n) == cudaSuccess && n > 0;
+  if (!ok) (void)cudaGetLastError();  // clear the sticky "no device" error
+  return ok;
+}
+
+/// n elements of T in device memory; move-only. reserve() keeps the contents only when it does not grow.
+template <class T>
+class DeviceBuffer {
+ public:
+  DeviceBuffer() = default;
+  explicit DeviceBuffer(std::size_t n) { reserve(n); }
+  DeviceBuffer(const DeviceBuffer&) = delete;
+  DeviceBuffer& operator=(const DeviceBuffer&) = delete;
+  DeviceBuffer(DeviceBuffer&& o) noexcept : p_(o.p_), n_(o.n_) {
+    o.p_ = nullptr;
+    o.n_ = 0;
+  }
+  DeviceBuffer& operator=(DeviceBuffer&& o) noexcept {
+    if (this != &o) {
+      release();
+      p_ = o.p_;
+      n_ = o.n_;
+      o.p_ = nullptr;
+      o.n_ = 0;
+    }
+    return *this;
+  }
+  ~DeviceBuffer() { release(); }
+
+  /// Capacity for at least n elements (reallocates only when growing; the old contents are then lost).
+  T* reserve(std::size_t n) {
+    if (n > n_) {
+      release();
+      void* p = nullptr;
+      RAYSLAM_CUDA_CHECK(cudaMalloc(&p, n * sizeof(T)));
+      p_ = static_cast<T*>(p);
+      n_ = n;
+    }
+    return p_;
+  }
+  T* data() const { return p_; }
+  std::size_t capacity() const { return n_; }
+
+  void upload(const T* host, std::size_t n, cudaStream_t s) {
+    reserve(n);
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(p_, host, n * sizeof(T), cudaMemcpyHostToDevice, s));
+  }
+  void upload(const std::vector<T>& host, cudaStream_t s) { upload(host.data(), host.size(), s); }
+  void download(T* host, std::size_t n, cudaStream_t s) const {
+    RAYSLAM_CHECK(n <= n_, "DeviceBuffer: download of " << n << " elements from " << n_);
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(host, p_, n * sizeof(T), cudaMemcpyDeviceToHost, s));
+  }
+
+ private:
+  void release() noexcept {
+    if (p_) (void)cudaFree(p_);  // never throws from a destructor
+    p_ = nullptr;
+    n_ = 0;
+  }
+  T* p_ = nullptr;
+  std::size_t n_ = 0;
+};
+
+/// Page-locked host memory for the small results that come back every iteration (reduced normal equations).
+template <class T>
+class PinnedBuffer {
+ public:
+  PinnedBuffer() = default;
+  PinnedBuffer(const PinnedBuffer&) = delete;
+  PinnedBuffer& operator=(const PinnedBuffer&) = delete;
+  ~PinnedBuffer() {
+    if (p_) (void)cudaFreeHost(p_);
+  }
+  T* reserve(std::size_t n) {
+    if (n > n_) {
+      if (p_) (void)cudaFreeHost(p_);
+      p_ = nullptr;
+      n_ = 0;
+      void* p = nullptr;
+      RAYSLAM_CUDA_CHECK(cudaMallocHost(&p, n * sizeof(T)));
+      p_ = static_cast<T*>(p);
+      n_ = n;
+    }
+    return p_;
+  }
+  T* data() const { return p_; }
+
+ private:
+  T* p_ = nullptr;
+  std::size_t n_ = 0;
+};
+
+/// Scratch slots of a context, one per buffer an algorithm keeps between calls.
+enum class Slot : int {
+  match_x11, match_x21, match_d11, match_d21, match_init, match_idx, match_valid, match_p, match_rays, match_pairs,
+  track_xf, track_xk, track_cf, track_ck, track_idx, track_valid, track_q, track_psub, track_seen, track_corr,
+  track_usable, track_counts, track_partials, track_result, track_rows,
+  fuse_x, fuse_c, fuse_xn, fuse_cn,
+  edge_partials, edge_out, edge_poses, edge_views,
+  count
+};
+
+/// A device, a stream on it, and scratch memory reused across calls. Not copyable; policies hold a pointer.
+class Context {
+ public:
+  explicit Context(int device = 0) : device_(device) {
+    RAYSLAM_CHECK(device_available(), "cuda::Context: no CUDA device is available");
+    RAYSLAM_CUDA_CHECK(cudaSetDevice(device_));
+    RAYSLAM_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    cudaDeviceProp prop;
+    RAYSLAM_CUDA_CHECK(cudaGetDeviceProperties(&prop, device_));
+    sm_count_ = prop.multiProcessorCount;
+    name_ = prop.name;
+  }
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+  ~Context() {
+    if (stream_) {
+      (void)cudaStreamSynchronize(stream_);
+      (void)cudaStreamDestroy(stream_);
+    }
+  }
+
+  cudaStream_t stream() const { return stream_; }
+  int device() const { return device_; }
+  int sm_count() const { return sm_count_; }
+  const std::string& name() const { return name_; }
+  /// Held by every host-view entry point for the whole call.
+  std::mutex& mutex() const { return mutex_; }
+  void synchronize() const { RAYSLAM_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
+
+  /// The slot's buffer with room for n elements of T (its contents are undefined after a grow).
+  template <class T>
+  T* scratch(Slot s, std::size_t n) {
+    return reinterpret_cast<T*>(slots_[int(s)].reserve(n * sizeof(T) + 1));
+  }
+  template <class T>
+  T* pinned(std::size_t n) {
+    return reinterpret_cast<T*>(pinned_.reserve(n * sizeof(T) + 1));
+  }
+
+  /// Copies a host view (any row stride) into the slot, densely packed; returns the device view.
+  template <class T, int C>
+  ImageView<const T, C> upload(Slot s, const ImageView<const T, C>& v) {
+    if (!v.data) return ImageView<const T, C>();
+    const std::size_t row = std::size_t(v.width) * C;
+    T* d = scratch<T>(s, row * std::size_t(v.height));
+    RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(d, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
+                                         row * sizeof(T), std::size_t(v.height), cudaMemcpyHostToDevice, stream_));
+    return ImageView<const T, C>(d, v.width, v.height);
+  }
+  /// Copies n host elements into the slot; nullptr stays nullptr.
+  template <class T>
+  const T* upload(Slot s, const T* host, std::size_t n) {
+    if (!host) return nullptr;
+    T* d = scratch<T>(s, n);
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, host, n * sizeof(T), cudaMemcpyHostToDevice, stream_));
+    return d;
+  }
+
+ private:
+  int device_ = 0;
+  int sm_count_ = 1;
+  std::string name_;
+  cudaStream_t stream_ = nullptr;
+  mutable std::mutex mutex_;
+  DeviceBuffer<unsigned char> slots_[int(Slot::count)];
+  PinnedBuffer<unsigned char> pinned_;
+};
+
+/// The CUDA execution policy: a context (stream + scratch). Default-constructed policies have none and are refused.
+struct Policy {
+  static constexpr bool is_device = true;
+  Context* ctx = nullptr;
+  Policy() = default;
+  explicit Policy(Context& c) : ctx(&c) {}
+  Context& context() const {
+    RAYSLAM_CHECK(ctx, "exec::Cuda: the policy has no cuda::Context (construct it as exec::Cuda(ctx))");
+    return *ctx;
+  }
+};
+
+/// Launch geometry: one thread per element, 256 per block.
+constexpr int kThreads = 256;
+inline unsigned blocks_for(std::ptrdiff_t n, int threads = kThreads) {
+  return unsigned((n + threads - 1) / threads > 0 ? (n + threads - 1) / threads : 1);
+}
+
+}  // namespace cuda
+
+namespace exec {
+using Cuda = cuda::Policy;
+}  // namespace exec
+}  // namespace rayslam

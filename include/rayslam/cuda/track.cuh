@@ -1,0 +1,223 @@
+#pragma once
+/// \file track.cuh
+/// Frame-to-keyframe tracking on the GPU. The correspondences are prepared once per call (tracker.hpp's
+/// track_correspondence, per keyframe pixel), then every IRLS iteration evaluates all of them on the device
+/// (residual::accumulate_pose_packed: the model, the robust weights and JᵀWJ in double, the same per-correspondence
+/// functions as the CPU) and reduces them to the 7×7 system in two deterministic passes. Only those 37 numbers
+/// cross PCIe per iteration; the 7×7 LDLT and the update run on the host in track::detail::track_iterations, the
+/// loop every policy shares.
+#include <math_constants.h>
+
+#include <climits>
+#include <cstdint>
+#include <vector>
+
+#include "rayslam/cuda/reduce.cuh"
+#include "rayslam/cuda/runtime.cuh"
+#include "rayslam/track/tracker.hpp"
+
+namespace rayslam {
+namespace cuda {
+
+/// A prepared correspondence: source and measurement points (after the model's prepare_*), measurement pixel, q.
+struct TrackCorrespondence {
+  double xs[3], xm[3], um, vm, q;
+};
+
+/// A Sim(3) by value for kernel arguments.
+struct Sim3Params {
+  double p[8];
+  static Sim3Params of(const lie::Sim3d& T) {
+    Sim3Params s;
+    for (int k = 0; k < 8; ++k) s.p[k] = T.params()[k];
+    return s;
+  }
+  RAYSLAM_HD lie::Sim3d get() const { return lie::Sim3d(lie::Map<const lie::Sim3d>(p)); }
+};
+
+namespace kernels {
+
+/// counts: [0] keyframe pixels with match ∧ q > Q_conf, [1] distinct matched frame pixels, [2] usable, [3] the
+/// first pixel whose idx is out of range (INT_MAX: none).
+template <class Model>
+__global__ void track_prepare(Model model, track::TrackParams prm, track::TrackInput in, int N, unsigned* seen,
+                              TrackCorrespondence* corr, std::uint8_t* usable, int* counts) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  bool kf = false, unique = false, use = false;
+  if (n < N && in.valid[n]) {
+    const int j = in.idx[n];
+    if (j < 0 || j >= N) {
+      atomicMin(&counts[3], n);
+    } else {
+      unique = atomicExch(&seen[j], 1u) == 0u;
+      kf = in.q[n] > prm.Q_conf;
+      Eigen::Vector3d xs, xm;
+      double um, vm;
+      use = track::track_correspondence(model, prm, in, n, j, xs, xm, um, vm);
+      if (use) {
+        TrackCorrespondence c;
+        for (int k = 0; k < 3; ++k) {
+          c.xs[k] = xs[k];
+          c.xm[k] = xm[k];
+        }
+        c.um = um;
+        c.vm = vm;
+        c.q = double(in.q[n]);
+        corr[n] = c;
+      }
+    }
+  }
+  if (n < N) usable[n] = use ? 1 : 0;
+  const int a = __syncthreads_count(kf), b = __syncthreads_count(unique), c = __syncthreads_count(use);
+  if (threadIdx.x == 0) {
+    if (a) atomicAdd(&counts[0], a);
+    if (b) atomicAdd(&counts[1], b);
+    if (c) atomicAdd(&counts[2], c);
+  }
+}
+
+template <class Model, class Loss>
+__global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode, Sim3Params Tp,
+                                                             const TrackCorrespondence* corr, const std::uint8_t* usable,
+                                                             int N, double* partials) {
+  const lie::Sim3d T = Tp.get();
+  residual::PackedNormalEquations7<double> acc;
+  acc.set_zero();
+  for (int k = blockIdx.x * blockDim.x + threadIdx.x; k < N; k += gridDim.x * blockDim.x) {
+    if (!usable[k]) continue;
+    const TrackCorrespondence c = corr[k];
+    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
+                                     Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, acc);
+  }
+  block_sum_to<residual::PackedNormalEquations7<double>::kSize>(acc.v, partials + std::size_t(blockIdx.x) * 37);
+}
+
+/// |whitened residual rows| at T (NaN where unusable), Model::Dim per correspondence, for the robust-scale start.
+template <class Model>
+__global__ void track_abs_rows(Model model, Sim3Params Tp, const TrackCorrespondence* corr, const std::uint8_t* usable,
+                               int N, double* rows) {
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= N) return;
+  typename Model::Residual r, s;
+  Eigen::Matrix<double, Model::Dim, 7> J;
+  bool ok = usable[k] != 0;
+  if (ok) {
+    const TrackCorrespondence c = corr[k];
+    ok = residual::residual_and_jacobian(model, Tp.get(), Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
+                                         Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, &r, &J, &s);
+  }
+  for (int i = 0; i < Model::Dim; ++i) rows[std::size_t(k) * Model::Dim + i] = ok ? fabs(s[i] * r[i]) : CUDART_NAN;
+}
+
+}  // namespace kernels
+
+namespace detail {
+
+/// The linearisation kernels' grid: enough blocks to fill the device twice, fixed for a given N and device.
+inline int reduction_blocks(const Context& ctx, std::ptrdiff_t n) {
+  const int want = int(blocks_for(n));
+  const int cap = 2 * ctx.sm_count();
+  return want < cap ? want : cap;
+}
+
+template <class Model, class Loss>
+track::TrackResult track_on_device(Context& ctx, const track::TrackParams& prm, const Model& model, const Loss& loss,
+                                   const track::TrackInput& in, const lie::Sim3d& T_init) {
+  const int W = in.X_kf.width, H = in.X_kf.height, N = W * H;
+  const cudaStream_t st = ctx.stream();
+  unsigned* seen = ctx.scratch<unsigned>(Slot::track_seen, std::size_t(N));
+  auto* corr = ctx.scratch<TrackCorrespondence>(Slot::track_corr, std::size_t(N));
+  auto* usable = ctx.scratch<std::uint8_t>(Slot::track_usable, std::size_t(N));
+  int* counts = ctx.scratch<int>(Slot::track_counts, 4);
+  const int counts0[4] = {0, 0, 0, INT_MAX};
+  RAYSLAM_CUDA_CHECK(cudaMemsetAsync(seen, 0, std::size_t(N) * sizeof(unsigned), st));
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(counts, counts0, sizeof(counts0), cudaMemcpyHostToDevice, st));
+  kernels::track_prepare<Model><<<blocks_for(N), kThreads, 0, st>>>(model, prm, in, N, seen, corr, usable, counts);
+  RAYSLAM_CUDA_CHECK_LAUNCH("track: track_prepare kernel");
+  int* hc = ctx.pinned<int>(4);
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(hc, counts, 4 * sizeof(int), cudaMemcpyDeviceToHost, st));
+  ctx.synchronize();
+  if (hc[3] != INT_MAX) {
+    const int bad = hc[3];
+    std::int32_t j = 0;
+    RAYSLAM_CUDA_CHECK(cudaMemcpy(&j, in.idx + bad, sizeof(j), cudaMemcpyDeviceToHost));
+    RAYSLAM_CHECK(false, "track: idx[" << bad << "] = " << j << " is outside the frame (" << N << " pixels)");
+  }
+  track::TrackResult res;
+  res.T_kf = T_init;
+  res.kf_match_frac = double(hc[0]) / N;
+  res.unique_frac = double(hc[1]) / N;
+  res.match_frac = double(hc[2]) / N;
+  if (res.match_frac < prm.min_match_frac || hc[2] == 0) {
+    res.status = Status::too_few_matches;
+    return res;
+  }
+
+  double mu = 1.0;
+  if (prm.anneal_robust_scale) {
+    double* rows = ctx.scratch<double>(Slot::track_rows, std::size_t(N) * Model::Dim);
+    kernels::track_abs_rows<Model><<<blocks_for(N), kThreads, 0, st>>>(model, Sim3Params::of(T_init), corr, usable, N, rows);
+    RAYSLAM_CUDA_CHECK_LAUNCH("track: track_abs_rows kernel");
+    std::vector<double> all(std::size_t(N) * Model::Dim), a;
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(all.data(), rows, all.size() * sizeof(double), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+    a.reserve(all.size());
+    for (double x : all)
+      if (x == x) a.push_back(x);
+    mu = track::detail::anneal_start(a);
+  }
+
+  const int nb = reduction_blocks(ctx, N);
+  double* partials = ctx.scratch<double>(Slot::track_partials, std::size_t(nb) * 37);
+  double* result = ctx.scratch<double>(Slot::track_result, 37);
+  double* hres = ctx.pinned<double>(37);
+  using Scalar = typename Loss::Scalar;
+  track::detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
+    const robust::Scaled<Loss> scaled{loss, Scalar(mu2)};
+    kernels::track_linearize<Model, robust::Scaled<Loss>>
+        <<<nb, kThreads, 0, st>>>(model, scaled, prm.weighting, Sim3Params::of(T), corr, usable, N, partials);
+    RAYSLAM_CUDA_CHECK_LAUNCH("track: track_linearize kernel");
+    kernels::sum_partials<37><<<1, 64, 0, st>>>(partials, nb, result);
+    RAYSLAM_CUDA_CHECK_LAUNCH("track: sum_partials kernel");
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(hres, result, 37 * sizeof(double), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+    residual::PackedNormalEquations7<double> p;
+    for (int k = 0; k < 37; ++k) p.v[k] = hres[k];
+    return p.unpack();
+  }, res);
+  return res;
+}
+
+}  // namespace detail
+
+/// Tracks with every view of `in` over device memory (sizes as track::track requires). Synchronous; serialised on ctx.
+template <class Model, class Loss>
+track::TrackResult track_device(Context& ctx, const track::TrackParams& prm, const Model& model, const Loss& loss,
+                                const track::TrackInput& in, const lie::Sim3d& T_init) {
+  track::detail::check_track_arguments(prm, in, T_init);
+  std::lock_guard<std::mutex> lock(ctx.mutex());
+  return detail::track_on_device(ctx, prm, model, loss, in, T_init);
+}
+
+/// exec::Cuda through track::track (host views): upload, track on the device, return the result.
+template <class Model, class Loss>
+track::TrackResult device_track(const Policy& policy, const track::TrackParams& prm, const Model& model,
+                                const Loss& loss, const track::TrackInput& in, const lie::Sim3d& T_init) {
+  track::detail::check_track_arguments(prm, in, T_init);
+  Context& ctx = policy.context();
+  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const std::size_t N = std::size_t(in.X_kf.width) * in.X_kf.height;
+  track::TrackInput d;
+  d.X_frame = ctx.upload(Slot::track_xf, in.X_frame);
+  d.X_kf = ctx.upload(Slot::track_xk, in.X_kf);
+  d.C_frame = ctx.upload(Slot::track_cf, in.C_frame);
+  d.C_kf = ctx.upload(Slot::track_ck, in.C_kf);
+  d.idx = ctx.upload(Slot::track_idx, in.idx, N);
+  d.valid = ctx.upload(Slot::track_valid, in.valid, N);
+  d.q = ctx.upload(Slot::track_q, in.q, N);
+  d.p_sub = ctx.upload(Slot::track_psub, in.p_sub, 2 * N);
+  return detail::track_on_device(ctx, prm, model, loss, d, T_init);
+}
+
+}  // namespace cuda
+}  // namespace rayslam
