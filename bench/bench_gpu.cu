@@ -221,6 +221,17 @@ void BM_match_gpu(benchmark::State& st, bool half) {
                                                                     benchmark::Counter::kInvert);
 }
 void BM_match_gpu_float(benchmark::State& st) { BM_match_gpu<float>(st, false); }
+/// The projective LM alone (no descriptor refinement): where the matching time goes.
+void BM_match_gpu_projection_only(benchmark::State& st) {
+  Fixture& f = fx();
+  const std::vector<cuda::MatchPair<float, float, 24>> batch{f.device_pair(f.D1, f.D2, 0)};
+  match::MatchParams prm;
+  prm.dilation_max = 0;
+  for (auto _ : st) {
+    cuda::match_batch_device(ctx(), prm, batch);
+    ctx().synchronize();
+  }
+}
 void BM_match_gpu_half(benchmark::State& st) { BM_match_gpu<Eigen::half>(st, true); }
 
 void BM_match_gpu_host_views(benchmark::State& st) {
@@ -313,15 +324,16 @@ void backend_iterations(benchmark::State& st, const Linearizer& lin) {
   st.counters["edges"] = double(f.edges.size());
 }
 
+/// Arg: the linearisation kernel's blocks per multiprocessor (1: 255 registers; 2: ≤ 128 registers).
 void BM_backend_iteration_gpu(benchmark::State& st) {
   Fixture& f = fx();
-  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges());
+  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
   backend_iterations(st, lin);
 }
 
 void BM_backend_linearize_gpu(benchmark::State& st) {
   Fixture& f = fx();
-  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges());
+  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
   for (auto _ : st) {
     const auto b = lin.linearize(residual::RayDistance<double>{}, robust::Huber<double>{}, f.T_init);
     benchmark::DoNotOptimize(b.data());
@@ -344,13 +356,14 @@ void BM_backend_iteration_par(benchmark::State& st) {
 
 BENCHMARK(BM_match_gpu_float)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_half)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_gpu_projection_only)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_par)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_backend_linearize_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_backend_iteration_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_linearize_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_iteration_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_iteration_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {

@@ -8,7 +8,7 @@
 //
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
-//              [--width W --height H] [--window K] [--backend-iters N] [--async] [--out DIR]
+//              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
 //  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr.)
 // Progress on stderr; the last line of stdout is one JSON object. `--trajectory synthetic:circuit` drives laps of a
@@ -44,14 +44,14 @@ struct Options {
       std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
   int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
-  bool calibrated = false, async = false;
+  bool calibrated = false, async = false, reuse = false;
   unsigned seed = 1;
 };
 
 const char* kUsage =
     "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
     "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
-    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--out DIR]\n";
+    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--reuse-keyframes] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -89,6 +89,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--out") o.out = value();
     else if (a == "--calibrated") o.calibrated = true;
     else if (a == "--async") o.async = true;
+    else if (a == "--reuse-keyframes") o.reuse = true;
     else if (a == "--help" || a == "-h") {
       std::printf("%s", kUsage);
       std::exit(0);
@@ -163,6 +164,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   cfg.width = opt.width;
   cfg.height = opt.height;
   cfg.asynchronous = opt.async;
+  cfg.reuse_keyframes = opt.reuse;
   cfg.backend.window = opt.window;
   cfg.backend.max_iters = opt.backend_iters;
   slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
@@ -174,7 +176,8 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
       std::fprintf(stderr, "memory: frame %zu, %d keyframes, RSS %.1f MiB\n", f, sys.num_keyframes(), memory.back()[2]);
     }
     if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
-        r.outcome == slam::FrameOutcome::new_keyframe || f % 20 == 0)
+        r.outcome == slam::FrameOutcome::new_keyframe || r.outcome == slam::FrameOutcome::reused_keyframe ||
+        f % 20 == 0)
       std::fprintf(stderr, "frame %zu/%zu: %s (keyframe %d, match %.2f, %d iterations)\n", f, gt.size() - 1,
                    slam::to_string(r.outcome), r.keyframe, r.tracking.match_frac, r.tracking.iterations);
   }

@@ -29,12 +29,22 @@ for s in "${steps[@]}"; do
     sanitize)
       T=$(find $B -name test_gpu_parity -type f -executable | head -1)
       for tool in memcheck racecheck; do
-        compute-sanitizer --tool $tool --error-exitcode 9 "$T" > "$OUT/sanitizer_$tool.log" 2>&1
+        # The test case that provokes an out-of-memory error on purpose is left out (memcheck reports API errors).
+        compute-sanitizer --tool $tool --error-exitcode 9 "$T" --test-case-exclude="CUDA runtime failures*" \
+          > "$OUT/sanitizer_$tool.log" 2>&1
         echo "compute-sanitizer $tool: exit $?"; grep -h "ERROR SUMMARY\|RACECHECK SUMMARY" "$OUT/sanitizer_$tool.log"
       done ;;
     bench)
       $B/bin/bench_gpu --benchmark_min_time=0.3 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
         --benchmark_out="$OUT/bench_gpu.json" --benchmark_out_format=json 2>&1 | tee "$OUT/bench_gpu.txt" | grep -v "_mean\|_stddev\|_cv" ;;
+    profile)
+      # The limiting factor of the kernels that miss their targets (Speed Of Light + memory workload sections).
+      for k in match_pixels edge_linearize; do
+        ncu --clock-control none --section SpeedOfLight --section MemoryWorkloadAnalysis --section Occupancy \
+          -k "regex:$k" -c 1 $B/bin/bench_gpu --benchmark_filter="BM_match_gpu_float/1|BM_backend_linearize_gpu/1" \
+          --benchmark_min_time=0.01 > "$OUT/ncu_$k.txt" 2>&1
+        echo "ncu $k: exit $?"; grep -E "Throughput|Duration|Achieved Occupancy|Theoretical Occupancy|Registers|Bottleneck|bound" "$OUT/ncu_$k.txt" | head -20
+      done ;;
     demo)
       for pol in seq cuda; do
         mkdir -p "$OUT/demo_$pol"

@@ -7,6 +7,8 @@
 /// gradient (−g_m, g_m) of the pair. 58 numbers per edge come back; the sparse solve stays with the host's
 /// linear solver (CHOLMOD), which the measured sizes (≤ a few hundred keyframes × 7) favour.
 #include <cstdint>
+#include <type_traits>
+#include <typeinfo>
 #include <utility>
 #include <vector>
 
@@ -40,24 +42,46 @@ constexpr int kEdgeOut = 58;  ///< per edge: H_m (49, row-major), g_m (7), cost,
 
 namespace kernels {
 
-template <class Model, class Loss>
-__global__ void __launch_bounds__(kThreads) edge_linearize(Model model, Loss loss, robust::Weighting mode, float C_conf,
-                                                            float Q_conf, const DeviceEdgeView* edges,
-                                                            const EdgePoses* poses, double* partials) {
+/// Pose-independent preparation, once per linearizer: pixel k of edge e → its correspondence (points after the
+/// model's prepare_*, measurement pixel, q) and a usable flag, at corr[e·stride + k].
+template <class Model>
+__global__ void edge_prepare(Model model, float C_conf, float Q_conf, const DeviceEdgeView* edges, std::size_t stride,
+                             TrackCorrespondence* corr, std::uint8_t* usable) {
   const DeviceEdgeView e = edges[blockIdx.y];
-  const lie::Sim3d T = poses[blockIdx.y].T_ij.get();
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
   const int N = e.Xj.width * e.Xj.height;
+  if (k >= N) return;
+  Eigen::Vector3d xs, xm;
+  double um, vm;
+  const bool use = solve::dense_edge_correspondence(model, C_conf, Q_conf, e.Xi, e.Ci, e.Xj, e.Cj, e.idx, e.valid, e.q,
+                                                    e.p_sub, k, xs, xm, um, vm);
+  const std::size_t o = std::size_t(blockIdx.y) * stride + std::size_t(k);
+  usable[o] = use ? 1 : 0;
+  if (!use) return;
+  TrackCorrespondence c;
+  for (int d = 0; d < 3; ++d) {
+    c.xs[d] = xs[d];
+    c.xm[d] = xm[d];
+  }
+  c.um = um;
+  c.vm = vm;
+  c.q = double(e.q[k]);
+  corr[o] = c;
+}
+
+/// Per iteration: edge blockIdx.y's prepared correspondences at its T_ij into one partial per block.
+template <class Model, class Loss, int MinBlocks>
+__global__ void __launch_bounds__(kThreads, MinBlocks) edge_linearize(Model model, Loss loss, robust::Weighting mode,
+                                                                       const int* sizes, const EdgePoses* poses,
+                                                                       std::size_t stride,
+                                                                       const TrackCorrespondence* corr,
+                                                                       const std::uint8_t* usable, double* partials) {
+  const std::size_t e = blockIdx.y;
   residual::PackedNormalEquations7<double> acc;
   acc.set_zero();
-  for (int k = blockIdx.x * blockDim.x + threadIdx.x; k < N; k += gridDim.x * blockDim.x) {
-    Eigen::Vector3d xs, xm;
-    double um, vm;
-    if (!solve::dense_edge_correspondence(model, C_conf, Q_conf, e.Xi, e.Ci, e.Xj, e.Cj, e.idx, e.valid, e.q, e.p_sub,
-                                          k, xs, xm, um, vm))
-      continue;
-    residual::accumulate_pose_packed(model, loss, mode, T, xs, xm, um, vm, double(e.q[k]), acc);
-  }
-  block_sum_to<37>(acc.v, partials + (std::size_t(blockIdx.y) * gridDim.x + blockIdx.x) * 37);
+  accumulate_correspondences(model, loss, mode, poses[e].T_ij.get(), corr + e * stride, usable + e * stride,
+                             blockIdx.x * blockDim.x + threadIdx.x, sizes[e], gridDim.x * blockDim.x, acc);
+  block_sum_to<37>(acc.v, partials + (e * gridDim.x + blockIdx.x) * 37);
 }
 
 template <int Unused = 0>  // a template, so the header can be included by several translation units
@@ -91,8 +115,12 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 /// device_dense_linearizer, over host keyframes and edges it uploads once and owns.
 class DenseLinearizer {
  public:
-  DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges)
-      : ctx_(&ctx), prm_(prm), edges_(std::move(edges)) {
+  /// min_blocks_per_sm: the linearisation kernel's register budget (1: up to 255 registers per thread; 2: ≤ 128,
+  /// twice the resident warps, some spilling).
+  DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges,
+                  int min_blocks_per_sm = 1)
+      : ctx_(&ctx), prm_(prm), edges_(std::move(edges)), min_blocks_(min_blocks_per_sm) {
+    RAYSLAM_CHECK(min_blocks_ == 1 || min_blocks_ == 2, "cuda dense linearizer: min_blocks_per_sm must be 1 or 2");
     int maxN = 0;
     for (const auto& e : edges_) {
       RAYSLAM_CHECK(e.Xi.data && e.Xj.data && e.Ci.data && e.Cj.data && e.idx && e.valid && e.q,
@@ -101,13 +129,16 @@ class DenseLinearizer {
                         e.Ci.height == e.Xi.height,
                     "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") confidences differ in size");
       maxN = std::max(maxN, e.Xj.size());
+      sizes_.push_back(e.Xj.size());
     }
+    maxN_ = maxN;
     RAYSLAM_CHECK(edges_.size() <= 65535u, "cuda dense linearizer: at most 65535 edges, got " << edges_.size());
     // Blocks per edge: the device filled about twice over by all edges together, at least one.
     const int E = int(edges_.size() ? edges_.size() : 1);
     bpe_ = std::max(1, std::min(int(blocks_for(maxN)), (2 * ctx.sm_count() + E - 1) / E));
     std::lock_guard<std::mutex> lock(ctx.mutex());
     dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
+    dsizes_.upload(sizes_, ctx.stream());
     ctx.synchronize();
   }
   DenseLinearizer(DenseLinearizer&&) = default;
@@ -137,12 +168,19 @@ class DenseLinearizer {
     Context& ctx = *ctx_;
     std::lock_guard<std::mutex> lock(ctx.mutex());
     const cudaStream_t st = ctx.stream();
+    prepare(model);
     auto* dposes = ctx.scratch<EdgePoses>(Slot::edge_poses, E);
     RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dposes, poses.data(), E * sizeof(EdgePoses), cudaMemcpyHostToDevice, st));
     double* partials = ctx.scratch<double>(Slot::edge_partials, E * std::size_t(bpe_) * 37);
     double* dout = ctx.scratch<double>(Slot::edge_out, E * kEdgeOut);
-    kernels::edge_linearize<Model, Loss><<<dim3(unsigned(bpe_), unsigned(E)), kThreads, 0, st>>>(
-        model, loss, prm_.weighting, prm_.C_conf, prm_.Q_conf, dedges_.data(), dposes, partials);
+    const dim3 grid{static_cast<unsigned>(bpe_), static_cast<unsigned>(E)};
+    const std::size_t stride = std::size_t(maxN_);
+    if (min_blocks_ == 2)
+      kernels::edge_linearize<Model, Loss, 2><<<grid, kThreads, 0, st>>>(
+          model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr_.data(), usable_.data(), partials);
+    else
+      kernels::edge_linearize<Model, Loss, 1><<<grid, kThreads, 0, st>>>(
+          model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr_.data(), usable_.data(), partials);
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_linearize kernel");
     kernels::edge_finalize<><<<unsigned(E), 64, 0, st>>>(partials, bpe_, dposes, dout);
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_finalize kernel");
@@ -164,12 +202,40 @@ class DenseLinearizer {
   std::vector<DeviceBuffer<unsigned char>>& owned() { return owned_; }
 
  private:
+  /// The pose-independent correspondences of every edge, prepared at the first linearisation and again whenever the
+  /// model changes (compared byte for byte: models are small trivially copyable structs). Called under the lock.
+  template <class Model>
+  void prepare(const Model& model) const {
+    static_assert(std::is_trivially_copyable<Model>::value, "device residual models must be trivially copyable");
+    const unsigned char* b = reinterpret_cast<const unsigned char*>(&model);
+    std::vector<unsigned char> key(b, b + sizeof(Model));
+    if (prepared_ && key == model_key_ && model_type_ && *model_type_ == typeid(Model)) return;
+    const std::size_t total = edges_.size() * std::size_t(maxN_);
+    corr_.reserve(total);
+    usable_.reserve(total);
+    const cudaStream_t st = ctx_->stream();
+    kernels::edge_prepare<Model><<<dim3(blocks_for(maxN_), unsigned(edges_.size())), kThreads, 0, st>>>(
+        model, prm_.C_conf, prm_.Q_conf, dedges_.data(), std::size_t(maxN_), corr_.data(), usable_.data());
+    RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_prepare kernel");
+    model_key_ = std::move(key);
+    model_type_ = &typeid(Model);
+    prepared_ = true;
+  }
+
   Context* ctx_;
   solve::DenseBackendParams prm_;
   std::vector<DeviceEdgeView> edges_;
   DeviceBuffer<DeviceEdgeView> dedges_;
+  std::vector<int> sizes_;
+  DeviceBuffer<int> dsizes_;
   std::vector<DeviceBuffer<unsigned char>> owned_;
-  int bpe_ = 1;
+  int bpe_ = 1, maxN_ = 0, min_blocks_ = 1;
+  // The prepared correspondences (mutable: linearize() is logically const and prepares on first use).
+  mutable DeviceBuffer<TrackCorrespondence> corr_;
+  mutable DeviceBuffer<std::uint8_t> usable_;
+  mutable std::vector<unsigned char> model_key_;
+  mutable const std::type_info* model_type_ = nullptr;
+  mutable bool prepared_ = false;
 };
 
 /// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: uploads the keyframes the active edges

@@ -29,6 +29,7 @@ namespace cuda {
 /// Throws rayslam::Error naming the runtime call and CUDA's message when `e` is not cudaSuccess.
 inline void check(cudaError_t e, const char* call, const char* file, int line) {
   if (e == cudaSuccess) return;
+  (void)cudaGetLastError();  // reset the thread's last error (non-sticky errors), so later launch checks see their own
   std::ostringstream os;
   os << "CUDA call " << call << " failed: " << cudaGetErrorName(e) << ": " << cudaGetErrorString(e);
   ::rayslam::detail::throw_error(file, line, os.str());

@@ -76,19 +76,28 @@ __global__ void track_prepare(Model model, track::TrackParams prm, track::TrackI
   }
 }
 
+/// Adds the usable correspondences k = begin, begin + stride, … < n to acc (per thread; then block_sum_to).
 template <class Model, class Loss>
-__global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode, Sim3Params Tp,
-                                                             const TrackCorrespondence* corr, const std::uint8_t* usable,
-                                                             int N, double* partials) {
-  const lie::Sim3d T = Tp.get();
-  residual::PackedNormalEquations7<double> acc;
-  acc.set_zero();
-  for (int k = blockIdx.x * blockDim.x + threadIdx.x; k < N; k += gridDim.x * blockDim.x) {
+__device__ inline void accumulate_correspondences(const Model& model, const Loss& loss, robust::Weighting mode,
+                                                  const lie::Sim3d& T, const TrackCorrespondence* corr,
+                                                  const std::uint8_t* usable, int begin, int n, int stride,
+                                                  residual::PackedNormalEquations7<double>& acc) {
+  for (int k = begin; k < n; k += stride) {
     if (!usable[k]) continue;
     const TrackCorrespondence c = corr[k];
     residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
                                      Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, acc);
   }
+}
+
+template <class Model, class Loss>
+__global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode, Sim3Params Tp,
+                                                             const TrackCorrespondence* corr, const std::uint8_t* usable,
+                                                             int N, double* partials) {
+  residual::PackedNormalEquations7<double> acc;
+  acc.set_zero();
+  accumulate_correspondences(model, loss, mode, Tp.get(), corr, usable, blockIdx.x * blockDim.x + threadIdx.x, N,
+                             gridDim.x * blockDim.x, acc);
   block_sum_to<residual::PackedNormalEquations7<double>::kSize>(acc.v, partials + std::size_t(blockIdx.x) * 37);
 }
 

@@ -44,6 +44,14 @@ struct SystemConfig {
   /// reference copies the candidate's pose and leaves the rest to the backend). Falls back to the copy on failure.
   bool reloc_track_pose = true;
 
+  /// Beyond the reference: keyframe reuse on revisits. When the keyframe criterion fires, the frame is first tracked
+  /// against the best retrieved older keyframe (up to `reuse_candidates`, retrieval score ≥ retrieval_min_score);
+  /// if that track is good (status ok and the criterion no longer fires), the system switches to that keyframe
+  /// instead of creating one. On a trajectory that keeps revisiting the same place the keyframe count — and so the
+  /// memory — then stops growing. Off by default (the reference always creates the keyframe).
+  bool reuse_keyframes = false;
+  int reuse_candidates = 2;
+
   float map_conf_threshold = 1.5f;    ///< dense map export: average confidence C/N above this
   /// Asynchronous mode: the backend (edge construction and optimisation) runs on its own thread and the front end
   /// never waits for it; the predictor is then called from two threads and must be thread-safe. Off = synchronous
@@ -61,7 +69,7 @@ inline const char* to_string(Mode m) {
   return "?";
 }
 
-enum class FrameOutcome { initialized, tracked, new_keyframe, lost, relocalized };
+enum class FrameOutcome { initialized, tracked, new_keyframe, lost, relocalized, reused_keyframe };
 inline const char* to_string(FrameOutcome o) {
   switch (o) {
     case FrameOutcome::initialized: return "initialized";
@@ -69,6 +77,7 @@ inline const char* to_string(FrameOutcome o) {
     case FrameOutcome::new_keyframe: return "new_keyframe";
     case FrameOutcome::lost: return "lost";
     case FrameOutcome::relocalized: return "relocalized";
+    case FrameOutcome::reused_keyframe: return "reused_keyframe";
   }
   return "?";
 }

@@ -255,10 +255,76 @@ class System {
     return track::track(policy_, cfg_.tracking, model_, loss_, in, T0, &tws_);
   }
 
+  /// Fuses the keyframe's new prediction Xkf (in the frame's coordinates), moved into the keyframe's frame by T_kf.
+  void fuse_into(Keyframe& kf, const ImagePrediction& Xkf, const lie::Sim3d& T_kf) {
+    const int N = Xkf.size();
+    fuse_buf_.resize(3 * std::size_t(N));
+    for (int n = 0; n < N; ++n) {
+      const Eigen::Vector3d x = T_kf.act(point_at(Xkf.points(), n).cast<double>());
+      for (int c = 0; c < 3; ++c) fuse_buf_[3 * std::size_t(n) + std::size_t(c)] = float(x[c]);
+    }
+    std::lock_guard<std::mutex> lk(kf.map_mutex);
+    track::fuse(exec::seq, cfg_.fusion, kf.map, PointmapView<const float>(fuse_buf_.data(), Xkf.width, Xkf.height),
+                Xkf.conf());
+    kf.refresh_conf();
+  }
+
+  /// Keyframe reuse (SystemConfig::reuse_keyframes): tracks the frame against the best retrieved older keyframes
+  /// from the pose the current estimate predicts; on a good track switches to that keyframe and fills r. `Xff` is
+  /// the frame's own prediction, T_WF the frame's current world pose.
+  bool try_reuse_keyframe(int frame, double ts, const ImagePrediction& Xff, const lie::Sim3d& T_WF, FrameResult& r,
+                          double& front) {
+    auto t0 = clock::now();
+    const graph::FeatureSet feats = features_of(frame, Xff);
+    std::vector<graph::RetrievalCandidate> cands;
+    {
+      std::lock_guard<std::mutex> l(state_m_);
+      cands = retrieval_.query(feats, cfg_.retrieval_k + 1, cfg_.retrieval_min_score);
+    }
+    front += since(t0);
+    int tried = 0;
+    for (const auto& c : cands) {
+      if (c.id == cur_ || tried >= cfg_.reuse_candidates) continue;
+      ++tried;
+      Keyframe& ckf = *kf_ptr(c.id);
+      lie::Sim3d T0;
+      {
+        std::lock_guard<std::mutex> l(state_m_);
+        T0 = T_WC_[std::size_t(c.id)].inverse() * T_WF;
+      }
+      const PairPrediction p = predict_pair(frame, ckf.frame);
+      t0 = clock::now();
+      std::vector<float> conf;
+      {
+        std::lock_guard<std::mutex> lk(ckf.map_mutex);
+        conf = ckf.conf_avg;
+      }
+      const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, nullptr);
+      if (tr.status == Status::ok && !tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
+        fuse_into(ckf, p.ji, tr.T_kf);
+        cur_ = c.id;
+        T_kf_last_ = tr.T_kf;
+        prev_idx_ = idx_;
+        {
+          std::lock_guard<std::mutex> l(state_m_);
+          records_.push_back({frame, ts, cur_, tr.T_kf, {}});
+          r.T_WC = T_WC_[std::size_t(cur_)] * tr.T_kf;
+        }
+        r.tracking = tr;
+        r.outcome = FrameOutcome::reused_keyframe;
+        r.keyframe = cur_;
+        front += since(t0);
+        return true;
+      }
+      front += since(t0);
+    }
+    return false;
+  }
+
   FrameResult track_frame(int frame, double ts) {
     Keyframe& kf = *kf_ptr(cur_);
     const PairPrediction p = predict_pair(frame, kf.frame);
-    const auto t0 = clock::now();
+    auto t0 = clock::now();
     FrameResult r;
     r.tracking = track_against(p.ii, p.ji, kf, kf.conf_avg, T_kf_last_, &prev_idx_);
     const auto& tr = r.tracking;
@@ -275,23 +341,26 @@ class System {
       return r;
     }
     T_kf_last_ = tr.T_kf;
-    // Fuse the keyframe's new prediction, moved into the keyframe's frame.
-    const int N = p.ji.size();
-    fuse_buf_.resize(3 * std::size_t(N));
-    for (int n = 0; n < N; ++n) {
-      const Eigen::Vector3d x = tr.T_kf.act(point_at(p.ji.points(), n).cast<double>());
-      for (int c = 0; c < 3; ++c) fuse_buf_[3 * std::size_t(n) + std::size_t(c)] = float(x[c]);
-    }
-    {
-      std::lock_guard<std::mutex> lk(kf.map_mutex);
-      track::fuse(exec::seq, cfg_.fusion, kf.map, PointmapView<const float>(fuse_buf_.data(), p.ji.width, p.ji.height),
-                  p.ji.conf());
-      kf.refresh_conf();
-    }
+    fuse_into(kf, p.ji, tr.T_kf);
     prev_idx_ = idx_;
     r.outcome = FrameOutcome::tracked;
     r.keyframe = cur_;
     if (tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
+      if (cfg_.reuse_keyframes) {
+        lie::Sim3d T_WF;
+        {
+          std::lock_guard<std::mutex> l(state_m_);
+          T_WF = T_WC_[std::size_t(cur_)] * tr.T_kf;
+        }
+        double front = since(t0);
+        const track::TrackResult kept = r.tracking;
+        if (try_reuse_keyframe(frame, ts, p.ii, T_WF, r, front)) {
+          timings_.frontend_s += front;
+          return r;
+        }
+        r.tracking = kept;
+        t0 = clock::now() - std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(front));
+      }
       auto nk = make_keyframe(frame, ts, p.ii);
       const graph::FeatureSet feats = features_of(frame, p.ii);
       int k;
