@@ -246,3 +246,34 @@ TEST_CASE("System rejects malformed predictions with a clear error and keeps its
   slam::System<synth::Network, residual::RayDistance<double>> s2(net, cfg);
   CHECK_THROWS_AS(s2.process(0, 0.0), Error);
 }
+
+TEST_CASE("System keyframe reuse: going back over a sweep switches to the old keyframes instead of making new ones") {
+  // Forward along the sweep, then back the same way twice: every return passes keyframes the system already has.
+  const auto fwd = sweep(16);
+  std::vector<SE3d> poses = fwd;
+  for (int lap = 0; lap < 2; ++lap) {
+    for (int i = 14; i >= 0; --i) poses.push_back(fwd[std::size_t(i)]);
+    for (int i = 1; i < 16; ++i) poses.push_back(fwd[std::size_t(i)]);
+  }
+  const auto P = make_predictor(fwd, synth::NoiseModel::standard());
+  int keyframes[2], reused = 0;
+  double ate[2];
+  for (int reuse = 0; reuse < 2; ++reuse) {
+    synth::Network net(P, poses);
+    auto cfg = small_config();
+    cfg.reuse_keyframes = reuse == 1;
+    slam::System<synth::Network, residual::RayDistance<double>> sys(net, cfg);
+    for (int f = 0; f < int(poses.size()); ++f) {
+      const auto r = sys.process(f, double(f));
+      if (reuse) reused += r.outcome == slam::FrameOutcome::reused_keyframe;
+      CHECK(r.outcome != slam::FrameOutcome::lost);
+    }
+    keyframes[reuse] = sys.num_keyframes();
+    ate[reuse] = eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
+  }
+  MESSAGE("keyframes without reuse " << keyframes[0] << ", with reuse " << keyframes[1] << " (" << reused
+                                     << " switches); ATE " << ate[0] << " / " << ate[1] << " m");
+  CHECK(reused > 0);
+  CHECK(keyframes[1] < keyframes[0]);
+  CHECK(ate[1] < 0.025 * 0.8 * 5);  // within 2.5 % of the path (5 traversals of 0.8 m)
+}

@@ -57,16 +57,7 @@ __global__ void edge_prepare(Model model, float C_conf, float Q_conf, const Devi
                                                     e.p_sub, k, xs, xm, um, vm);
   const std::size_t o = std::size_t(blockIdx.y) * stride + std::size_t(k);
   usable[o] = use ? 1 : 0;
-  if (!use) return;
-  TrackCorrespondence c;
-  for (int d = 0; d < 3; ++d) {
-    c.xs[d] = xs[d];
-    c.xm[d] = xm[d];
-  }
-  c.um = um;
-  c.vm = vm;
-  c.q = double(e.q[k]);
-  corr[o] = c;
+  if (use) corr[o] = TrackCorrespondence::make(xs, xm, um, vm, double(e.q[k]));
 }
 
 /// Per iteration: edge blockIdx.y's prepared correspondences at its T_ij into one partial per block.

@@ -22,6 +22,18 @@ namespace cuda {
 /// A prepared correspondence: source and measurement points (after the model's prepare_*), measurement pixel, q.
 struct TrackCorrespondence {
   double xs[3], xm[3], um, vm, q;
+  RAYSLAM_HD static TrackCorrespondence make(const Eigen::Vector3d& xs, const Eigen::Vector3d& xm, double um, double vm,
+                                             double q) {
+    TrackCorrespondence c;
+    for (int d = 0; d < 3; ++d) {
+      c.xs[d] = xs[d];
+      c.xm[d] = xm[d];
+    }
+    c.um = um;
+    c.vm = vm;
+    c.q = q;
+    return c;
+  }
 };
 
 /// A Sim(3) by value for kernel arguments.
@@ -54,17 +66,7 @@ __global__ void track_prepare(Model model, track::TrackParams prm, track::TrackI
       Eigen::Vector3d xs, xm;
       double um, vm;
       use = track::track_correspondence(model, prm, in, n, j, xs, xm, um, vm);
-      if (use) {
-        TrackCorrespondence c;
-        for (int k = 0; k < 3; ++k) {
-          c.xs[k] = xs[k];
-          c.xm[k] = xm[k];
-        }
-        c.um = um;
-        c.vm = vm;
-        c.q = double(in.q[n]);
-        corr[n] = c;
-      }
+      if (use) corr[n] = TrackCorrespondence::make(xs, xm, um, vm, double(in.q[n]));
     }
   }
   if (n < N) usable[n] = use ? 1 : 0;
