@@ -314,12 +314,14 @@ TEST_CASE("keyframe criterion: min(match fraction, unique fraction) < 0.333") {
   CHECK_FALSE(r.needs_new_keyframe(0.2));
 }
 
-TEST_CASE("moment accumulation equals the direct normal equations") {
+TEST_CASE("moment and packed (device) accumulation equal the direct normal equations") {
   std::mt19937_64 rng(rayslam_test::seed_for("moments"));
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   const Sim3d T = Sim3d::exp(0.2 * Sim3d::Tangent::Random());
-  residual::NormalEquations7<double> direct;
+  residual::NormalEquations7<double> direct, direct_block;
   residual::MomentNormalEquations7<double> mom;
+  residual::PackedNormalEquations7<double> packed;
+  packed.set_zero();
   const residual::RayDistance<double> model;
   const robust::Huber<double> loss;
   for (int k = 0; k < 2000; ++k) {
@@ -327,7 +329,14 @@ TEST_CASE("moment accumulation equals the direct normal equations") {
     const Eigen::Vector3d Xm = T.act(Xs) + 0.01 * Eigen::Vector3d(u(rng), u(rng), u(rng));
     residual::accumulate_pose(model, loss, robust::Weighting::per_row, T, Xs, Xm, 0.0, 0.0, 2.0, direct);
     residual::accumulate_pose_moments(model, loss, robust::Weighting::per_row, T, Xs, Xm, 0.0, 0.0, 2.0, mom);
+    residual::accumulate_pose_packed(model, loss, robust::Weighting::per_block, T, Xs, Xm, 0.0, 0.0, 2.0, packed);
+    residual::accumulate_pose(model, loss, robust::Weighting::per_block, T, Xs, Xm, 0.0, 0.0, 2.0, direct_block);
   }
+  const auto p = packed.unpack();
+  CHECK((p.H - direct_block.H).norm() < 1e-12 * direct_block.H.norm());
+  CHECK((p.g - direct_block.g).norm() < 1e-12 * std::max(1.0, direct_block.g.norm()));
+  CHECK(p.cost == doctest::Approx(direct_block.cost));
+  CHECK(p.rows == direct_block.rows);
   const auto m = mom.finalize();
   CHECK((m.H - direct.H).norm() < 1e-10 * direct.H.norm());
   CHECK((m.g - direct.g).norm() < 1e-10 * std::max(1.0, direct.g.norm()));

@@ -109,28 +109,32 @@ struct PackedNormalEquations7 {
   }
 };
 
+/// accumulate_pose into the packed form, one weighted row at a time (row_d = √(s_d²ρ′_d)·∂r_d/∂P·∂P/∂T, then the
+/// rank-one update of H and g): the same sums as Jwᵀ·Jw, with only one 7-vector of the Jacobian live at a time,
+/// which keeps a device thread's registers for the 37 accumulators.
 template <class Model, class Loss, class S>
 RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& loss, robust::Weighting mode,
                                               const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
                                               const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
                                               PackedNormalEquations7<S>& acc) {
-  Eigen::Matrix<S, Model::Dim, 7> Jw;
-  typename Model::Residual rws;
-  S cost;
-  if (!weighted_pose_rows(model, loss, mode, T, Xs, Xm, um, vm, q, Jw, rws, cost)) return false;
-  int k = 0;
-  for (int r = 0; r < 7; ++r)
-    for (int c = r; c < 7; ++c) {
-      S h(0);
-      for (int d = 0; d < Model::Dim; ++d) h += Jw(d, r) * Jw(d, c);
-      acc.v[k++] += h;
-    }
-  for (int r = 0; r < 7; ++r) {
-    S gr(0);
-    for (int d = 0; d < Model::Dim; ++d) gr += Jw(d, r) * rws[d];
-    acc.v[28 + r] += gr;
+  typename lie::Sim3<S>::ActJacobian J_P_T;
+  const Eigen::Matrix<S, 3, 1> P = T.act(Xs, &J_P_T);
+  typename Model::Residual r, s;
+  typename Model::Jacobian J_r_P;
+  if (!model.evaluate(P, Xm, um, vm, q, &r, &J_r_P, &s)) return false;
+  const typename Model::Residual w = s.cwiseProduct(r);
+  if (!sm::all_finite(w) || !sm::all_finite(J_r_P)) return false;
+  const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
+  acc.v[35] += robust::robust_cost(loss, w, mode);
+  for (int d = 0; d < Model::Dim; ++d) {
+    const S a = s[d] * sm::sqrt(rw[d]);
+    const Eigen::Matrix<S, 1, 7> row = a * (J_r_P.row(d) * J_P_T);
+    const S rr = a * r[d];
+    int k = 0;
+    for (int i = 0; i < 7; ++i)
+      for (int c = i; c < 7; ++c) acc.v[k++] += row[i] * row[c];
+    for (int i = 0; i < 7; ++i) acc.v[28 + i] += row[i] * rr;
   }
-  acc.v[35] += cost;
   acc.v[36] += S(1);
   return true;
 }
