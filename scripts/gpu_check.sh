@@ -18,7 +18,7 @@ for s in "${steps[@]}"; do
       nvidia-smi -L | tee "$OUT/device.txt"
       cmake -S . -B $B -G Ninja -DCMAKE_PREFIX_PATH="$PREFIX" -DCMAKE_CUDA_ARCHITECTURES=90 -DRAYSLAM_CUDA=ON \
         -DRAYSLAM_BUILD_BENCH=ON > "$OUT/configure.log" 2>&1 || { tail -30 "$OUT/configure.log"; exit 1; }
-      cmake --build $B -j16 --target test_gpu_foundation_smoke test_gpu_parity test_gpu_system bench_gpu rayslam-demo \
+      cmake --build $B -j16 --target ${TARGETS:-test_gpu_foundation_smoke test_gpu_parity test_gpu_system bench_gpu rayslam-demo} \
         > "$OUT/build.log" 2>&1 || { grep -B2 -A8 error "$OUT/build.log" | head -60; exit 1; }
       echo "build ok" ;;
     test)
