@@ -103,7 +103,8 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 }  // namespace kernels
 
 /// Linearises a fixed set of edges at any poses. Built over device views (edge_views) or, through
-/// device_dense_linearizer, over host keyframes and edges it uploads once and owns.
+/// device_dense_linearizer, over host keyframes and edges it uploads once and owns. The prepared correspondences
+/// take 73 bytes per pixel per edge of device memory (58 edges at 512×384: 0.8 GB).
 class DenseLinearizer {
  public:
   /// min_blocks_per_sm: the linearisation kernel's register budget (1: up to 255 registers per thread; 2: ≤ 128,
@@ -127,7 +128,7 @@ class DenseLinearizer {
     // Blocks per edge: the device filled about twice over by all edges together, at least one.
     const int E = int(edges_.size() ? edges_.size() : 1);
     bpe_ = std::max(1, std::min(int(blocks_for(maxN)), (2 * ctx.sm_count() + E - 1) / E));
-    std::lock_guard<std::mutex> lock(ctx.mutex());
+    const auto lock = ctx.acquire();
     dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
     dsizes_.upload(sizes_, ctx.stream());
     ctx.synchronize();
@@ -157,7 +158,7 @@ class DenseLinearizer {
         for (int c = 0; c < 7; ++c) poses[k].M[7 * r + c] = M(r, c);
     }
     Context& ctx = *ctx_;
-    std::lock_guard<std::mutex> lock(ctx.mutex());
+    const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
     prepare(model);
     auto* dposes = ctx.scratch<EdgePoses>(Slot::edge_poses, E);
@@ -242,7 +243,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
   std::vector<DeviceEdgeView> views;
   views.reserve(active.size());
   {
-    std::lock_guard<std::mutex> lock(ctx.mutex());
+    const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
     auto put = [&](const void* src, std::size_t bytes) -> unsigned char* {
       if (!src || bytes == 0) return nullptr;

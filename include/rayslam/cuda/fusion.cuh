@@ -33,7 +33,7 @@ inline void fuse_pixels_device(Context& ctx, track::FusionOp op, float* X, float
 inline void device_fuse_pixels(const Policy& policy, track::FusionOp op, float* X, float* C,
                                const PointmapView<const float>& X_new, const ImageView<const float, 1>& C_new) {
   Context& ctx = policy.context();
-  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const auto lock = ctx.acquire();
   const std::size_t N = std::size_t(X_new.width) * X_new.height;
   const cudaStream_t st = ctx.stream();
   float* dX = ctx.scratch<float>(Slot::fuse_x, 3 * N);

@@ -106,7 +106,7 @@ void device_match_into(const Policy& policy, const match::MatchParams& prm, cons
                        const ImageView<const T, F>& D21, const std::int32_t* idx_init, std::int32_t* idx_out,
                        std::uint8_t* valid_out, float* p_out) {
   Context& ctx = policy.context();
-  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const auto lock = ctx.acquire();
   const std::size_t N = std::size_t(X11.width) * X11.height;
   MatchPair<S, T, F> p;
   p.X11 = ctx.upload(Slot::match_x11, X11);

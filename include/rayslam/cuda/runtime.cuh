@@ -175,8 +175,13 @@ class Context {
   int device() const { return device_; }
   int sm_count() const { return sm_count_; }
   const std::string& name() const { return name_; }
-  /// Held by every host-view entry point for the whole call.
-  std::mutex& mutex() const { return mutex_; }
+  /// Held by every entry point for the whole call: serialises the callers of one context (a System's front end and
+  /// backend thread) and makes the context's device current on the calling thread.
+  std::unique_lock<std::mutex> acquire() const {
+    std::unique_lock<std::mutex> lock(mutex_);
+    RAYSLAM_CUDA_CHECK(cudaSetDevice(device_));
+    return lock;
+  }
   void synchronize() const { RAYSLAM_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
 
   /// The slot's buffer with room for n elements of T (its contents are undefined after a grow).

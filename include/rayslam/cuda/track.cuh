@@ -206,7 +206,7 @@ template <class Model, class Loss>
 track::TrackResult track_device(Context& ctx, const track::TrackParams& prm, const Model& model, const Loss& loss,
                                 const track::TrackInput& in, const lie::Sim3d& T_init) {
   track::detail::check_track_arguments(prm, in, T_init);
-  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const auto lock = ctx.acquire();
   return detail::track_on_device(ctx, prm, model, loss, in, T_init);
 }
 
@@ -216,7 +216,7 @@ track::TrackResult device_track(const Policy& policy, const track::TrackParams& 
                                 const Loss& loss, const track::TrackInput& in, const lie::Sim3d& T_init) {
   track::detail::check_track_arguments(prm, in, T_init);
   Context& ctx = policy.context();
-  std::lock_guard<std::mutex> lock(ctx.mutex());
+  const auto lock = ctx.acquire();
   const std::size_t N = std::size_t(in.X_kf.width) * in.X_kf.height;
   track::TrackInput d;
   d.X_frame = ctx.upload(Slot::track_xf, in.X_frame);
