@@ -359,6 +359,8 @@ class System {
           return r;
         }
         r.tracking = kept;
+        // Keep counting from here, with the front-end time the failed attempt already used (excluding its predictor
+        // calls) carried over.
         t0 = clock::now() - std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(front));
       }
       auto nk = make_keyframe(frame, ts, p.ii);
