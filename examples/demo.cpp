@@ -8,9 +8,11 @@
 //
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
-//              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes] [--out DIR]
+//              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes]
+//              [--max-keyframes N] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
-//  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr.)
+//  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr;
+//  --max-keyframes N caps the keyframes held, culling redundant ones, and needs --window.)
 // Progress on stderr; the last line of stdout is one JSON object. `--trajectory synthetic:circuit` drives laps of a
 // 1 m circle instead of a file (long runs). With --out DIR it writes DIR/keyframes.tum,
 // DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
@@ -44,6 +46,7 @@ struct Options {
       std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
   int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
+  int max_keyframes = 0;
   bool calibrated = false, async = false, reuse = false;
   unsigned seed = 1;
 };
@@ -51,7 +54,8 @@ struct Options {
 const char* kUsage =
     "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
     "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
-    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--reuse-keyframes] [--out DIR]\n";
+    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--reuse-keyframes] "
+    "[--max-keyframes N] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -86,6 +90,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--window") o.window = integer();
     else if (a == "--backend-iters") o.backend_iters = integer();
     else if (a == "--memory-every") o.memory_every = integer();
+    else if (a == "--max-keyframes") o.max_keyframes = integer();
     else if (a == "--out") o.out = value();
     else if (a == "--calibrated") o.calibrated = true;
     else if (a == "--async") o.async = true;
@@ -101,6 +106,8 @@ Options parse(int argc, char** argv) {
   RAYSLAM_CHECK(o.width >= 16 && o.height >= 16, "--width and --height must be at least 16");
   RAYSLAM_CHECK(o.window >= 0, "--window must be >= 0 (0: all keyframes)");
   RAYSLAM_CHECK(o.backend_iters >= 0, "--backend-iters must be >= 0");
+  RAYSLAM_CHECK(o.max_keyframes >= 0, "--max-keyframes must be >= 0 (0: no cap)");
+  RAYSLAM_CHECK(o.max_keyframes == 0 || o.window > 0, "--max-keyframes needs --window K (the windowed backend)");
   RAYSLAM_CHECK(o.camera == "pinhole" || o.camera == "fisheye", "--camera must be pinhole or fisheye");
   RAYSLAM_CHECK(o.noise == "none" || o.noise == "default" || o.noise == "heavy",
                 "--noise must be none, default or heavy");
@@ -151,10 +158,10 @@ double rss_mib() {
 }
 
 struct Summary {
-  int frames = 0, keyframes = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
+  int frames = 0, keyframes = 0, culled = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
   double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
   std::string status;
-  std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes, RSS MiB)
+  std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
 };
 
 template <class Model, class Policy>
@@ -166,14 +173,16 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   cfg.asynchronous = opt.async;
   cfg.reuse_keyframes = opt.reuse;
   cfg.backend.window = opt.window;
+  cfg.max_keyframes = opt.max_keyframes;
   cfg.backend.max_iters = opt.backend_iters;
   slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
   std::vector<std::array<double, 3>> memory;
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);
     if (opt.memory_every > 0 && (f % std::size_t(opt.memory_every) == 0 || f + 1 == gt.size())) {
-      memory.push_back({double(f), double(sys.num_keyframes()), rss_mib()});
-      std::fprintf(stderr, "memory: frame %zu, %d keyframes, RSS %.1f MiB\n", f, sys.num_keyframes(), memory.back()[2]);
+      memory.push_back({double(f), double(sys.num_live_keyframes()), rss_mib()});
+      std::fprintf(stderr, "memory: frame %zu, %d keyframes held (%d made), RSS %.1f MiB\n", f,
+                   sys.num_live_keyframes(), sys.num_keyframes(), memory.back()[2]);
     }
     if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
         r.outcome == slam::FrameOutcome::new_keyframe || r.outcome == slam::FrameOutcome::reused_keyframe ||
@@ -196,6 +205,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   s.memory = memory;
   s.frames = int(frames.size());
   s.keyframes = int(st.keyframes.size());
+  s.culled = st.culled_keyframes;
   s.lost = st.lost_frames;
   s.reloc = st.reloc_count;
   s.loops = st.loop_edges;
@@ -239,7 +249,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
     io::write_trajectory_svg(opt.out + "/trajectory.svg", plot);
     auto rep = open("report.json");
     rep << "{\n  \"trajectory\": \"" << source << "\",\n  \"frames\": " << s.frames << ",\n  \"keyframes\": "
-        << s.keyframes << ",\n  \"lost_frames\": " << s.lost << ",\n  \"reloc_count\": " << s.reloc
+        << s.keyframes << ",\n  \"culled_keyframes\": " << s.culled << ",\n  \"lost_frames\": " << s.lost << ",\n  \"reloc_count\": " << s.reloc
         << ",\n  \"loop_edges\": " << s.loops << ",\n  \"ate_kf_m\": " << (s.keyframes >= 3 ? std::to_string(s.ate_kf) : "null") << ",\n  \"ate_all_m\": "
         << s.ate_all << ",\n  \"rpe_trans_m\": " << s.rpe_t << ",\n  \"rpe_rot_rad\": " << s.rpe_r
         << ",\n  \"path_length_m\": " << s.path << ",\n  \"map_points\": " << map.size() << ",\n  \"edges\": [";
@@ -315,13 +325,14 @@ int main(int argc, char** argv) {
     char ate_kf[32];
     if (s.keyframes >= 3) std::snprintf(ate_kf, sizeof ate_kf, "%.6f", s.ate_kf);
     else std::snprintf(ate_kf, sizeof ate_kf, "null");
-    std::printf("{\"trajectory\": \"%s\", \"frames\": %d, \"keyframes\": %d, \"lost_frames\": %d, \"reloc_count\": %d, "
+    std::printf("{\"trajectory\": \"%s\", \"frames\": %d, \"keyframes\": %d, \"culled_keyframes\": %d, "
+                "\"lost_frames\": %d, \"reloc_count\": %d, "
                 "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
                 "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %s, \"ate_all_m\": %.6f, "
                 "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
                 "\"backend_ms_per_keyframe\": %.2f, \"predict_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
                 "\"status\": \"%s\"}\n",
-                source.c_str(), s.frames, s.keyframes, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
+                source.c_str(), s.frames, s.keyframes, s.culled, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
                 opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
                 opt.async ? "true" : "false", ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
                 s.predict_ms, wall, s.status.c_str());

@@ -127,3 +127,34 @@ TEST_CASE("ASMK with a given codebook; bad input is an error and leaves the data
   CHECK(db.size() == 2);
   CHECK(db.query(f, 5, 0.0).size() == 1);
 }
+
+TEST_CASE("ASMK: erase removes an image; the others score exactly as in a database that never held it") {
+  const auto P = predictor();
+  std::vector<graph::FeatureSet> f;
+  for (int k = 0; k < 5; ++k) f.push_back(view_features(P, look(0.6 * k, -1 + 0.4 * k), 10 + k));
+  const std::vector<float> book = graph::kmeans(f[0], 32, 25, 1);  // one fixed codebook for both databases
+  graph::AsmkRetrieval a(book, f[0].dim), b(book, f[0].dim);
+  for (int k = 0; k < 5; ++k) a.insert(k, f[std::size_t(k)]);
+  CHECK_FALSE(a.erase(7));  // not stored
+  CHECK(a.erase(2));
+  CHECK_FALSE(a.erase(2));
+  CHECK(a.size() == 4);
+  for (int k : {0, 1, 3, 4}) b.insert(k, f[std::size_t(k)]);
+  REQUIRE(a.words() == b.words());
+  for (int k = 0; k < 5; ++k) {
+    const auto q = view_features(P, look(0.6 * k, -1 + 0.4 * k), 50 + k);
+    const auto ra = a.query(q, 5, 0.0), rb = b.query(q, 5, 0.0);
+    REQUIRE(ra.size() == rb.size());
+    for (std::size_t i = 0; i < ra.size(); ++i) {
+      CHECK(ra[i].id != 2);
+      CHECK(ra[i].id == rb[i].id);
+      CHECK(ra[i].score == rb[i].score);
+    }
+  }
+  a.insert(2, f[2]);  // the id can be stored again
+  CHECK(a.query(view_features(P, look(1.2, -0.2), 77), 1, 0.0)[0].id == 2);
+  // Erasing everything leaves an empty, usable database.
+  for (int k = 0; k < 5; ++k) CHECK(a.erase(k));
+  CHECK(a.size() == 0);
+  CHECK(a.query(f[0], 3, 0.0).empty());
+}

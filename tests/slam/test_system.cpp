@@ -30,6 +30,17 @@ std::vector<SE3d> sweep(int n, double yaw_total = 0.9, double dx_total = 0.8) {
   return v;
 }
 
+/// `fwd`, then back the same way and forward again, `laps` times.
+std::vector<SE3d> back_and_forth(const std::vector<SE3d>& fwd, int laps) {
+  std::vector<SE3d> poses = fwd;
+  const int n = int(fwd.size());
+  for (int lap = 0; lap < laps; ++lap) {
+    for (int i = n - 2; i >= 0; --i) poses.push_back(fwd[std::size_t(i)]);
+    for (int i = 1; i < n; ++i) poses.push_back(fwd[std::size_t(i)]);
+  }
+  return poses;
+}
+
 synth::Predictor make_predictor(const std::vector<SE3d>& poses, const synth::NoiseModel& noise) {
   std::vector<Eigen::Vector3d> c;
   for (const auto& p : poses) c.push_back(p.translation());
@@ -250,11 +261,7 @@ TEST_CASE("System rejects malformed predictions with a clear error and keeps its
 TEST_CASE("System keyframe reuse: going back over a sweep switches to the old keyframes instead of making new ones") {
   // Forward along the sweep, then back the same way twice: every return passes keyframes the system already has.
   const auto fwd = sweep(16);
-  std::vector<SE3d> poses = fwd;
-  for (int lap = 0; lap < 2; ++lap) {
-    for (int i = 14; i >= 0; --i) poses.push_back(fwd[std::size_t(i)]);
-    for (int i = 1; i < 16; ++i) poses.push_back(fwd[std::size_t(i)]);
-  }
+  const std::vector<SE3d> poses = back_and_forth(fwd, 2);
   const auto P = make_predictor(fwd, synth::NoiseModel::standard());
   int keyframes[2], reused = 0;
   double ate[2];
@@ -276,4 +283,125 @@ TEST_CASE("System keyframe reuse: going back over a sweep switches to the old ke
   CHECK(reused > 0);
   CHECK(keyframes[1] < keyframes[0]);
   CHECK(ate[1] < 0.025 * 0.8 * 5);  // within 2.5 % of the path (5 traversals of 0.8 m)
+}
+
+TEST_CASE("choose_redundant_keyframe: the candidate nearest in view to another live keyframe; scale-free") {
+  auto at = [](double x, double yaw, double s = 1.0) {
+    return lie::Sim3d(lie::SO3d::exp(Eigen::Vector3d(0, yaw, 0)), Eigen::Vector3d(x, 0, 0), s);
+  };
+  // 0 and 1 far apart; 2 close to 3 (5 cm at depth 1); 3 is not cullable.
+  std::vector<lie::Sim3d> T = {at(0, 0), at(1, 0), at(2, 0), at(2.05, 0)};
+  std::vector<double> depth = {1, 1, 1, 1};
+  std::vector<bool> live = {true, true, true, true}, cullable = {false, true, true, false};
+  auto c = slam::choose_redundant_keyframe(T, depth, live, cullable);
+  CHECK(c.keyframe == 2);
+  CHECK(c.neighbour == 3);
+  CHECK(c.distance == doctest::Approx(0.05));
+  // The same layout scaled ×10 (map scale and depths): the same choice and distance.
+  std::vector<lie::Sim3d> T10 = {at(0, 0, 10), at(10, 0, 10), at(20, 0, 10), at(20.5, 0, 10)};
+  auto c10 = slam::choose_redundant_keyframe(T10, depth, live, cullable);
+  CHECK(c10.keyframe == 2);
+  CHECK(c10.distance == doctest::Approx(0.05));
+  // Rotation counts: turning 2 by 90° makes 1 (1 m from 0 and from 2) the more redundant.
+  T[2] = at(2, M_PI / 2);
+  T[3] = at(2.05, M_PI / 2 + 1.0);
+  c = slam::choose_redundant_keyframe(T, depth, live, cullable);
+  CHECK(c.keyframe == 1);
+  // A culled neighbour does not count; nothing cullable gives −1; non-finite depth falls back to map units.
+  live[3] = false;
+  T[3] = at(2.0, M_PI / 2);
+  CHECK(slam::choose_redundant_keyframe(T, depth, live, cullable).keyframe == 1);
+  CHECK(slam::choose_redundant_keyframe(T, depth, live, {false, false, false, false}).keyframe == -1);
+  CHECK(slam::view_distance(at(0, 0), std::nan(""), at(3, 0)) == doctest::Approx(3.0));
+  CHECK_THROWS_AS(slam::choose_redundant_keyframe(T, {1, 1}, live, cullable), Error);
+}
+
+TEST_CASE("System keyframe cap: redundant keyframes are culled, tracking and the trajectory are unaffected") {
+  // Back and forth over a sweep without reuse: every pass makes keyframes at the same places.
+  const auto fwd = sweep(16);
+  const std::vector<SE3d> poses = back_and_forth(fwd, 2);
+  const auto P = make_predictor(fwd, synth::NoiseModel::standard());
+  double ate_uncapped;
+  {
+    synth::Network net(P, poses);
+    auto cfg = small_config();
+    cfg.backend.window = 2;
+    slam::System<synth::Network, residual::RayDistance<double>> sys(net, cfg);
+    for (int f = 0; f < int(poses.size()); ++f) sys.process(f, double(f));
+    ate_uncapped = eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
+  }
+  for (const bool async : {false, true}) {
+    CAPTURE(async);
+    synth::Network net(P, poses);
+    auto cfg = small_config();
+    cfg.backend.window = 2;
+    cfg.max_keyframes = 5;  // window + pinned + 2
+    cfg.asynchronous = async;
+    slam::System<synth::Network, residual::RayDistance<double>> sys(net, cfg);
+    int most = 0;
+    for (int f = 0; f < int(poses.size()); ++f) {
+      const auto r = sys.process(f, double(f));
+      CHECK(r.outcome != slam::FrameOutcome::lost);
+      if (!async) most = std::max(most, sys.num_live_keyframes());
+    }
+    sys.wait_backend();
+    const auto st = sys.state();
+    MESSAGE("keyframes made " << st.keyframes.size() << ", culled " << st.culled_keyframes << ", live "
+                              << st.live_keyframes);
+    CHECK(st.culled_keyframes > 0);
+    CHECK(st.live_keyframes == sys.num_live_keyframes());
+    CHECK(st.live_keyframes <= cfg.max_keyframes);
+    CHECK(st.live_keyframes + st.culled_keyframes == sys.num_keyframes());
+    CHECK(most <= cfg.max_keyframes);
+    int flagged = 0, first_culled = -1;
+    for (int k = 0; k < int(st.keyframes.size()); ++k)
+      if (st.keyframes[std::size_t(k)].culled) {
+        ++flagged;
+        if (first_culled < 0) first_culled = k;
+      }
+    CHECK(flagged == st.culled_keyframes);
+    CHECK_FALSE(st.keyframes[0].culled);  // pinned
+    REQUIRE(first_culled > 0);
+    // The culled keyframe's frames keep finite poses; the trajectory stays as accurate as the reuse test asks.
+    for (const auto& f : sys.frame_poses()) CHECK(f.T_WC.params().allFinite());
+    const double ate = eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
+    MESSAGE("ATE " << ate << " m (the same window without a cap: " << ate_uncapped << " m)");
+    CHECK(ate < 1.5 * ate_uncapped + 2e-3);
+    // The map holds only live keyframes; a culled one cannot be coloured and has zero covariance (fixed).
+    for (int k : sys.dense_map().keyframe) CHECK_FALSE(st.keyframes[std::size_t(k)].culled);
+    CHECK_THROWS_AS(sys.set_keyframe_colour(first_culled, std::vector<float>(3 * W * H, 0.5f)), Error);
+    const auto cov = sys.keyframe_covariances({first_culled});
+    CHECK(cov[0].isZero(0));
+  }
+}
+
+TEST_CASE("System keyframe cap: needs the windowed backend and room for a candidate") {
+  const auto poses = sweep(4);
+  const auto P = make_predictor(poses, synth::NoiseModel::none());
+  synth::Network net(P, poses);
+  using Sys = slam::System<synth::Network, residual::RayDistance<double>>;
+  auto cfg = small_config();
+  cfg.max_keyframes = 10;
+  CHECK_THROWS_AS(Sys(net, cfg), Error);  // window 0
+  cfg.backend.window = 3;
+  cfg.max_keyframes = 5;  // < 3 + 1 + 2
+  CHECK_THROWS_AS(Sys(net, cfg), Error);
+  cfg.max_keyframes = -1;
+  CHECK_THROWS_AS(Sys(net, cfg), Error);
+  cfg.max_keyframes = 6;
+  CHECK_NOTHROW(Sys(net, cfg));
+}
+
+TEST_CASE("keeps_window_anchored: a culled keyframe must not leave a group of free keyframes floating") {
+  // Keyframes 0–2 fixed, 3–4 free (the window). Edges: 3–4, 4–1 (the window's only anchor), 2–0.
+  const std::vector<bool> fixed = {true, true, true, false, false};
+  std::vector<std::pair<int, int>> edges = {{3, 4}, {4, 1}, {2, 0}};
+  CHECK_FALSE(slam::keeps_window_anchored(edges, fixed, 1));
+  CHECK(slam::keeps_window_anchored(edges, fixed, 2));
+  CHECK(slam::keeps_window_anchored(edges, fixed, 0));
+  edges.push_back({3, 2});  // a second anchor
+  CHECK(slam::keeps_window_anchored(edges, fixed, 1));
+  CHECK_FALSE(slam::keeps_window_anchored({{3, 4}, {4, 1}, {3, 1}}, fixed, 1));
+  // A free keyframe that was floating already does not block anything.
+  CHECK(slam::keeps_window_anchored({{4, 1}, {4, 2}}, fixed, 1));
 }

@@ -41,6 +41,12 @@ class Retrieval {
   /// The best min(k, size()) images with score > min_score, best first.
   virtual std::vector<RetrievalCandidate> query(const FeatureSet& features, int k, double min_score) const = 0;
   virtual int size() const = 0;
+  /// Removes a stored image (keyframe culling); false when `id` is not stored. Implementations that cannot remove
+  /// images keep this default, and the system then refuses a keyframe cap.
+  virtual bool erase(int id) {
+    RAYSLAM_CHECK(false, "Retrieval::erase(" << id << "): this retrieval implementation cannot remove images");
+    return false;
+  }
 };
 
 struct AsmkParams {
@@ -105,6 +111,23 @@ class AsmkRetrieval : public Retrieval {
     });
     if (int(out.size()) > k) out.resize(std::size_t(k));
     return out;
+  }
+
+  /// Removes image `id` and its postings; later slots move down by one. The codebook stays as it is (it is
+  /// re-learned only on growth), so the remaining images score exactly as before.
+  bool erase(int id) override {
+    int slot = -1;
+    for (int i = 0; i < int(images_.size()); ++i)
+      if (images_[std::size_t(i)].id == id) slot = i;
+    if (slot < 0) return false;
+    for (auto& list : postings_) {
+      list.erase(std::remove_if(list.begin(), list.end(), [&](const Posting& p) { return p.image == slot; }), list.end());
+      for (auto& p : list)
+        if (p.image > slot) --p.image;
+    }
+    stored_features_ -= images_[std::size_t(slot)].features.size();
+    images_.erase(images_.begin() + slot);
+    return true;
   }
 
   int size() const override { return int(images_.size()); }

@@ -51,6 +51,14 @@ struct SystemConfig {
   /// memory — then stops growing. Off by default (the reference always creates the keyframe).
   bool reuse_keyframes = false;
   int reuse_candidates = 2;
+  /// Beyond the reference: a cap on the keyframes held (0 = none, the reference). When a backend run leaves more
+  /// than this many, the most redundant keyframe outside the backend window is culled (slam/keyframe_culling.hpp:
+  /// the one closest in view to another keyframe; never a pinned one, the front end's current one, or one whose
+  /// backend run is still to come): its canonical map, features and retrieval entry are freed and its edges
+  /// dropped; its pose stays (fixed, as every keyframe outside the window) so the frames expressed in it keep theirs.
+  /// Needs the windowed backend (backend.window > 0) and max_keyframes ≥ window + pinned + 2, so that a candidate
+  /// always exists; memory is then bounded by the cap (plus one pose record per frame, the trajectory itself).
+  int max_keyframes = 0;
 
   float map_conf_threshold = 1.5f;    ///< dense map export: average confidence C/N above this
   /// Asynchronous mode: the backend (edge construction and optimisation) runs on its own thread and the front end
@@ -110,6 +118,7 @@ struct KeyframeInfo {
   int frame = 0;
   double timestamp = 0;
   lie::Sim3d T_WC;
+  bool culled = false;  ///< culled under SystemConfig::max_keyframes: its pose stays, its map is gone
 };
 
 struct Timings {
@@ -123,7 +132,8 @@ struct Timings {
 struct SystemState {
   Mode mode = Mode::initializing;
   int frames = 0, lost_frames = 0, reloc_count = 0, loop_edges = 0;
-  std::vector<KeyframeInfo> keyframes;
+  int live_keyframes = 0, culled_keyframes = 0;
+  std::vector<KeyframeInfo> keyframes;  ///< every keyframe ever made, culled ones included (flagged)
   std::vector<EdgeInfo> edges;
   Timings timings;
   int backend_pending = 0;  ///< asynchronous mode: keyframes queued for the backend

@@ -25,6 +25,7 @@ struct Keyframe {
   track::CanonicalMap map;     ///< canonical pointmap in the keyframe's frame (fused while it is the current one)
   std::vector<float> conf_avg;  ///< C/N, refreshed with the map
   std::vector<float> rgb;       ///< optional colour (H·W·3 in [0, 1]) for the map export
+  double median_depth = 0;      ///< median ‖X‖ of the first prediction's confident points (keyframe culling's unit)
   /// Guards map/conf_avg while the keyframe is the front end's current one (asynchronous mode).
   mutable std::mutex map_mutex;
 
@@ -37,6 +38,18 @@ struct Keyframe {
             ImageView<const float, 1>(conf_avg.data(), map.width, map.height)};
   }
 };
+
+/// Median of ‖X‖ over the pixels with C > 0 (0 when there are none).
+inline double median_point_distance(const ImagePrediction& p) {
+  std::vector<float> d;
+  d.reserve(std::size_t(p.size()));
+  for (int n = 0; n < p.size(); ++n)
+    if (p.C[std::size_t(n)] > 0) d.push_back(point_at(p.points(), n).norm());
+  if (d.empty()) return 0;
+  auto mid = d.begin() + std::ptrdiff_t(d.size() / 2);
+  std::nth_element(d.begin(), mid, d.end());
+  return *mid;
+}
 
 /// Default retrieval features: descriptors at the centre of every stride×stride cell, the `max_features` with the
 /// highest descriptor confidence Q (ties by pixel order), re-normalised.

@@ -13,8 +13,10 @@
 ///    PixelLogDepth = calibrated pinhole); Policy: exec::Seq or exec::Par; Loss: a robust loss (Huber 1.345).
 ///
 /// Every frame's pose is kept relative to its keyframe (T_WC = T_WC_kf · T_kf_f), so backend corrections carry over
-/// to all frames. Lost frames have no pose. Keyframes carry no cap; memory grows with keyframes (their canonical map,
-/// ≈ 16 bytes per pixel) and edges (≈ 17 bytes per pixel per direction); cfg.backend.window bounds the backend cost.
+/// to all frames. Lost frames have no pose. By default keyframes carry no cap; memory grows with keyframes (their
+/// canonical map, ≈ 16 bytes per pixel) and edges (≈ 17 bytes per pixel per direction); cfg.backend.window bounds
+/// the backend cost, and cfg.max_keyframes (with the window) bounds the memory by culling redundant keyframes.
+/// Keyframe ids stay stable under culling: a culled keyframe keeps its slot and pose, without its map.
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -29,6 +31,7 @@
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/keyframe.hpp"
+#include "rayslam/slam/keyframe_culling.hpp"
 
 namespace rayslam {
 namespace slam {
@@ -51,6 +54,14 @@ class System {
     RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 0 && cfg_.max_features >= 0,
                   "System: retrieval_k, feature_stride and max_features must be non-negative");
     if (cfg_.feature_stride == 0) cfg_.feature_stride = std::max(1, cfg_.width / 32);
+    RAYSLAM_CHECK(cfg_.max_keyframes >= 0, "System: max_keyframes " << cfg_.max_keyframes << " is negative");
+    if (cfg_.max_keyframes > 0) {
+      RAYSLAM_CHECK(cfg_.backend.window > 0, "System: max_keyframes needs the windowed backend (backend.window > 0): "
+                                             "the full backend would optimise culled keyframes");
+      const int least = cfg_.backend.window + int(cfg_.backend.pinned.size()) + 2;
+      RAYSLAM_CHECK(cfg_.max_keyframes >= least, "System: max_keyframes " << cfg_.max_keyframes << " is below window + "
+                                                                          "pinned + 2 = " << least);
+    }
     if (cfg_.asynchronous) worker_ = std::thread([this] { backend_loop(); });
   }
   System(const System&) = delete;
@@ -89,16 +100,20 @@ class System {
 
   Mode mode() const { return mode_; }
   const SystemConfig& config() const { return cfg_; }
+  /// Keyframes ever made (ids 0 … n−1), culled ones included.
   int num_keyframes() const {
     std::lock_guard<std::mutex> l(state_m_);
     return int(kfs_.size());
   }
+  /// Keyframes held now (num_keyframes() less the culled ones).
+  int num_live_keyframes() const {
+    std::lock_guard<std::mutex> l(state_m_);
+    return int(kfs_.size()) - culled_;
+  }
 
   std::vector<KeyframeInfo> keyframes() const {
     std::lock_guard<std::mutex> l(state_m_);
-    std::vector<KeyframeInfo> v;
-    for (std::size_t k = 0; k < kfs_.size(); ++k) v.push_back({kfs_[k]->frame, kfs_[k]->timestamp, T_WC_[k]});
-    return v;
+    return keyframe_infos();
   }
 
   /// Every processed frame, in order, with its current world pose (lost frames: keyframe = −1, identity pose).
@@ -116,6 +131,7 @@ class System {
     std::lock_guard<std::mutex> l(state_m_);
     DenseMap m;
     for (std::size_t k = 0; k < kfs_.size(); ++k) {
+      if (!kfs_[k]) continue;  // culled
       std::lock_guard<std::mutex> lk(kfs_[k]->map_mutex);
       append_keyframe_points(m, int(k), kfs_[k]->map, kfs_[k]->conf_avg, kfs_[k]->rgb, T_WC_[k], conf_threshold);
     }
@@ -126,6 +142,7 @@ class System {
   void set_keyframe_colour(int k, std::vector<float> rgb) {
     std::lock_guard<std::mutex> l(state_m_);
     RAYSLAM_CHECK(k >= 0 && k < int(kfs_.size()), "set_keyframe_colour: keyframe " << k << " out of range");
+    RAYSLAM_CHECK(kfs_[std::size_t(k)], "set_keyframe_colour: keyframe " << k << " was culled (max_keyframes)");
     RAYSLAM_CHECK(rgb.size() == 3 * std::size_t(cfg_.width) * std::size_t(cfg_.height),
                   "set_keyframe_colour: " << rgb.size() << " values for " << cfg_.width << "x" << cfg_.height << "x3");
     std::lock_guard<std::mutex> lk(kfs_[std::size_t(k)]->map_mutex);
@@ -138,7 +155,7 @@ class System {
     wait_backend();
     std::lock_guard<std::mutex> l(state_m_);
     std::vector<solve::DenseKeyframe> views;
-    for (const auto& k : kfs_) views.push_back(k->view());
+    for (const auto& k : kfs_) views.push_back(k ? k->view() : culled_view());
     std::vector<const solve::DenseEdge*> edges;
     for (const auto& e : edges_)
       if (!e.idx.empty()) edges.push_back(&e);
@@ -153,7 +170,9 @@ class System {
       s.frames = int(records_.size());
       s.lost_frames = lost_;
       s.reloc_count = reloc_count_;
-      for (std::size_t k = 0; k < kfs_.size(); ++k) s.keyframes.push_back({kfs_[k]->frame, kfs_[k]->timestamp, T_WC_[k]});
+      s.keyframes = keyframe_infos();
+      s.culled_keyframes = culled_;
+      s.live_keyframes = int(kfs_.size()) - culled_;
       s.edges = edge_info_;
       for (const auto& e : edge_info_) s.loop_edges += e.kind == EdgeKind::loop;
       {
@@ -193,14 +212,27 @@ class System {
     timings_.predict_s += s;
   }
 
+  /// Under state_m_.
+  std::vector<KeyframeInfo> keyframe_infos() const {
+    std::vector<KeyframeInfo> v;
+    for (std::size_t k = 0; k < kfs_.size(); ++k)
+      v.push_back({kf_frame_[k], kf_timestamp_[k], T_WC_[k], kfs_[k] == nullptr});
+    return v;
+  }
+  /// The backend's stand-in for a culled keyframe: 1×1, zero confidence (it has no edges and is always fixed).
+  solve::DenseKeyframe culled_view() const {
+    return {PointmapView<const float>(culled_X_, 1, 1), ImageView<const float, 1>(culled_C_, 1, 1)};
+  }
+
   graph::FeatureSet features_of(int frame, const ImagePrediction& p) const {
     return cfg_.features ? cfg_.features(frame, p) : descriptor_features(p, cfg_.feature_stride, cfg_.max_features);
   }
 
-  std::unique_ptr<Keyframe> make_keyframe(int frame, double ts, const ImagePrediction& p) const {
-    auto k = std::make_unique<Keyframe>();
+  std::shared_ptr<Keyframe> make_keyframe(int frame, double ts, const ImagePrediction& p) const {
+    auto k = std::make_shared<Keyframe>();
     k->frame = frame;
     k->timestamp = ts;
+    k->median_depth = median_point_distance(p);
     track::fuse(exec::seq, cfg_.fusion, k->map, p.points(), p.conf());
     k->refresh_conf();
     return k;
@@ -213,13 +245,11 @@ class System {
     const graph::FeatureSet feats = features_of(frame, mono);
     {
       std::lock_guard<std::mutex> l(state_m_);
-      kfs_.push_back(std::move(kf));
-      T_WC_.push_back(lie::Sim3d());
-      parent_.push_back(-1);
+      push_keyframe(std::move(kf), lie::Sim3d(), -1);
       retrieval_.insert(0, feats);
       records_.push_back({frame, ts, 0, lie::Sim3d(), {}});
+      cur_ = 0;
     }
-    cur_ = 0;
     T_kf_last_ = lie::Sim3d();
     mode_ = Mode::tracking;
     timings_.frontend_s += since(t0);
@@ -285,8 +315,10 @@ class System {
     int tried = 0;
     for (const auto& c : cands) {
       if (c.id == cur_ || tried >= cfg_.reuse_candidates) continue;
+      const std::shared_ptr<Keyframe> held = kf_ptr(c.id);
+      if (!held) continue;  // culled since the query (asynchronous backend)
       ++tried;
-      Keyframe& ckf = *kf_ptr(c.id);
+      Keyframe& ckf = *held;
       lie::Sim3d T0;
       {
         std::lock_guard<std::mutex> l(state_m_);
@@ -301,15 +333,21 @@ class System {
       }
       const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, nullptr);
       if (tr.status == Status::ok && !tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
-        fuse_into(ckf, p.ji, tr.T_kf);
-        cur_ = c.id;
-        T_kf_last_ = tr.T_kf;
-        prev_idx_ = idx_;
         {
+          // Asynchronous backend: a keyframe culled meanwhile, or one a running optimisation reads in place (the
+          // front end would fuse into it under the solver), is not switched to.
           std::lock_guard<std::mutex> l(state_m_);
+          if (!kfs_[std::size_t(c.id)] || read_in_place(c.id)) {
+            front += since(t0);
+            continue;
+          }
+          cur_ = c.id;
           records_.push_back({frame, ts, cur_, tr.T_kf, {}});
           r.T_WC = T_WC_[std::size_t(cur_)] * tr.T_kf;
         }
+        fuse_into(ckf, p.ji, tr.T_kf);
+        T_kf_last_ = tr.T_kf;
+        prev_idx_ = idx_;
         r.tracking = tr;
         r.outcome = FrameOutcome::reused_keyframe;
         r.keyframe = cur_;
@@ -322,7 +360,8 @@ class System {
   }
 
   FrameResult track_frame(int frame, double ts) {
-    Keyframe& kf = *kf_ptr(cur_);
+    const std::shared_ptr<Keyframe> held = kf_ptr(cur_);  // the current keyframe is never culled
+    Keyframe& kf = *held;
     const PairPrediction p = predict_pair(frame, kf.frame);
     auto t0 = clock::now();
     FrameResult r;
@@ -366,18 +405,15 @@ class System {
       auto nk = make_keyframe(frame, ts, p.ii);
       const graph::FeatureSet feats = features_of(frame, p.ii);
       int k;
+      const int prev = cur_;
       {
         std::lock_guard<std::mutex> l(state_m_);
         const lie::Sim3d T = T_WC_[std::size_t(cur_)] * tr.T_kf;
-        k = int(kfs_.size());
-        kfs_.push_back(std::move(nk));
-        T_WC_.push_back(T);
-        parent_.push_back(cur_);
+        k = push_keyframe(std::move(nk), T, cur_);
         records_.push_back({frame, ts, k, lie::Sim3d(), {}});
         r.T_WC = T;
+        cur_ = k;
       }
-      const int prev = cur_;
-      cur_ = k;
       T_kf_last_ = lie::Sim3d();
       prev_idx_.clear();
       r.outcome = FrameOutcome::new_keyframe;
@@ -419,7 +455,9 @@ class System {
     best_track.status = Status::too_few_matches;
     for (std::size_t c = 0; c < cands.size() && ok; ++c) {
       const int ck = cands[c].id;
-      Keyframe& ckf = *kf_ptr(ck);
+      const std::shared_ptr<Keyframe> held = kf_ptr(ck);
+      if (!held) continue;  // culled since the query (asynchronous backend)
+      Keyframe& ckf = *held;
       const PairPrediction p1 = predict_pair(ckf.frame, frame);  // edge (ck ← new)
       const PairPrediction p2 = predict_pair(frame, ckf.frame);  // edge (new ← ck)
       t0 = clock::now();
@@ -444,25 +482,25 @@ class System {
       front += since(t0);
     }
     ok = ok && !accepted_cands.empty();
-    if (!ok) {
-      std::lock_guard<std::mutex> l(state_m_);
-      records_.push_back({frame, ts, -1, lie::Sim3d(), {}});
-      ++lost_;
-      timings_.frontend_s += front;
-      r.outcome = FrameOutcome::lost;
-      return r;
-    }
     t0 = clock::now();
     {
       std::lock_guard<std::mutex> l(state_m_);
+      // Asynchronous backend: the first candidate (the pose source) must still be held; culled others lose their edges.
+      ok = ok && kfs_[std::size_t(accepted_cands.front())] != nullptr;
+      if (!ok) {
+        records_.push_back({frame, ts, -1, lie::Sim3d(), {}});
+        ++lost_;
+        timings_.frontend_s += front;
+        r.outcome = FrameOutcome::lost;
+        return r;
+      }
       const int c0 = accepted_cands.front();
       lie::Sim3d T = T_WC_[std::size_t(c0)];
       if (best_track.status == Status::ok) T = T * best_track.T_kf;
-      kfs_.push_back(std::move(nk));
-      T_WC_.push_back(T);
-      parent_.push_back(-1);
+      RAYSLAM_CHECK(push_keyframe(std::move(nk), T, -1) == n_new, "System: keyframes were added behind the front end");
       retrieval_.insert(n_new, feats);
       for (std::size_t c = 0; c < accepted_cands.size(); ++c) {
+        if (!kfs_[std::size_t(accepted_cands[c])]) continue;
         edge_info_.push_back({accepted_cands[c], n_new, EdgeKind::reloc, accepted[2 * c].frac, accepted[2 * c + 1].frac});
         edges_.push_back(std::move(accepted[2 * c].edge));
         edges_.push_back(std::move(accepted[2 * c + 1].edge));
@@ -470,8 +508,8 @@ class System {
       records_.push_back({frame, ts, n_new, lie::Sim3d(), {}});
       ++reloc_count_;
       r.T_WC = T;
+      cur_ = n_new;
     }
-    cur_ = n_new;
     T_kf_last_ = lie::Sim3d();
     prev_idx_.clear();
     mode_ = Mode::tracking;
@@ -538,9 +576,21 @@ class System {
     if (e) std::rethrow_exception(e);
   }
 
-  Keyframe* kf_ptr(int k) const {
+  /// The keyframe, held for the caller (nullptr when culled): culling never frees a map that is in use.
+  std::shared_ptr<Keyframe> kf_ptr(int k) const {
     std::lock_guard<std::mutex> l(state_m_);
-    return kfs_[std::size_t(k)].get();
+    return kfs_[std::size_t(k)];
+  }
+
+  /// Appends a keyframe with its world pose and parent (−1: none); returns its id. Under state_m_.
+  int push_keyframe(std::shared_ptr<Keyframe> kf, const lie::Sim3d& T, int parent) {
+    kf_frame_.push_back(kf->frame);
+    kf_timestamp_.push_back(kf->timestamp);
+    kf_depth_.push_back(kf->median_depth);
+    kfs_.push_back(std::move(kf));
+    T_WC_.push_back(T);
+    parent_.push_back(parent);
+    return int(kfs_.size()) - 1;
   }
 
   /// Edges for a new keyframe (consecutive + retrieval candidates), then the global optimisation.
@@ -553,6 +603,10 @@ class System {
     const auto t0 = clock::now();
     if (!t.optimize_only) add_keyframe_edges(t);
     optimize();
+    {
+      std::lock_guard<std::mutex> l(state_m_);
+      cull_keyframes(t.kf);
+    }
     double pred_after;
     {
       std::lock_guard<std::mutex> l(time_m_);
@@ -573,16 +627,18 @@ class System {
     std::vector<std::pair<int, EdgeKind>> partners{{t.consecutive, EdgeKind::consecutive}};
     for (const auto& c : cands)
       if (c.id != t.kf && c.id != t.consecutive) partners.push_back({c.id, EdgeKind::loop});
-    const Keyframe& nk = *kf_ptr(t.kf);
+    const std::shared_ptr<Keyframe> nk = kf_ptr(t.kf);
     for (const auto& pk : partners) {
-      const Keyframe& ok = *kf_ptr(pk.first);
-      const PairPrediction p1 = predict_pair(ok.frame, nk.frame);  // (partner ← new)
-      const PairPrediction p2 = predict_pair(nk.frame, ok.frame);  // (new ← partner)
+      const std::shared_ptr<Keyframe> ok = kf_ptr(pk.first);
+      if (!ok) continue;  // culled
+      const PairPrediction p1 = predict_pair(ok->frame, nk->frame);  // (partner ← new)
+      const PairPrediction p2 = predict_pair(nk->frame, ok->frame);  // (new ← partner)
       DirectedEdge a = match_pair(policy_, cfg_, p1, pk.first, t.kf, backend_mws_);
       DirectedEdge b = match_pair(policy_, cfg_, p2, t.kf, pk.first, backend_mws_);
       const bool keep = pk.second == EdgeKind::consecutive || std::min(a.frac, b.frac) >= cfg_.edge_min_match_frac;
       if (!keep) continue;
       std::lock_guard<std::mutex> l(state_m_);
+      if (!kfs_[std::size_t(pk.first)]) continue;  // culled while this edge was built
       edge_info_.push_back({pk.first, t.kf, pk.second, a.frac, b.frac});
       edges_.push_back(std::move(a.edge));
       edges_.push_back(std::move(b.edge));
@@ -591,23 +647,35 @@ class System {
 
   void optimize() {
     // Snapshot: frozen keyframes are read in place; the front end's current one is copied under its lock.
-    std::vector<Keyframe*> kfs;
+    std::vector<std::shared_ptr<Keyframe>> kfs;  // held: culling frees nothing this run reads
     std::vector<lie::Sim3d> T;
     std::vector<const solve::DenseEdge*> edge_ptrs;
     int current;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      for (const auto& k : kfs_) kfs.push_back(k.get());
+      kfs = kfs_;
       T = T_WC_;
       for (const auto& e : edges_)
         if (!e.idx.empty()) edge_ptrs.push_back(&e);  // released edges (outside the window for good) are skipped
       current = cur_;
+      // Read in place from here on: the front end will not switch to (and fuse into) these until the run ends.
+      in_place_.assign(kfs_.size(), 1);
+      if (current >= 0) in_place_[std::size_t(current)] = 0;
     }
+    struct ClearInPlace {
+      System& s;
+      ~ClearInPlace() {
+        std::lock_guard<std::mutex> l(s.state_m_);
+        s.in_place_.clear();
+      }
+    } clear_in_place{*this};
     if (kfs.size() < 2 || edge_ptrs.empty()) return;
     std::vector<solve::DenseKeyframe> views(kfs.size());
     Keyframe copy;
     for (std::size_t k = 0; k < kfs.size(); ++k) {
-      if (int(k) == current) {
+      if (!kfs[k]) {
+        views[k] = culled_view();
+      } else if (int(k) == current) {
         std::lock_guard<std::mutex> lk(kfs[k]->map_mutex);
         copy.map = kfs[k]->map;
         copy.conf_avg = kfs[k]->conf_avg;
@@ -631,6 +699,50 @@ class System {
     }
   }
 
+  /// Under state_m_: whether a running optimisation reads keyframe k's map in place.
+  bool read_in_place(int k) const { return std::size_t(k) < in_place_.size() && in_place_[std::size_t(k)]; }
+
+  /// SystemConfig::max_keyframes: culls the most redundant keyframes until the cap holds. Candidates: held, older
+  /// than the backend window, below `below` (keyframes from `below` on may still have their backend run queued),
+  /// not pinned, not the front end's current one, and not the last anchor of a group of window keyframes
+  /// (keeps_window_anchored: culling never makes the backend singular). When every candidate is such an anchor the
+  /// cap waits for a later run. Under state_m_.
+  void cull_keyframes(int below) {
+    if (cfg_.max_keyframes <= 0) return;
+    const int n = int(kfs_.size());
+    while (n - culled_ > cfg_.max_keyframes) {
+      std::vector<bool> live(static_cast<std::size_t>(n), false), cullable(live), fixed(live);
+      for (int k = 0; k < n; ++k) {
+        live[std::size_t(k)] = kfs_[std::size_t(k)] != nullptr;
+        const bool pinned = std::find(cfg_.backend.pinned.begin(), cfg_.backend.pinned.end(), k) != cfg_.backend.pinned.end();
+        fixed[std::size_t(k)] = pinned || k < n - cfg_.backend.window;
+        cullable[std::size_t(k)] = live[std::size_t(k)] && fixed[std::size_t(k)] && !pinned && k < below && k != cur_;
+      }
+      std::vector<std::pair<int, int>> active;
+      for (const auto& e : edges_)
+        if (!e.idx.empty()) active.emplace_back(e.i, e.j);
+      int victim = -1;
+      for (const CullChoice& c : rank_redundant_keyframes(T_WC_, kf_depth_, live, cullable))
+        if (keeps_window_anchored(active, fixed, c.keyframe)) {
+          victim = c.keyframe;
+          break;
+        }
+      if (victim < 0) return;
+      retrieval_.erase(victim);
+      kfs_[std::size_t(victim)].reset();  // freed here, or when the last holder lets go
+      for (auto& e : edges_)
+        if (e.i == victim || e.j == victim) release(e);
+      ++culled_;
+    }
+  }
+
+  static void release(solve::DenseEdge& e) {
+    std::vector<std::int32_t>().swap(e.idx);
+    std::vector<std::uint8_t>().swap(e.valid);
+    std::vector<float>().swap(e.q);
+    std::vector<float>().swap(e.p_sub);
+  }
+
   /// Windowed backend: an edge whose two keyframes are both older than the window can never be optimised again
   /// (the window only moves forward), so its per-pixel arrays are freed; memory then grows with keyframes by their
   /// canonical maps and features only. The edge's EdgeInfo stays. Called under state_m_.
@@ -639,10 +751,7 @@ class System {
     const int oldest_free = n - cfg_.backend.window;
     for (auto& e : edges_) {
       if (e.idx.empty() || e.i >= oldest_free || e.j >= oldest_free) continue;
-      std::vector<std::int32_t>().swap(e.idx);
-      std::vector<std::uint8_t>().swap(e.valid);
-      std::vector<float>().swap(e.q);
-      std::vector<float>().swap(e.p_sub);
+      release(e);
       ++released_edges_;
     }
   }
@@ -653,7 +762,7 @@ class System {
   Policy policy_;
   Loss loss_;
 
-  // Front end (its thread only).
+  // Front end (its thread only; cur_ is also read by the backend, so it is written under state_m_).
   Mode mode_ = Mode::initializing;
   int cur_ = -1;
   lie::Sim3d T_kf_last_;
@@ -666,9 +775,13 @@ class System {
 
   // Shared state (state_m_).
   mutable std::mutex state_m_;
-  std::vector<std::unique_ptr<Keyframe>> kfs_;
+  std::vector<std::shared_ptr<Keyframe>> kfs_;  ///< nullptr: culled
   std::vector<lie::Sim3d> T_WC_;
-  std::vector<int> parent_;
+  std::vector<int> parent_, kf_frame_;
+  std::vector<double> kf_timestamp_, kf_depth_;
+  std::vector<char> in_place_;  ///< during an optimisation: keyframes it reads in place
+  int culled_ = 0;
+  float culled_X_[3] = {0, 0, 1}, culled_C_[1] = {0};
   std::deque<solve::DenseEdge> edges_;  ///< directed
   std::vector<EdgeInfo> edge_info_;
   std::vector<FramePose> records_;
