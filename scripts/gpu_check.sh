@@ -18,14 +18,14 @@ for s in "${steps[@]}"; do
       nvidia-smi -L | tee "$OUT/device.txt"
       cmake -S . -B $B -G Ninja -DCMAKE_PREFIX_PATH="$PREFIX" -DCMAKE_CUDA_ARCHITECTURES=90 -DRAYSLAM_CUDA=ON \
         -DRAYSLAM_BUILD_BENCH=ON > "$OUT/configure.log" 2>&1 || { tail -30 "$OUT/configure.log"; exit 1; }
-      cmake --build $B -j16 --target ${TARGETS:-test_gpu_foundation_smoke test_gpu_parity test_gpu_system bench_gpu rayslam-demo} \
+      cmake --build $B -j16 --target ${TARGETS:-test_gpu_foundation_smoke test_gpu_parity test_gpu_system test_cuda_host bench_gpu rayslam-demo} \
         > "$OUT/build.log" 2>&1 || { grep -B2 -A8 error "$OUT/build.log" | head -60; exit 1; }
       echo "build ok" ;;
     test)
-      for t in test_gpu_foundation_smoke test_gpu_parity test_gpu_system; do
+      for t in test_gpu_foundation_smoke test_gpu_parity test_gpu_system test_cuda_host; do
         find $B -name $t -type f -executable | head -1 | xargs -I{} sh -c '{} > "$0/$1.log" 2>&1; echo "$1: exit $?"' "$OUT" $t
       done
-      grep -h "MESSAGE\|idx equal\|largest\|ATE\|status\|SUCCESS\|FAILED\|test cases" "$OUT"/test_gpu_*.log | head -60 ;;
+      grep -h "MESSAGE\|idx equal\|largest\|ATE\|status\|SUCCESS\|FAILED\|test cases" "$OUT"/test_gpu_*.log "$OUT"/test_cuda_host.log | head -60 ;;
     sanitize)
       T=$(find $B -name test_gpu_parity -type f -executable | head -1)
       for tool in memcheck racecheck; do
@@ -33,7 +33,10 @@ for s in "${steps[@]}"; do
         compute-sanitizer --tool $tool --error-exitcode 9 "$T" --test-case-exclude="CUDA runtime failures*" \
           > "$OUT/sanitizer_$tool.log" 2>&1
         echo "compute-sanitizer $tool: exit $?"; grep -h "ERROR SUMMARY\|RACECHECK SUMMARY" "$OUT/sanitizer_$tool.log"
-      done ;;
+      done
+      T=$(find $B -name test_cuda_host -type f -executable | head -1)
+      compute-sanitizer --tool memcheck --error-exitcode 9 "$T" > "$OUT/sanitizer_memcheck_cuda_host.log" 2>&1
+      echo "compute-sanitizer memcheck (cuda_host): exit $?"; grep -h "ERROR SUMMARY" "$OUT/sanitizer_memcheck_cuda_host.log" ;;
     bench)
       $B/bin/bench_gpu --benchmark_min_time=0.3 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
         --benchmark_out="$OUT/bench_gpu.json" --benchmark_out_format=json 2>&1 | tee "$OUT/bench_gpu.txt" | grep -v "_mean\|_stddev\|_cv" ;;

@@ -16,3 +16,9 @@ rayslam_add_gpu_test(test_gpu_foundation_smoke test_gpu_foundation_smoke.cu)
 rayslam_add_gpu_test(test_gpu_parity test_gpu_parity.cu doctest::doctest)
 # slam::System on exec::Cuda against exec::seq.
 rayslam_add_gpu_test(test_gpu_system test_gpu_system.cu doctest::doctest)
+# The compiled policy (rayslam::cuda_host) from a translation unit the host compiler builds.
+add_executable(test_cuda_host test_cuda_host.cpp)
+target_link_libraries(test_cuda_host PRIVATE rayslam::cuda_host doctest::doctest)
+target_include_directories(test_cuda_host PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+add_test(NAME cuda_host COMMAND test_cuda_host)
+set_tests_properties(cuda_host PROPERTIES SKIP_RETURN_CODE 77 LABELS gpu)

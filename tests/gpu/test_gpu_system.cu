@@ -1,113 +1,15 @@
-// slam::System on exec::Cuda against exec::seq over the same synthetic sweep: the same keyframes and edges, every
-// frame's pose within 1e-5, and the same ATE within 1e-4 m. Exit code 77 without a CUDA device.
+// slam::System on exec::Cuda against exec::seq (the cases: system_parity.hpp). Exit code 77 without a CUDA device.
 #define DOCTEST_CONFIG_IMPLEMENT
 #include <doctest/doctest.h>
 
-#include <cmath>
 #include <cstdio>
-#include <vector>
 
 #include "rayslam/cuda.cuh"
-#include "rayslam/eval/trajectory_error.hpp"
-#include "rayslam/residual/models.hpp"
-#include "rayslam/slam/system.hpp"
-#include "rayslam/synth/network.hpp"
 
-using namespace rayslam;
-using lie::SE3d;
-
-namespace {
-
-constexpr int W = 160, H = 120;
-
-std::vector<SE3d> sweep(int n) {
-  std::vector<SE3d> v;
-  for (int i = 0; i < n; ++i) {
-    const double a = 0.9 * i / (n - 1);
-    v.emplace_back(lie::SO3d::exp(Eigen::Vector3d(0.05 * std::sin(3.0 * a), a, 0)),
-                   Eigen::Vector3d(0.8 * i / (n - 1), 0.05 * std::sin(2.0 * a), 0.1 * a));
-  }
-  return v;
-}
-
-struct Run {
-  std::vector<lie::Sim3d> frames;
-  int keyframes = 0, edges = 0;
-  double ate = 0;
-};
-
-template <class Model, class Policy>
-Run run(const synth::Predictor& P, const std::vector<SE3d>& poses, const Model& model, const Policy& policy,
-        bool async) {
-  synth::Network net(P, poses);
-  slam::SystemConfig cfg;
-  cfg.width = W;
-  cfg.height = H;
-  cfg.feature_stride = 8;
-  cfg.asynchronous = async;
-  slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
-  for (int f = 0; f < int(poses.size()); ++f) sys.process(f, double(f));
-  sys.wait_backend();
-  Run r;
-  std::vector<io::StampedPose> gt, est;
-  for (const auto& f : sys.frame_poses()) {
-    r.frames.push_back(f.T_WC);
-    est.push_back({f.timestamp, SE3d(f.T_WC.so3(), f.T_WC.translation())});
-  }
-  for (std::size_t i = 0; i < poses.size(); ++i) gt.push_back({double(i), poses[i]});
-  r.keyframes = sys.num_keyframes();
-  r.edges = int(sys.state().edges.size());
-  r.ate = eval::trajectory_ate(gt, est, eval::Alignment::sim3).error.rmse;
-  return r;
-}
-
-template <class Model>
-void compare(const synth::Predictor& P, const std::vector<SE3d>& poses, const Model& model, bool async) {
-  cuda::Context ctx;
-  const Run a = run(P, poses, model, exec::seq, false);
-  const Run b = run(P, poses, model, exec::Cuda(ctx), async);
-  REQUIRE(a.frames.size() == b.frames.size());
-  double worst = 0;
-  for (std::size_t k = 0; k < a.frames.size(); ++k)
-    worst = std::max(worst, (a.frames[k].params() - b.frames[k].params()).cwiseAbs().maxCoeff());
-  MESSAGE("keyframes " << a.keyframes << " / " << b.keyframes << ", edges " << a.edges << " / " << b.edges
-                       << ", ATE " << a.ate << " / " << b.ate << " m, largest pose parameter difference " << worst);
-  CHECK(a.keyframes >= 3);
-  if (async) {
-    // The asynchronous backend shares the context with the front end; its timing differs from run to run, so it
-    // reaches the synchronous result only approximately (as on the CPU).
-    CHECK(std::abs(b.keyframes - a.keyframes) <= 1);
-    CHECK(std::abs(a.ate - b.ate) < 5e-3);
-  } else {
-    CHECK(b.keyframes == a.keyframes);
-    CHECK(b.edges == a.edges);
-    CHECK(std::abs(a.ate - b.ate) < 1e-4);
-    CHECK(worst < 1e-5);
-  }
-}
-
-}  // namespace
-
-TEST_CASE("System on exec::Cuda equals exec::seq: ray + distance, default noise") {
-  const auto poses = sweep(24);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
-                           synth::NoiseModel::standard(), 3);
-  compare(P, poses, residual::RayDistance<double>{}, false);
-}
-
-TEST_CASE("System on exec::Cuda equals exec::seq: calibrated pixel + log-depth, and the asynchronous backend") {
-  const auto poses = sweep(24);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const auto cam = synth::ImagingModel::pinhole(W, H, 0.8 * W);
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), cam, synth::NoiseModel::standard(), 3);
-  residual::PixelLogDepth<double> calib;
-  calib.cam = camera::Pinholed::make(cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height);
-  compare(P, poses, calib, false);
-  compare(P, poses, residual::RayDistance<double>{}, true);
-}
+using GpuContext = rayslam::cuda::Context;
+using GpuPolicy = rayslam::exec::Cuda;
+#define GPU_POLICY_NAME "exec::Cuda"
+#include "system_parity.hpp"
 
 int main(int argc, char** argv) {
   if (!cuda::device_available()) {

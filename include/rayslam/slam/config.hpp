@@ -46,7 +46,7 @@ struct SystemConfig {
 
   /// Beyond the reference: keyframe reuse on revisits. When the keyframe criterion fires, the frame is first tracked
   /// against the best retrieved older keyframe (up to `reuse_candidates`, retrieval score ≥ retrieval_min_score);
-  /// if that track is good (status ok and the criterion no longer fires), the system switches to that keyframe
+  /// if that track is good (status ok, converged within tracking.max_iters, and the criterion no longer fires), the system switches to that keyframe
   /// instead of creating one. On a trajectory that keeps revisiting the same place the keyframe count — and so the
   /// memory — then stops growing. Off by default (the reference always creates the keyframe).
   bool reuse_keyframes = false;

@@ -332,7 +332,10 @@ class System {
         conf = ckf.conf_avg;
       }
       const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, nullptr);
-      if (tr.status == Status::ok && !tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
+      // A good track: converged (a reuse that ran out of iterations would fuse a wrong pose into an old keyframe's
+      // map for good) and covering the view.
+      if (tr.status == Status::ok && tr.iterations < cfg_.tracking.max_iters &&
+          !tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
         {
           // Asynchronous backend: a keyframe culled meanwhile, or one a running optimisation reads in place (the
           // front end would fuse into it under the solver), is not switched to.
@@ -721,6 +724,7 @@ class System {
       std::vector<std::pair<int, int>> active;
       for (const auto& e : edges_)
         if (!e.idx.empty()) active.emplace_back(e.i, e.j);
+      for (const auto& e : active) cullable[std::size_t(e.first)] = cullable[std::size_t(e.second)] = false;
       int victim = -1;
       for (const CullChoice& c : rank_redundant_keyframes(T_WC_, kf_depth_, live, cullable))
         if (keeps_window_anchored(active, fixed, c.keyframe)) {
