@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/sim3.hpp"
 #include "rayslam/match/match.hpp"
 #include "rayslam/residual/linearize.hpp"
@@ -73,17 +74,8 @@ class Context {
   std::unique_ptr<Impl> impl_;
 };
 
-/// The policy: a pointer to a context. A default-constructed policy has none and every call through it is an error.
-struct Policy {
-  static constexpr bool is_device = true;
-  Context* ctx = nullptr;
-  Policy() = default;
-  explicit Policy(Context& c) : ctx(&c) {}
-  Context& context() const {
-    RAYSLAM_CHECK(ctx, "cuda_host::Policy: no Context (construct it as cuda_host::Policy(ctx))");
-    return *ctx;
-  }
-};
+/// The policy: a pointer to a context (exec::DevicePolicy; the entry points below are found through it).
+using Policy = exec::DevicePolicy<Context>;
 
 // ---- entry points (argument-dependent lookup from the CPU headers) -------------------------------------------
 

@@ -22,6 +22,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/image.hpp"
+#include "rayslam/exec/policy.hpp"
 
 namespace rayslam {
 namespace cuda {
@@ -223,17 +224,8 @@ class Context {
   PinnedBuffer<unsigned char> pinned_;
 };
 
-/// The CUDA execution policy: a context (stream + scratch). Default-constructed policies have none and are refused.
-struct Policy {
-  static constexpr bool is_device = true;
-  Context* ctx = nullptr;
-  Policy() = default;
-  explicit Policy(Context& c) : ctx(&c) {}
-  Context& context() const {
-    RAYSLAM_CHECK(ctx, "exec::Cuda: the policy has no cuda::Context (construct it as exec::Cuda(ctx))");
-    return *ctx;
-  }
-};
+/// The CUDA execution policy: a pointer to a context (exec::DevicePolicy).
+using Policy = exec::DevicePolicy<Context>;
 
 /// Launch geometry: one thread per element, 256 per block.
 constexpr int kThreads = 256;

@@ -126,6 +126,23 @@ struct is_device_policy : std::false_type {};
 template <class P>
 struct is_device_policy<P, std::void_t<decltype(P::is_device)>> : std::bool_constant<P::is_device> {};
 
+/// A device policy: a pointer to the caller's context (a device, a stream on it, scratch memory). Its entry points
+/// live in the context's namespace and are found by argument-dependent lookup through the template argument:
+/// exec::Cuda = DevicePolicy<cuda::Context> (rayslam/cuda.cuh, nvcc callers), cuda_host::Policy =
+/// DevicePolicy<cuda_host::Context> (rayslam/cuda_host.hpp, the compiled library). A default-constructed policy
+/// has no context and every call through it is an error.
+template <class Context>
+struct DevicePolicy {
+  static constexpr bool is_device = true;
+  Context* ctx = nullptr;
+  DevicePolicy() = default;
+  explicit DevicePolicy(Context& c) : ctx(&c) {}
+  Context& context() const {
+    RAYSLAM_CHECK(ctx, "device policy: no context (construct the policy from one: exec::Cuda(ctx), cuda_host::Policy(ctx))");
+    return *ctx;
+  }
+};
+
 /// fn(i) for every i in [0, n).
 template <class Policy, class Fn>
 void for_each_index(const Policy& p, std::ptrdiff_t n, Fn&& fn) {
