@@ -405,3 +405,48 @@ TEST_CASE("keeps_window_anchored: a culled keyframe must not leave a group of fr
   // A free keyframe that was floating already does not block anything.
   CHECK(slam::keeps_window_anchored({{4, 1}, {4, 2}}, fixed, 1));
 }
+
+TEST_CASE("KeyframeGraph::cull: prefers keyframes the window no longer reaches, keeps the window anchored") {
+  auto at = [](double x) { return lie::Sim3d(lie::SO3d(), Eigen::Vector3d(x, 0, 0), 1.0); };
+  auto edge = [](int i, int j) {
+    solve::DenseEdge e;
+    e.i = i;
+    e.j = j;
+    e.idx = {0};
+    e.valid = {1};
+    e.q = {2.f};
+    return e;
+  };
+  slam::KeyframeGraph g{graph::AsmkParams{}};
+  // 0 … 6 along x; 3/4 and 1/2 are near-duplicates; the window (2) is 5, 6; 3 anchors it through (5, 3).
+  const std::vector<double> x = {0, 1.0, 1.03, 2.0, 2.01, 3.0, 4.0};
+  for (int k = 0; k < 7; ++k) {
+    auto kf = std::make_shared<slam::Keyframe>();
+    kf->frame = 10 * k;
+    kf->median_depth = 1.0;
+    g.push(kf, at(x[std::size_t(k)]), k - 1);
+  }
+  g.add_edge_pair({6, 5, slam::EdgeKind::consecutive, 1, 1}, edge(6, 5), edge(5, 6));
+  g.add_edge_pair({5, 3, slam::EdgeKind::loop, 1, 1}, edge(5, 3), edge(3, 5));
+  solve::DenseBackendParams backend;
+  backend.window = 2;
+  g.cull(6, backend, 7, 6);
+  CHECK(g.live() == 6);
+  CHECK(g.kfs[3] != nullptr);  // as redundant as 4, but the window's anchor
+  CHECK(g.kfs[4] == nullptr);
+  g.cull(5, backend, 7, 6);
+  CHECK(g.kfs[1] == nullptr);  // the next most redundant, idle
+  // Only active candidates left: 2 joins the window's edges too; 3 stays as long as it is the last anchor of 5.
+  g.add_edge_pair({5, 2, slam::EdgeKind::loop, 1, 1}, edge(5, 2), edge(2, 5));
+  g.cull(4, backend, 7, 6);
+  CHECK(g.live() == 4);
+  CHECK((g.kfs[2] == nullptr) != (g.kfs[3] == nullptr));  // one of the two anchors went, the other stays
+  g.cull(3, backend, 7, 6);
+  CHECK(g.live() == 4);  // the remaining anchor and the pinned 0 may not go: the cap waits
+  CHECK(g.kfs[0] != nullptr);
+  const auto info = g.infos();
+  CHECK(info[4].culled);
+  CHECK(info[4].frame == 40);
+  CHECK_FALSE(info[6].culled);
+  CHECK(g.view(4).X.width == 1);  // the stand-in
+}

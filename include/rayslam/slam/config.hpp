@@ -53,11 +53,13 @@ struct SystemConfig {
   int reuse_candidates = 2;
   /// Beyond the reference: a cap on the keyframes held (0 = none, the reference). When a backend run leaves more
   /// than this many, the most redundant keyframe outside the backend window is culled (slam/keyframe_culling.hpp:
-  /// the one closest in view to another keyframe; never a pinned one, the front end's current one, or one whose
-  /// backend run is still to come): its canonical map, features and retrieval entry are freed and its edges
-  /// dropped; its pose stays (fixed, as every keyframe outside the window) so the frames expressed in it keep theirs.
-  /// Needs the windowed backend (backend.window > 0) and max_keyframes ≥ window + pinned + 2, so that a candidate
-  /// always exists; memory is then bounded by the cap (plus one pose record per frame, the trajectory itself).
+  /// the one closest in view to another keyframe; never a pinned one, the front end's current one, one whose
+  /// backend run is still to come, or the last anchor of the window; preferably one the window no longer reaches
+  /// at all): its canonical map, features and retrieval entry are freed and its edges dropped; its pose stays
+  /// (fixed, as every keyframe outside the window) so the frames expressed in it keep theirs. Needs the windowed
+  /// backend (backend.window > 0) and max_keyframes ≥ window + pinned + 2. Memory is then bounded by the cap (plus
+  /// one pose record per frame, the trajectory itself); the cap can be exceeded for a backend run or two only where
+  /// no keyframe may go yet (KeyframeGraph::cull).
   int max_keyframes = 0;
 
   float map_conf_threshold = 1.5f;    ///< dense map export: average confidence C/N above this

@@ -10,7 +10,8 @@
 ///    its own frame) and `PairPrediction pair(int i, int j)` (frames i and j, both in frame i); every prediction is
 ///    cfg.width × cfg.height and is checked (ImagePrediction::check) before use;
 ///  * Model: a residual model of residual/models.hpp (its camera model inside: RayDistance = generic central rays,
-///    PixelLogDepth = calibrated pinhole); Policy: exec::Seq or exec::Par; Loss: a robust loss (Huber 1.345).
+///    PixelLogDepth = calibrated pinhole); Policy: exec::Seq, exec::Par or a device policy (exec::Cuda,
+///    cuda_host::Policy); Loss: a robust loss (Huber 1.345).
 ///
 /// Every frame's pose is kept relative to its keyframe (T_WC = T_WC_kf · T_kf_f), so backend corrections carry over
 /// to all frames. Lost frames have no pose. By default keyframes carry no cap; memory grows with keyframes (their
@@ -18,11 +19,8 @@
 /// the backend cost, and cfg.max_keyframes (with the window) bounds the memory by culling redundant keyframes.
 /// Keyframe ids stay stable under culling: a culled keyframe keeps its slot and pose, without its map.
 #include <chrono>
-#include <condition_variable>
-#include <deque>
 #include <memory>
 #include <mutex>
-#include <thread>
 #include <utility>
 #include <vector>
 
@@ -31,7 +29,8 @@
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/keyframe.hpp"
-#include "rayslam/slam/keyframe_culling.hpp"
+#include "rayslam/slam/keyframe_graph.hpp"
+#include "rayslam/slam/task_worker.hpp"
 
 namespace rayslam {
 namespace slam {
@@ -49,7 +48,7 @@ template <class Predictor, class Model, class Policy = exec::Seq, class Loss = r
 class System {
  public:
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
-      : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss), retrieval_(cfg_.retrieval) {
+      : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss), g_(cfg_.retrieval) {
     RAYSLAM_CHECK(cfg_.width >= 1 && cfg_.height >= 1, "System: image size " << cfg_.width << "x" << cfg_.height);
     RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 0 && cfg_.max_features >= 0,
                   "System: retrieval_k, feature_stride and max_features must be non-negative");
@@ -62,24 +61,14 @@ class System {
       RAYSLAM_CHECK(cfg_.max_keyframes >= least, "System: max_keyframes " << cfg_.max_keyframes << " is below window + "
                                                                           "pinned + 2 = " << least);
     }
-    if (cfg_.asynchronous) worker_ = std::thread([this] { backend_loop(); });
+    if (cfg_.asynchronous) worker_ = std::make_unique<TaskWorker<Task>>([this](const Task& t) { run_task(t); });
   }
   System(const System&) = delete;
   System& operator=(const System&) = delete;
-  ~System() {
-    if (worker_.joinable()) {
-      {
-        std::lock_guard<std::mutex> l(queue_m_);
-        stop_ = true;
-      }
-      queue_cv_.notify_all();
-      worker_.join();
-    }
-  }
 
   /// Processes the caller's frame `frame` (an id the predictor understands) taken at `timestamp`.
   FrameResult process(int frame, double timestamp) {
-    rethrow_backend_error();
+    if (worker_) worker_->rethrow();
     RAYSLAM_CHECK(std::isfinite(timestamp), "System::process: timestamp of frame " << frame << " is not finite");
     FrameResult r;
     if (mode_ == Mode::initializing) r = initialize(frame, timestamp);
@@ -91,11 +80,7 @@ class System {
 
   /// Asynchronous mode: blocks until the backend has processed every queued keyframe. Synchronous: no-op.
   void wait_backend() {
-    if (!cfg_.asynchronous) return;
-    std::unique_lock<std::mutex> l(queue_m_);
-    idle_cv_.wait(l, [&] { return queue_.empty() && !busy_; });
-    l.unlock();
-    rethrow_backend_error();
+    if (worker_) worker_->wait_idle();
   }
 
   Mode mode() const { return mode_; }
@@ -103,17 +88,17 @@ class System {
   /// Keyframes ever made (ids 0 … n−1), culled ones included.
   int num_keyframes() const {
     std::lock_guard<std::mutex> l(state_m_);
-    return int(kfs_.size());
+    return g_.size();
   }
   /// Keyframes held now (num_keyframes() less the culled ones).
   int num_live_keyframes() const {
     std::lock_guard<std::mutex> l(state_m_);
-    return int(kfs_.size()) - culled_;
+    return g_.live();
   }
 
   std::vector<KeyframeInfo> keyframes() const {
     std::lock_guard<std::mutex> l(state_m_);
-    return keyframe_infos();
+    return g_.infos();
   }
 
   /// Every processed frame, in order, with its current world pose (lost frames: keyframe = −1, identity pose).
@@ -121,7 +106,7 @@ class System {
     std::lock_guard<std::mutex> l(state_m_);
     std::vector<FramePose> v = records_;
     for (auto& f : v)
-      if (f.keyframe >= 0) f.T_WC = T_WC_[std::size_t(f.keyframe)] * f.T_kf;
+      if (f.keyframe >= 0) f.T_WC = g_.T_WC[std::size_t(f.keyframe)] * f.T_kf;
     return v;
   }
 
@@ -130,10 +115,10 @@ class System {
     if (conf_threshold < 0) conf_threshold = cfg_.map_conf_threshold;
     std::lock_guard<std::mutex> l(state_m_);
     DenseMap m;
-    for (std::size_t k = 0; k < kfs_.size(); ++k) {
-      if (!kfs_[k]) continue;  // culled
-      std::lock_guard<std::mutex> lk(kfs_[k]->map_mutex);
-      append_keyframe_points(m, int(k), kfs_[k]->map, kfs_[k]->conf_avg, kfs_[k]->rgb, T_WC_[k], conf_threshold);
+    for (std::size_t k = 0; k < g_.kfs.size(); ++k) {
+      if (!g_.kfs[k]) continue;  // culled
+      std::lock_guard<std::mutex> lk(g_.kfs[k]->map_mutex);
+      append_keyframe_points(m, int(k), g_.kfs[k]->map, g_.kfs[k]->conf_avg, g_.kfs[k]->rgb, g_.T_WC[k], conf_threshold);
     }
     return m;
   }
@@ -141,12 +126,12 @@ class System {
   /// Colour for keyframe k's map export: H·W·3 values in [0, 1] (e.g. the keyframe's image).
   void set_keyframe_colour(int k, std::vector<float> rgb) {
     std::lock_guard<std::mutex> l(state_m_);
-    RAYSLAM_CHECK(k >= 0 && k < int(kfs_.size()), "set_keyframe_colour: keyframe " << k << " out of range");
-    RAYSLAM_CHECK(kfs_[std::size_t(k)], "set_keyframe_colour: keyframe " << k << " was culled (max_keyframes)");
+    RAYSLAM_CHECK(k >= 0 && k < int(g_.kfs.size()), "set_keyframe_colour: keyframe " << k << " out of range");
+    RAYSLAM_CHECK(g_.kfs[std::size_t(k)], "set_keyframe_colour: keyframe " << k << " was culled (max_keyframes)");
     RAYSLAM_CHECK(rgb.size() == 3 * std::size_t(cfg_.width) * std::size_t(cfg_.height),
                   "set_keyframe_colour: " << rgb.size() << " values for " << cfg_.width << "x" << cfg_.height << "x3");
-    std::lock_guard<std::mutex> lk(kfs_[std::size_t(k)]->map_mutex);
-    kfs_[std::size_t(k)]->rgb = std::move(rgb);
+    std::lock_guard<std::mutex> lk(g_.kfs[std::size_t(k)]->map_mutex);
+    g_.kfs[std::size_t(k)]->rgb = std::move(rgb);
   }
 
   /// Marginal covariances of keyframe poses (7×7, [τ, ω, σ], left perturbation of T_WC) from the backend's H at the
@@ -155,11 +140,11 @@ class System {
     wait_backend();
     std::lock_guard<std::mutex> l(state_m_);
     std::vector<solve::DenseKeyframe> views;
-    for (const auto& k : kfs_) views.push_back(k ? k->view() : culled_view());
+    for (int k = 0; k < g_.size(); ++k) views.push_back(g_.view(k));
     std::vector<const solve::DenseEdge*> edges;
-    for (const auto& e : edges_)
+    for (const auto& e : g_.edges)
       if (!e.idx.empty()) edges.push_back(&e);
-    return solve::dense_marginal_covariances(policy_, cfg_.backend, model_, loss_, views, edges, T_WC_, which);
+    return solve::dense_marginal_covariances(policy_, cfg_.backend, model_, loss_, views, edges, g_.T_WC, which);
   }
 
   SystemState state() const {
@@ -170,11 +155,11 @@ class System {
       s.frames = int(records_.size());
       s.lost_frames = lost_;
       s.reloc_count = reloc_count_;
-      s.keyframes = keyframe_infos();
-      s.culled_keyframes = culled_;
-      s.live_keyframes = int(kfs_.size()) - culled_;
-      s.edges = edge_info_;
-      for (const auto& e : edge_info_) s.loop_edges += e.kind == EdgeKind::loop;
+      s.keyframes = g_.infos();
+      s.culled_keyframes = g_.culled;
+      s.live_keyframes = g_.live();
+      s.edges = g_.edge_info;
+      for (const auto& e : g_.edge_info) s.loop_edges += e.kind == EdgeKind::loop;
       {
         std::lock_guard<std::mutex> lt(time_m_);
         s.timings = timings_;
@@ -182,8 +167,7 @@ class System {
       s.timings.backend_s = backend_s_;
       s.timings.backend_runs = backend_runs_;
     }
-    std::lock_guard<std::mutex> q(queue_m_);
-    s.backend_pending = int(queue_.size()) + (busy_ ? 1 : 0);
+    s.backend_pending = worker_ ? worker_->pending() : 0;
     return s;
   }
 
@@ -212,18 +196,6 @@ class System {
     timings_.predict_s += s;
   }
 
-  /// Under state_m_.
-  std::vector<KeyframeInfo> keyframe_infos() const {
-    std::vector<KeyframeInfo> v;
-    for (std::size_t k = 0; k < kfs_.size(); ++k)
-      v.push_back({kf_frame_[k], kf_timestamp_[k], T_WC_[k], kfs_[k] == nullptr});
-    return v;
-  }
-  /// The backend's stand-in for a culled keyframe: 1×1, zero confidence (it has no edges and is always fixed).
-  solve::DenseKeyframe culled_view() const {
-    return {PointmapView<const float>(culled_X_, 1, 1), ImageView<const float, 1>(culled_C_, 1, 1)};
-  }
-
   graph::FeatureSet features_of(int frame, const ImagePrediction& p) const {
     return cfg_.features ? cfg_.features(frame, p) : descriptor_features(p, cfg_.feature_stride, cfg_.max_features);
   }
@@ -245,8 +217,8 @@ class System {
     const graph::FeatureSet feats = features_of(frame, mono);
     {
       std::lock_guard<std::mutex> l(state_m_);
-      push_keyframe(std::move(kf), lie::Sim3d(), -1);
-      retrieval_.insert(0, feats);
+      g_.push(std::move(kf), lie::Sim3d(), -1);
+      g_.retrieval.insert(0, feats);
       records_.push_back({frame, ts, 0, lie::Sim3d(), {}});
       cur_ = 0;
     }
@@ -309,7 +281,7 @@ class System {
     std::vector<graph::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      cands = retrieval_.query(feats, cfg_.retrieval_k + 1, cfg_.retrieval_min_score);
+      cands = g_.retrieval.query(feats, cfg_.retrieval_k + 1, cfg_.retrieval_min_score);
     }
     front += since(t0);
     int tried = 0;
@@ -322,7 +294,7 @@ class System {
       lie::Sim3d T0;
       {
         std::lock_guard<std::mutex> l(state_m_);
-        T0 = T_WC_[std::size_t(c.id)].inverse() * T_WF;
+        T0 = g_.T_WC[std::size_t(c.id)].inverse() * T_WF;
       }
       const PairPrediction p = predict_pair(frame, ckf.frame);
       t0 = clock::now();
@@ -340,13 +312,13 @@ class System {
           // Asynchronous backend: a keyframe culled meanwhile, or one a running optimisation reads in place (the
           // front end would fuse into it under the solver), is not switched to.
           std::lock_guard<std::mutex> l(state_m_);
-          if (!kfs_[std::size_t(c.id)] || read_in_place(c.id)) {
+          if (!g_.kfs[std::size_t(c.id)] || g_.read_in_place(c.id)) {
             front += since(t0);
             continue;
           }
           cur_ = c.id;
           records_.push_back({frame, ts, cur_, tr.T_kf, {}});
-          r.T_WC = T_WC_[std::size_t(cur_)] * tr.T_kf;
+          r.T_WC = g_.T_WC[std::size_t(cur_)] * tr.T_kf;
         }
         fuse_into(ckf, p.ji, tr.T_kf);
         T_kf_last_ = tr.T_kf;
@@ -392,7 +364,7 @@ class System {
         lie::Sim3d T_WF;
         {
           std::lock_guard<std::mutex> l(state_m_);
-          T_WF = T_WC_[std::size_t(cur_)] * tr.T_kf;
+          T_WF = g_.T_WC[std::size_t(cur_)] * tr.T_kf;
         }
         double front = since(t0);
         const track::TrackResult kept = r.tracking;
@@ -411,8 +383,8 @@ class System {
       const int prev = cur_;
       {
         std::lock_guard<std::mutex> l(state_m_);
-        const lie::Sim3d T = T_WC_[std::size_t(cur_)] * tr.T_kf;
-        k = push_keyframe(std::move(nk), T, cur_);
+        const lie::Sim3d T = g_.T_WC[std::size_t(cur_)] * tr.T_kf;
+        k = g_.push(std::move(nk), T, cur_);
         records_.push_back({frame, ts, k, lie::Sim3d(), {}});
         r.T_WC = T;
         cur_ = k;
@@ -428,7 +400,7 @@ class System {
     {
       std::lock_guard<std::mutex> l(state_m_);
       records_.push_back({frame, ts, cur_, tr.T_kf, {}});
-      r.T_WC = T_WC_[std::size_t(cur_)] * tr.T_kf;
+      r.T_WC = g_.T_WC[std::size_t(cur_)] * tr.T_kf;
     }
     timings_.frontend_s += since(t0);
     return r;
@@ -442,7 +414,7 @@ class System {
     std::vector<graph::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      cands = retrieval_.query(feats, cfg_.retrieval_k, cfg_.retrieval_min_score);
+      cands = g_.retrieval.query(feats, cfg_.retrieval_k, cfg_.retrieval_min_score);
     }
     double front = since(t0);
     std::vector<DirectedEdge> accepted;
@@ -452,7 +424,7 @@ class System {
     int n_new;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      n_new = int(kfs_.size());
+      n_new = int(g_.kfs.size());
     }
     track::TrackResult best_track;
     best_track.status = Status::too_few_matches;
@@ -489,7 +461,7 @@ class System {
     {
       std::lock_guard<std::mutex> l(state_m_);
       // Asynchronous backend: the first candidate (the pose source) must still be held; culled others lose their edges.
-      ok = ok && kfs_[std::size_t(accepted_cands.front())] != nullptr;
+      ok = ok && g_.kfs[std::size_t(accepted_cands.front())] != nullptr;
       if (!ok) {
         records_.push_back({frame, ts, -1, lie::Sim3d(), {}});
         ++lost_;
@@ -498,15 +470,14 @@ class System {
         return r;
       }
       const int c0 = accepted_cands.front();
-      lie::Sim3d T = T_WC_[std::size_t(c0)];
+      lie::Sim3d T = g_.T_WC[std::size_t(c0)];
       if (best_track.status == Status::ok) T = T * best_track.T_kf;
-      RAYSLAM_CHECK(push_keyframe(std::move(nk), T, -1) == n_new, "System: keyframes were added behind the front end");
-      retrieval_.insert(n_new, feats);
+      RAYSLAM_CHECK(g_.push(std::move(nk), T, -1) == n_new, "System: keyframes were added behind the front end");
+      g_.retrieval.insert(n_new, feats);
       for (std::size_t c = 0; c < accepted_cands.size(); ++c) {
-        if (!kfs_[std::size_t(accepted_cands[c])]) continue;
-        edge_info_.push_back({accepted_cands[c], n_new, EdgeKind::reloc, accepted[2 * c].frac, accepted[2 * c + 1].frac});
-        edges_.push_back(std::move(accepted[2 * c].edge));
-        edges_.push_back(std::move(accepted[2 * c + 1].edge));
+        if (!g_.kfs[std::size_t(accepted_cands[c])]) continue;
+        g_.add_edge_pair({accepted_cands[c], n_new, EdgeKind::reloc, accepted[2 * c].frac, accepted[2 * c + 1].frac},
+                         std::move(accepted[2 * c].edge), std::move(accepted[2 * c + 1].edge));
       }
       records_.push_back({frame, ts, n_new, lie::Sim3d(), {}});
       ++reloc_count_;
@@ -534,66 +505,14 @@ class System {
   };
 
   void schedule(Task t) {
-    if (!cfg_.asynchronous) {
-      run_task(t);
-      return;
-    }
-    {
-      std::lock_guard<std::mutex> l(queue_m_);
-      queue_.push_back(std::move(t));
-    }
-    queue_cv_.notify_one();
-  }
-
-  void backend_loop() {
-    for (;;) {
-      Task t;
-      {
-        std::unique_lock<std::mutex> l(queue_m_);
-        queue_cv_.wait(l, [&] { return stop_ || !queue_.empty(); });
-        if (queue_.empty()) return;  // stop requested and drained
-        t = std::move(queue_.front());
-        queue_.pop_front();
-        busy_ = true;
-      }
-      try {
-        run_task(t);
-      } catch (...) {
-        std::lock_guard<std::mutex> l(queue_m_);
-        if (!backend_error_) backend_error_ = std::current_exception();
-      }
-      {
-        std::lock_guard<std::mutex> l(queue_m_);
-        busy_ = false;
-      }
-      idle_cv_.notify_all();
-    }
-  }
-
-  void rethrow_backend_error() {
-    std::exception_ptr e;
-    {
-      std::lock_guard<std::mutex> l(queue_m_);
-      std::swap(e, backend_error_);
-    }
-    if (e) std::rethrow_exception(e);
+    if (worker_) worker_->push(std::move(t));
+    else run_task(t);
   }
 
   /// The keyframe, held for the caller (nullptr when culled): culling never frees a map that is in use.
   std::shared_ptr<Keyframe> kf_ptr(int k) const {
     std::lock_guard<std::mutex> l(state_m_);
-    return kfs_[std::size_t(k)];
-  }
-
-  /// Appends a keyframe with its world pose and parent (−1: none); returns its id. Under state_m_.
-  int push_keyframe(std::shared_ptr<Keyframe> kf, const lie::Sim3d& T, int parent) {
-    kf_frame_.push_back(kf->frame);
-    kf_timestamp_.push_back(kf->timestamp);
-    kf_depth_.push_back(kf->median_depth);
-    kfs_.push_back(std::move(kf));
-    T_WC_.push_back(T);
-    parent_.push_back(parent);
-    return int(kfs_.size()) - 1;
+    return g_.kfs[std::size_t(k)];
   }
 
   /// Edges for a new keyframe (consecutive + retrieval candidates), then the global optimisation.
@@ -608,7 +527,7 @@ class System {
     optimize();
     {
       std::lock_guard<std::mutex> l(state_m_);
-      cull_keyframes(t.kf);
+      g_.cull(cfg_.max_keyframes, cfg_.backend, t.kf, cur_);
     }
     double pred_after;
     {
@@ -624,8 +543,8 @@ class System {
     std::vector<graph::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      cands = retrieval_.query(t.features, cfg_.retrieval_k, cfg_.retrieval_min_score);
-      retrieval_.insert(t.kf, t.features);
+      cands = g_.retrieval.query(t.features, cfg_.retrieval_k, cfg_.retrieval_min_score);
+      g_.retrieval.insert(t.kf, t.features);
     }
     std::vector<std::pair<int, EdgeKind>> partners{{t.consecutive, EdgeKind::consecutive}};
     for (const auto& c : cands)
@@ -641,10 +560,8 @@ class System {
       const bool keep = pk.second == EdgeKind::consecutive || std::min(a.frac, b.frac) >= cfg_.edge_min_match_frac;
       if (!keep) continue;
       std::lock_guard<std::mutex> l(state_m_);
-      if (!kfs_[std::size_t(pk.first)]) continue;  // culled while this edge was built
-      edge_info_.push_back({pk.first, t.kf, pk.second, a.frac, b.frac});
-      edges_.push_back(std::move(a.edge));
-      edges_.push_back(std::move(b.edge));
+      if (!g_.kfs[std::size_t(pk.first)]) continue;  // culled while this edge was built
+      g_.add_edge_pair({pk.first, t.kf, pk.second, a.frac, b.frac}, std::move(a.edge), std::move(b.edge));
     }
   }
 
@@ -656,20 +573,20 @@ class System {
     int current;
     {
       std::lock_guard<std::mutex> l(state_m_);
-      kfs = kfs_;
-      T = T_WC_;
-      for (const auto& e : edges_)
+      kfs = g_.kfs;
+      T = g_.T_WC;
+      for (const auto& e : g_.edges)
         if (!e.idx.empty()) edge_ptrs.push_back(&e);  // released edges (outside the window for good) are skipped
       current = cur_;
       // Read in place from here on: the front end will not switch to (and fuse into) these until the run ends.
-      in_place_.assign(kfs_.size(), 1);
-      if (current >= 0) in_place_[std::size_t(current)] = 0;
+      g_.in_place.assign(g_.kfs.size(), 1);
+      if (current >= 0) g_.in_place[std::size_t(current)] = 0;
     }
     struct ClearInPlace {
       System& s;
       ~ClearInPlace() {
         std::lock_guard<std::mutex> l(s.state_m_);
-        s.in_place_.clear();
+        s.g_.in_place.clear();
       }
     } clear_in_place{*this};
     if (kfs.size() < 2 || edge_ptrs.empty()) return;
@@ -677,7 +594,7 @@ class System {
     Keyframe copy;
     for (std::size_t k = 0; k < kfs.size(); ++k) {
       if (!kfs[k]) {
-        views[k] = culled_view();
+        views[k] = g_.view(int(k));
       } else if (int(k) == current) {
         std::lock_guard<std::mutex> lk(kfs[k]->map_mutex);
         copy.map = kfs[k]->map;
@@ -687,76 +604,18 @@ class System {
         views[k] = kfs[k]->view();
       }
     }
-    // edges_ may grow (relocalisation) while this runs: it is a deque, so the snapshot's elements stay in place.
+    // g_.edges may grow (relocalisation) while this runs: it is a deque, so the snapshot's elements stay in place.
     const std::vector<lie::Sim3d> T_before = T;
     const auto res = solve::optimize_dense(policy_, cfg_.backend, model_, loss_, views, edge_ptrs, T);
     std::lock_guard<std::mutex> l(state_m_);
     last_backend_ = res;
-    release_inactive_edges(int(T.size()));
+    g_.release_inactive_edges(int(T.size()), cfg_.backend.window);
     const std::size_t n = T.size();
-    for (std::size_t k = 0; k < n; ++k) T_WC_[k] = T[k];
+    for (std::size_t k = 0; k < n; ++k) g_.T_WC[k] = T[k];
     // Keyframes created while this ran were placed from their parent's old pose: carry the correction over.
-    for (std::size_t k = n; k < T_WC_.size(); ++k) {
-      const int p = parent_[k];
-      if (p >= 0 && std::size_t(p) < n) T_WC_[k] = T[std::size_t(p)] * T_before[std::size_t(p)].inverse() * T_WC_[k];
-    }
-  }
-
-  /// Under state_m_: whether a running optimisation reads keyframe k's map in place.
-  bool read_in_place(int k) const { return std::size_t(k) < in_place_.size() && in_place_[std::size_t(k)]; }
-
-  /// SystemConfig::max_keyframes: culls the most redundant keyframes until the cap holds. Candidates: held, older
-  /// than the backend window, below `below` (keyframes from `below` on may still have their backend run queued),
-  /// not pinned, not the front end's current one, and not the last anchor of a group of window keyframes
-  /// (keeps_window_anchored: culling never makes the backend singular). When every candidate is such an anchor the
-  /// cap waits for a later run. Under state_m_.
-  void cull_keyframes(int below) {
-    if (cfg_.max_keyframes <= 0) return;
-    const int n = int(kfs_.size());
-    while (n - culled_ > cfg_.max_keyframes) {
-      std::vector<bool> live(static_cast<std::size_t>(n), false), cullable(live), fixed(live);
-      for (int k = 0; k < n; ++k) {
-        live[std::size_t(k)] = kfs_[std::size_t(k)] != nullptr;
-        const bool pinned = std::find(cfg_.backend.pinned.begin(), cfg_.backend.pinned.end(), k) != cfg_.backend.pinned.end();
-        fixed[std::size_t(k)] = pinned || k < n - cfg_.backend.window;
-        cullable[std::size_t(k)] = live[std::size_t(k)] && fixed[std::size_t(k)] && !pinned && k < below && k != cur_;
-      }
-      std::vector<std::pair<int, int>> active;
-      for (const auto& e : edges_)
-        if (!e.idx.empty()) active.emplace_back(e.i, e.j);
-      for (const auto& e : active) cullable[std::size_t(e.first)] = cullable[std::size_t(e.second)] = false;
-      int victim = -1;
-      for (const CullChoice& c : rank_redundant_keyframes(T_WC_, kf_depth_, live, cullable))
-        if (keeps_window_anchored(active, fixed, c.keyframe)) {
-          victim = c.keyframe;
-          break;
-        }
-      if (victim < 0) return;
-      retrieval_.erase(victim);
-      kfs_[std::size_t(victim)].reset();  // freed here, or when the last holder lets go
-      for (auto& e : edges_)
-        if (e.i == victim || e.j == victim) release(e);
-      ++culled_;
-    }
-  }
-
-  static void release(solve::DenseEdge& e) {
-    std::vector<std::int32_t>().swap(e.idx);
-    std::vector<std::uint8_t>().swap(e.valid);
-    std::vector<float>().swap(e.q);
-    std::vector<float>().swap(e.p_sub);
-  }
-
-  /// Windowed backend: an edge whose two keyframes are both older than the window can never be optimised again
-  /// (the window only moves forward), so its per-pixel arrays are freed; memory then grows with keyframes by their
-  /// canonical maps and features only. The edge's EdgeInfo stays. Called under state_m_.
-  void release_inactive_edges(int n) {
-    if (cfg_.backend.window <= 0) return;
-    const int oldest_free = n - cfg_.backend.window;
-    for (auto& e : edges_) {
-      if (e.idx.empty() || e.i >= oldest_free || e.j >= oldest_free) continue;
-      release(e);
-      ++released_edges_;
+    for (std::size_t k = n; k < g_.T_WC.size(); ++k) {
+      const int p = g_.parent[k];
+      if (p >= 0 && std::size_t(p) < n) g_.T_WC[k] = T[std::size_t(p)] * T_before[std::size_t(p)].inverse() * g_.T_WC[k];
     }
   }
 
@@ -779,31 +638,18 @@ class System {
 
   // Shared state (state_m_).
   mutable std::mutex state_m_;
-  std::vector<std::shared_ptr<Keyframe>> kfs_;  ///< nullptr: culled
-  std::vector<lie::Sim3d> T_WC_;
-  std::vector<int> parent_, kf_frame_;
-  std::vector<double> kf_timestamp_, kf_depth_;
-  std::vector<char> in_place_;  ///< during an optimisation: keyframes it reads in place
-  int culled_ = 0;
-  float culled_X_[3] = {0, 0, 1}, culled_C_[1] = {0};
-  std::deque<solve::DenseEdge> edges_;  ///< directed
-  std::vector<EdgeInfo> edge_info_;
+  KeyframeGraph g_;  ///< keyframes, poses, edges, retrieval
   std::vector<FramePose> records_;
-  graph::AsmkRetrieval retrieval_;
-  int lost_ = 0, reloc_count_ = 0, released_edges_ = 0;
+  int lost_ = 0, reloc_count_ = 0;
   double backend_s_ = 0;
   int backend_runs_ = 0;
   solve::DenseBackendResult last_backend_;
   mutable std::mutex time_m_;
 
-  // Backend thread.
+  // Backend thread (asynchronous mode). The worker is the last member: destroyed first, it drains its queue and
+  // joins while everything its tasks use still exists.
   match::MatchWorkspace backend_mws_;
-  std::thread worker_;
-  mutable std::mutex queue_m_;
-  std::condition_variable queue_cv_, idle_cv_;
-  std::deque<Task> queue_;
-  bool busy_ = false, stop_ = false;
-  std::exception_ptr backend_error_;
+  std::unique_ptr<TaskWorker<Task>> worker_;
 };
 
 }  // namespace slam
