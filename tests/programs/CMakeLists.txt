@@ -38,3 +38,10 @@ foreach(policy seq par)
                    "-DARGS=--frames;16;--width;96;--height;72;--noise;heavy;--policy;${policy}"
                    -DOUT=${CMAKE_CURRENT_BINARY_DIR}/determinism_${policy} -P ${CMAKE_CURRENT_SOURCE_DIR}/determinism.cmake)
 endforeach()
+# Keyframe reuse and the keyframe cap (culling) keep the synchronous system deterministic.
+add_test(NAME "program: rayslam-demo with keyframe reuse and a keyframe cap is bitwise deterministic"
+         COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo>
+                 "-DARGS=--trajectory;synthetic:circuit;--frames;200;--stride;1;--width;64;--height;48;--window;3;--reuse-keyframes;--max-keyframes;6;--policy;seq"
+                 -DOUT=${CMAKE_CURRENT_BINARY_DIR}/determinism_cap -P ${CMAKE_CURRENT_SOURCE_DIR}/determinism.cmake)
+add_test(NAME "program: rayslam-demo rejects a keyframe cap without the windowed backend"
+         COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo> "-DARGS=--max-keyframes;8" -DEXIT=1 -DKEYS= -P ${RUN})
