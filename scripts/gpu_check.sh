@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the CUDA targets on a GPU machine and runs the GPU tests, compute-sanitizer, the GPU benchmarks and the
 # demo under seq and cuda. Dependencies the machine lacks (Eigen, doctest, Google Benchmark) come from
-# $RAYSLAM_PREFIX (default .device-carry/prefix). Results go to ${OUT:-gpu-out}.
+# $RAYSLAM_PREFIX (default .device-carry/prefix, made by scripts/make_device_carry.sh). Results go to ${OUT:-gpu-out}.
 #   scripts/gpu_check.sh [build|test|sanitize|bench|demo]...   (default: all)
 set -u
 cd "$(dirname "$0")/.."
