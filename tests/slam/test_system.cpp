@@ -316,8 +316,54 @@ TEST_CASE("choose_redundant_keyframe: the candidate nearest in view to another l
   CHECK_THROWS_AS(slam::choose_redundant_keyframe(T, {1, 1}, live, cullable), Error);
 }
 
+namespace {
+
+/// Back and forth over a sweep without reuse (every pass makes keyframes at the same places) with window 2 and at
+/// most 5 keyframes; checks the cap and the culled keyframes' bookkeeping; returns the every-frame ATE.
+double run_with_keyframe_cap(const synth::Predictor& P, const std::vector<SE3d>& poses, bool async) {
+  synth::Network net(P, poses);
+  auto cfg = small_config();
+  cfg.backend.window = 2;
+  cfg.max_keyframes = 5;  // window + pinned + 2
+  cfg.asynchronous = async;
+  slam::System<synth::Network, residual::RayDistance<double>> sys(net, cfg);
+  int most = 0;
+  for (int f = 0; f < int(poses.size()); ++f) {
+    const auto r = sys.process(f, double(f));
+    CHECK(r.outcome != slam::FrameOutcome::lost);
+    if (!async) most = std::max(most, sys.num_live_keyframes());
+  }
+  sys.wait_backend();
+  const auto st = sys.state();
+  MESSAGE("keyframes made " << st.keyframes.size() << ", culled " << st.culled_keyframes << ", live "
+                            << st.live_keyframes);
+  CHECK(st.culled_keyframes > 0);
+  CHECK(st.live_keyframes == sys.num_live_keyframes());
+  CHECK(st.live_keyframes <= cfg.max_keyframes);
+  CHECK(st.live_keyframes + st.culled_keyframes == sys.num_keyframes());
+  CHECK(most <= cfg.max_keyframes);
+  int flagged = 0, first_culled = -1;
+  for (int k = 0; k < int(st.keyframes.size()); ++k)
+    if (st.keyframes[std::size_t(k)].culled) {
+      ++flagged;
+      if (first_culled < 0) first_culled = k;
+    }
+  CHECK(flagged == st.culled_keyframes);
+  CHECK_FALSE(st.keyframes[0].culled);  // pinned
+  REQUIRE(first_culled > 0);
+  // The culled keyframes' frames keep finite poses.
+  for (const auto& f : sys.frame_poses()) CHECK(f.T_WC.params().allFinite());
+  // The map holds only live keyframes; a culled one cannot be coloured and has zero covariance (fixed).
+  for (int k : sys.dense_map().keyframe) CHECK_FALSE(st.keyframes[std::size_t(k)].culled);
+  CHECK_THROWS_AS(sys.set_keyframe_colour(first_culled, std::vector<float>(3 * W * H, 0.5f)), Error);
+  const auto cov = sys.keyframe_covariances({first_culled});
+  CHECK(cov[0].isZero(0));
+  return eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
+}
+
+}  // namespace
+
 TEST_CASE("System keyframe cap: redundant keyframes are culled, tracking and the trajectory are unaffected") {
-  // Back and forth over a sweep without reuse: every pass makes keyframes at the same places.
   const auto fwd = sweep(16);
   const std::vector<SE3d> poses = back_and_forth(fwd, 2);
   const auto P = make_predictor(fwd, synth::NoiseModel::standard());
@@ -330,49 +376,17 @@ TEST_CASE("System keyframe cap: redundant keyframes are culled, tracking and the
     for (int f = 0; f < int(poses.size()); ++f) sys.process(f, double(f));
     ate_uncapped = eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
   }
-  for (const bool async : {false, true}) {
-    CAPTURE(async);
-    synth::Network net(P, poses);
-    auto cfg = small_config();
-    cfg.backend.window = 2;
-    cfg.max_keyframes = 5;  // window + pinned + 2
-    cfg.asynchronous = async;
-    slam::System<synth::Network, residual::RayDistance<double>> sys(net, cfg);
-    int most = 0;
-    for (int f = 0; f < int(poses.size()); ++f) {
-      const auto r = sys.process(f, double(f));
-      CHECK(r.outcome != slam::FrameOutcome::lost);
-      if (!async) most = std::max(most, sys.num_live_keyframes());
-    }
-    sys.wait_backend();
-    const auto st = sys.state();
-    MESSAGE("keyframes made " << st.keyframes.size() << ", culled " << st.culled_keyframes << ", live "
-                              << st.live_keyframes);
-    CHECK(st.culled_keyframes > 0);
-    CHECK(st.live_keyframes == sys.num_live_keyframes());
-    CHECK(st.live_keyframes <= cfg.max_keyframes);
-    CHECK(st.live_keyframes + st.culled_keyframes == sys.num_keyframes());
-    CHECK(most <= cfg.max_keyframes);
-    int flagged = 0, first_culled = -1;
-    for (int k = 0; k < int(st.keyframes.size()); ++k)
-      if (st.keyframes[std::size_t(k)].culled) {
-        ++flagged;
-        if (first_culled < 0) first_culled = k;
-      }
-    CHECK(flagged == st.culled_keyframes);
-    CHECK_FALSE(st.keyframes[0].culled);  // pinned
-    REQUIRE(first_culled > 0);
-    // The culled keyframe's frames keep finite poses; the trajectory stays as accurate as the reuse test asks.
-    for (const auto& f : sys.frame_poses()) CHECK(f.T_WC.params().allFinite());
-    const double ate = eval::trajectory_ate(stamped(poses), estimate(sys, false)).error.rmse;
-    MESSAGE("ATE " << ate << " m (the same window without a cap: " << ate_uncapped << " m)");
-    CHECK(ate < 1.5 * ate_uncapped + 2e-3);
-    // The map holds only live keyframes; a culled one cannot be coloured and has zero covariance (fixed).
-    for (int k : sys.dense_map().keyframe) CHECK_FALSE(st.keyframes[std::size_t(k)].culled);
-    CHECK_THROWS_AS(sys.set_keyframe_colour(first_culled, std::vector<float>(3 * W * H, 0.5f)), Error);
-    const auto cov = sys.keyframe_covariances({first_culled});
-    CHECK(cov[0].isZero(0));
-  }
+  const double ate = run_with_keyframe_cap(P, poses, false);
+  MESSAGE("ATE " << ate << " m (the same window without a cap: " << ate_uncapped << " m)");
+  CHECK(ate < 1.5 * ate_uncapped + 2e-3);
+}
+
+TEST_CASE("System keyframe cap with the asynchronous backend: culling never frees a keyframe in use") {
+  const auto fwd = sweep(16);
+  const auto P = make_predictor(fwd, synth::NoiseModel::standard());
+  const double ate = run_with_keyframe_cap(P, back_and_forth(fwd, 2), true);
+  MESSAGE("ATE " << ate << " m");
+  CHECK(ate < 0.03);  // the synchronous run without a cap: 0.019 m
 }
 
 TEST_CASE("System keyframe cap: needs the windowed backend and room for a candidate") {
