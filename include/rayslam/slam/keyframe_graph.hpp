@@ -59,6 +59,10 @@ struct KeyframeGraph {
   /// always fixed, so nothing reads it).
   solve::DenseKeyframe view(int k) const {
     if (const auto& kf = kfs[std::size_t(k)]) return kf->view();
+    return culled_view();
+  }
+  /// The stand-in alone; it reads no shared state, so a snapshot may use it outside the state mutex.
+  solve::DenseKeyframe culled_view() const {
     return {PointmapView<const float>(stub_X_, 1, 1), ImageView<const float, 1>(stub_C_, 1, 1)};
   }
 

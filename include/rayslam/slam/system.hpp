@@ -594,7 +594,7 @@ class System {
     Keyframe copy;
     for (std::size_t k = 0; k < kfs.size(); ++k) {
       if (!kfs[k]) {
-        views[k] = g_.view(int(k));
+        views[k] = g_.culled_view();  // outside state_m_: g_.kfs may grow meanwhile, the snapshot is what counts
       } else if (int(k) == current) {
         std::lock_guard<std::mutex> lk(kfs[k]->map_mutex);
         copy.map = kfs[k]->map;
