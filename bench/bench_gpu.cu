@@ -324,7 +324,8 @@ void backend_iterations(benchmark::State& st, const Linearizer& lin) {
   st.counters["edges"] = double(f.edges.size());
 }
 
-/// Arg: the linearisation kernel's blocks per multiprocessor (1: 255 registers; 2: ≤ 128 registers).
+/// Arg: the linearisation kernel's register budget (cuda::DenseLinearizer's min_blocks_per_sm: 1 the compiler's
+/// choice, 2 capped for more resident warps). RayDistance/Huber: the float evaluation.
 void BM_backend_iteration_gpu(benchmark::State& st) {
   Fixture& f = fx();
   const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
@@ -336,6 +337,21 @@ void BM_backend_linearize_gpu(benchmark::State& st) {
   const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
   for (auto _ : st) {
     const auto b = lin.linearize(residual::RayDistance<double>{}, robust::Huber<double>{}, f.T_init);
+    benchmark::DoNotOptimize(b.data());
+  }
+}
+
+/// RayDistance without cast<float>(): the linearisation's double evaluation, for comparison in the same run.
+struct RayDistanceDoubleOnly : residual::RayDistance<double> {
+  template <class T>
+  void cast() const = delete;
+};
+
+void BM_backend_linearize_gpu_double(benchmark::State& st) {
+  Fixture& f = fx();
+  const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
+  for (auto _ : st) {
+    const auto b = lin.linearize(RayDistanceDoubleOnly{}, robust::Huber<double>{}, f.T_init);
     benchmark::DoNotOptimize(b.data());
   }
 }
@@ -363,6 +379,7 @@ BENCHMARK(BM_track_gpu)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_linearize_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_linearize_gpu_double)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_iteration_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_iteration_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -343,15 +343,43 @@ BackendSetup backend_setup(const synth::Predictor& P) {
   return b;
 }
 
+/// RayDistance without cast<float>(): the backend evaluates it in double (the path for user models without a cast).
+struct RayDistanceDoubleOnly : residual::RayDistance<double> {
+  template <class T>
+  void cast() const = delete;
+};
+static_assert(!has_cast<RayDistanceDoubleOnly, float>::value, "the wrapper hides the cast");
+static_assert(cuda::linearizes_in_float<residual::RayDistance<double>, robust::Huber<double>>, "");
+
+/// A float evaluation may put a correspondence on the other side of a validity border (in_image, min_range) than
+/// the CPU's double one: allow one row in 10 000.
+bool rows_agree(int cpu, int dev) { return std::abs(cpu - dev) <= cpu / 10000; }
+
 }  // namespace
 
-TEST_CASE("cuda backend blocks equal the CPU's per edge (1e-4 relative), and a whole optimisation agrees") {
+TEST_CASE("cuda backend blocks equal the CPU's per edge (double evaluation to rounding, float to 1e-4 relative), and a whole optimisation agrees") {
   const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard(), W, H);
   const BackendSetup b = backend_setup(P);
   const auto kfs = b.views();
   std::vector<const solve::DenseEdge*> ptrs;
   for (const auto& e : b.edges) ptrs.push_back(&e);
   exec::Cuda gpu(context());
+  {  // A model without cast<float>(): evaluated in double.
+    const solve::DenseBackendParams prm;
+    const RayDistanceDoubleOnly model;
+    const robust::Huber<double> loss;
+    const auto cpu = solve::detail::HostDenseLinearizer<exec::Seq>{exec::seq, prm, kfs, ptrs}.linearize(model, loss, b.T_init);
+    const auto dev = cuda::device_dense_linearizer(gpu, prm, kfs, ptrs).linearize(model, loss, b.T_init);
+    REQUIRE(cpu.size() == dev.size());
+    double worst = 0;
+    for (std::size_t k = 0; k < cpu.size(); ++k) {
+      CHECK(cpu[k].rows == dev[k].rows);
+      worst = std::max(worst, (cpu[k].Hm - dev[k].Hm).norm() / cpu[k].Hm.norm());
+      CHECK(std::abs(cpu[k].cost - dev[k].cost) <= 1e-9 * cpu[k].cost);
+    }
+    MESSAGE("double evaluation: largest relative block difference H " << worst);
+    CHECK(worst < 1e-12);
+  }
   for (bool sub : {false, true}) {
     solve::DenseBackendParams prm;
     std::vector<solve::DenseEdge> edges = b.edges;
@@ -366,11 +394,11 @@ TEST_CASE("cuda backend blocks equal the CPU's per edge (1e-4 relative), and a w
     REQUIRE(cpu.size() == dev.size());
     double worst_H = 0, worst_g = 0;
     for (std::size_t k = 0; k < cpu.size(); ++k) {
-      CHECK(cpu[k].rows == dev[k].rows);
+      CHECK(rows_agree(cpu[k].rows, dev[k].rows));
       CHECK(cpu[k].rows > 1000);
       worst_H = std::max(worst_H, (cpu[k].Hm - dev[k].Hm).norm() / cpu[k].Hm.norm());
       worst_g = std::max(worst_g, (cpu[k].gm - dev[k].gm).norm() / std::max(1e-12, cpu[k].gm.norm()));
-      CHECK(std::abs(cpu[k].cost - dev[k].cost) <= 1e-9 * cpu[k].cost);
+      CHECK(std::abs(cpu[k].cost - dev[k].cost) <= 1e-4 * cpu[k].cost);
     }
     MESSAGE(std::string(sub ? "sub-pixel" : "integer") << " measurements: largest relative block difference H " << worst_H
                                              << ", g " << worst_g);
@@ -386,7 +414,7 @@ TEST_CASE("cuda backend blocks equal the CPU's per edge (1e-4 relative), and a w
     double dp = 0;
     for (std::size_t k = 0; k < Ta.size(); ++k) dp = std::max(dp, (Ta[k].params() - Tb[k].params()).cwiseAbs().maxCoeff());
     MESSAGE("optimised poses: largest parameter difference " << dp << ", cost " << ra.final_cost << " / " << rb.final_cost);
-    CHECK(dp < 1e-6);
+    CHECK(dp < 1e-5);
   }
   // The calibrated model through the same path.
   residual::PixelLogDepth<double> calib;
@@ -396,7 +424,7 @@ TEST_CASE("cuda backend blocks equal the CPU's per edge (1e-4 relative), and a w
   const auto cpu = solve::detail::HostDenseLinearizer<exec::Seq>{exec::seq, prm, kfs, ptrs}.linearize(calib, robust::Huber<double>{}, b.T_init);
   const auto dev = cuda::device_dense_linearizer(gpu, prm, kfs, ptrs).linearize(calib, robust::Huber<double>{}, b.T_init);
   for (std::size_t k = 0; k < cpu.size(); ++k) {
-    CHECK(cpu[k].rows == dev[k].rows);
+    CHECK(rows_agree(cpu[k].rows, dev[k].rows));
     CHECK((cpu[k].Hm - dev[k].Hm).norm() <= 1e-4 * cpu[k].Hm.norm());
   }
   // Covariances through the device policy equal the CPU's.

@@ -111,6 +111,82 @@ TEST_CASE("descriptor refinement fixes offset initialisations") {
   });
 }
 
+namespace {
+
+/// refine_pixel over image 1 as an interleaved view (strided: 16-byte aligned rows for float, the aligned path of
+/// chunk_descriptor; unaligned odd rows for half, its byte-copy path) and as chunk planes built by chunk_descriptor: the same refined pixel for random targets and starts,
+/// including starts at the border. Returns the number of disagreements.
+template <class T>
+int chunked_refinement_disagreements(std::mt19937_64& rng, int W, int H, int trials) {
+  const int stride = W * 24 + 4;  // 4 elements of padding per row: odd rows of half are not 16-byte aligned
+  std::vector<T> d11(std::size_t(stride) * H), target(24);
+  std::normal_distribution<float> g(0.f, 1.f);
+  for (auto& x : d11) x = T(g(rng));
+  const ImageView<const T, 24> view(d11.data(), W, H, stride);
+  std::vector<match::Chunk16> planes(std::size_t(W) * H * match::ChunkedDescriptors<T, 24>::kChunks);
+  if (match::descriptors_aligned16(view))  // float: 16-byte rows, the 16-byte load path
+    for (int n = 0; n < W * H; ++n) match::chunk_descriptor<T, 24, true>(view, n, planes.data());
+  else
+    for (int n = 0; n < W * H; ++n) match::chunk_descriptor<T, 24>(view, n, planes.data());
+  match::ChunkedDescriptors<T, 24> chunked;
+  chunked.data = planes.data();
+  chunked.width = W;
+  chunked.height = H;
+  std::uniform_int_distribution<int> pu(-2, W + 1), pv(-2, H + 1);
+  int bad = 0;
+  for (int t = 0; t < trials; ++t) {
+    // A target near some pixel's descriptor, so refinement moves.
+    const int n = std::uniform_int_distribution<int>(0, W * H - 1)(rng);
+    for (int c = 0; c < 24; ++c) target[std::size_t(c)] = T(float(view.at(n)[c]) + 0.3f * g(rng));
+    const int u0 = std::min(std::max(pu(rng), 0), W - 1), v0 = std::min(std::max(pv(rng), 0), H - 1);
+    int ua = u0, va = v0, ub = u0, vb = v0;
+    match::refine_pixel<T, 24>(view, target.data(), ua, va, match::MatchParams{});
+    match::refine_pixel<T, 24>(chunked, target.data(), ub, vb, match::MatchParams{});
+    bad += (ua != ub || va != vb);
+  }
+  return bad;
+}
+
+}  // namespace
+
+TEST_CASE("chunked descriptor planes refine exactly like the interleaved image (float and half)") {
+  check_property("chunked refinement", 8, [&](auto& rng, int) {
+    const int bad = chunked_refinement_disagreements<float>(rng, 37, 23, 200) +
+                    chunked_refinement_disagreements<Eigen::half>(rng, 37, 23, 200);
+    return Trial{double(bad), 0.0, "refined pixels that differ between the layouts"};
+  });
+}
+
+TEST_CASE("the CUDA matcher's layouts (ray planes, chunked descriptors) give exactly the interleaved results") {
+  const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard());
+  std::mt19937_64 rng(12);
+  const auto s = rayslam_test::make_pair(P, rng, 5.0, 0.08, 13);
+  const auto X11 = s.pred.ii.points(), X21 = s.pred.ji.points();
+  const auto D11 = s.pred.ii.desc(), D21 = s.pred.ji.desc();
+  const int W = X11.width, H = X11.height, N = W * H;
+  const auto ref = match::match(exec::seq, match::MatchParams{}, X11, X21, D11, D21);
+  std::vector<float> planes(std::size_t(N) * 9);
+  const match::RayPlanes<float> rp(planes.data(), W, H);
+  for (int n = 0; n < N; ++n) match::ray_image_rays(X11, n % W, n / W, rp);
+  for (int n = 0; n < N; ++n) match::ray_image_gradients(rp, n % W, n / W);
+  std::vector<match::Chunk16> chunks(std::size_t(N) * match::ChunkedDescriptors<float, 24>::kChunks);
+  for (int n = 0; n < N; ++n) match::chunk_descriptor<float, 24>(D11, n, chunks.data());
+  match::ChunkedDescriptors<float, 24> cd;
+  cd.data = chunks.data();
+  cd.width = W;
+  cd.height = H;
+  std::vector<std::int32_t> idx(static_cast<std::size_t>(N));
+  std::vector<std::uint8_t> valid(static_cast<std::size_t>(N));
+  std::vector<float> p(2 * std::size_t(N));
+  for (int n = 0; n < N; ++n)
+    match::match_pixel<float, float, 24>(n, match::RayPlanes<const float>(rp), X11, X21, cd, D21, nullptr,
+                                         match::MatchParams{}, idx.data(), valid.data(), p.data());
+  CHECK(idx == ref.idx);
+  CHECK(valid == ref.valid);
+  CHECK(p == ref.p);
+  CHECK(ref.valid_fraction() > 0.5);
+}
+
 TEST_CASE("seq and par matching outputs are identical") {
   const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard());
   std::mt19937_64 rng(4);

@@ -6,12 +6,20 @@
 /// blocks H_m = MᵀHM, g_m = Mᵀg (residual::edge_blocks) — the 14×14 block [[H_m, −H_m], [−H_m, H_m]] and the
 /// gradient (−g_m, g_m) of the pair. 58 numbers per edge come back; the sparse solve stays with the host's
 /// linear solver (CHOLMOD), which the measured sizes (≤ a few hundred keyframes × 7) favour.
+///
+/// Precision: when the model and the loss provide cast<float>() (every model and loss of this library does), the
+/// correspondences are prepared in double (as on the CPU), stored in float, and each one's residual, Jacobian,
+/// robust weight and rank-one update run in float; a thread sums at most kPerThread of them in float, and
+/// everything after that (block, edge, H_m = MᵀHM) is summed in double. That keeps the blocks within about 1e-6
+/// relative of the CPU's double sums (the issue allows 1e-4) at twice the FP32 rate, half the registers and half
+/// the memory traffic of double. Models or losses without cast<float>() are evaluated in their own scalar.
 #include <cstdint>
 #include <type_traits>
 #include <typeinfo>
 #include <utility>
 #include <vector>
 
+#include "rayslam/core/cast.hpp"
 #include "rayslam/cuda/reduce.cuh"
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/cuda/track.cuh"
@@ -40,13 +48,24 @@ struct EdgePoses {
 
 constexpr int kEdgeOut = 58;  ///< per edge: H_m (49, row-major), g_m (7), cost, rows
 
+/// A prepared correspondence rounded to float, for the float linearisation (36 bytes instead of 72).
+using EdgeCorrespondenceF = PreparedCorrespondence<float>;
+
+/// True when the backend can evaluate (Model, Loss) in float (both provide cast<float>()).
+template <class Model, class Loss>
+constexpr bool linearizes_in_float = has_cast<Model, float>::value && has_cast<Loss, float>::value;
+
+/// Correspondences per thread and linearisation at most (with enough blocks to fill the device): bounds the float
+/// partial sums' rounding.
+constexpr int kPerThread = 32;
+
 namespace kernels {
 
 /// Pose-independent preparation, once per linearizer: pixel k of edge e → its correspondence (points after the
 /// model's prepare_*, measurement pixel, q) and a usable flag, at corr[e·stride + k].
-template <class Model>
+template <class Model, class Corr>
 __global__ void edge_prepare(Model model, float C_conf, float Q_conf, const DeviceEdgeView* edges, std::size_t stride,
-                             TrackCorrespondence* corr, std::uint8_t* usable) {
+                             Corr* corr, std::uint8_t* usable) {
   const DeviceEdgeView e = edges[blockIdx.y];
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   const int N = e.Xj.width * e.Xj.height;
@@ -57,7 +76,7 @@ __global__ void edge_prepare(Model model, float C_conf, float Q_conf, const Devi
                                                     e.p_sub, k, xs, xm, um, vm);
   const std::size_t o = std::size_t(blockIdx.y) * stride + std::size_t(k);
   usable[o] = use ? 1 : 0;
-  if (use) corr[o] = TrackCorrespondence::make(xs, xm, um, vm, double(e.q[k]));
+  if (use) corr[o] = Corr::make(xs, xm, um, vm, double(e.q[k]));
 }
 
 /// Per iteration: edge blockIdx.y's prepared correspondences at its T_ij into one partial per block.
@@ -73,6 +92,31 @@ __global__ void __launch_bounds__(kThreads, MinBlocks) edge_linearize(Model mode
   accumulate_correspondences(model, loss, mode, poses[e].T_ij.get(), corr + e * stride, usable + e * stride,
                              blockIdx.x * blockDim.x + threadIdx.x, sizes[e], gridDim.x * blockDim.x, acc);
   block_sum_to<37>(acc.v, partials + (e * gridDim.x + blockIdx.x) * 37);
+}
+
+/// The float form of edge_linearize: ModelF / LossF are the float casts, the correspondences float; the thread's
+/// float sums go to the block reduction in double.
+template <class ModelF, class LossF, int MinBlocks>
+__global__ void __launch_bounds__(kThreads, MinBlocks)
+    edge_linearize_float(ModelF model, LossF loss, robust::Weighting mode, const int* sizes, const EdgePoses* poses,
+                         std::size_t stride, const EdgeCorrespondenceF* corr, const std::uint8_t* usable,
+                         double* partials) {
+  const std::size_t e = blockIdx.y;
+  const lie::Sim3f T = poses[e].T_ij.get().template cast<float>();
+  residual::PackedNormalEquations7<float> acc;
+  acc.set_zero();
+  const EdgeCorrespondenceF* c = corr + e * stride;
+  const std::uint8_t* u = usable + e * stride;
+  for (int k = int(blockIdx.x * blockDim.x + threadIdx.x); k < sizes[e]; k += int(gridDim.x * blockDim.x)) {
+    if (!u[k]) continue;
+    const EdgeCorrespondenceF x = c[k];
+    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3f(x.xs[0], x.xs[1], x.xs[2]),
+                                     Eigen::Vector3f(x.xm[0], x.xm[1], x.xm[2]), x.um, x.vm, x.q, acc);
+  }
+  double v[37];
+#pragma unroll
+  for (int k = 0; k < 37; ++k) v[k] = double(acc.v[k]);
+  block_sum_to<37>(v, partials + (e * gridDim.x + blockIdx.x) * 37);
 }
 
 template <int Unused = 0>  // a template, so the header can be included by several translation units
@@ -104,11 +148,12 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 
 /// Linearises a fixed set of edges at any poses. Built over device views (edge_views) or, through
 /// device_dense_linearizer, over host keyframes and edges it uploads once and owns. The prepared correspondences
-/// take 73 bytes per pixel per edge of device memory (58 edges at 512×384: 0.8 GB).
+/// take 37 bytes per pixel per edge of device memory in float (58 edges at 512×384: 0.42 GB), 73 in double.
 class DenseLinearizer {
  public:
-  /// min_blocks_per_sm: the linearisation kernel's register budget (1: up to 255 registers per thread; 2: ≤ 128,
-  /// twice the resident warps, some spilling).
+  /// min_blocks_per_sm: the linearisation kernel's register budget. 1: the compiler's choice (double: 186 registers,
+  /// one 256-thread block per SM; float: 106, two blocks); 2: capped for more resident warps (double: ≤ 128, two
+  /// blocks; float: ≤ 85, three blocks), with a little spilling.
   DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges,
                   int min_blocks_per_sm = 1)
       : ctx_(&ctx), prm_(prm), edges_(std::move(edges)), min_blocks_(min_blocks_per_sm) {
@@ -125,9 +170,11 @@ class DenseLinearizer {
     }
     maxN_ = maxN;
     RAYSLAM_CHECK(edges_.size() <= 65535u, "cuda dense linearizer: at most 65535 edges, got " << edges_.size());
-    // Blocks per edge: the device filled about twice over by all edges together, at least one.
+    // Blocks per edge: at most kPerThread correspondences per thread, and the device filled about twice over by all
+    // edges together; at least one, at most one thread per pixel.
     const int E = int(edges_.size() ? edges_.size() : 1);
-    bpe_ = std::max(1, std::min(int(blocks_for(maxN)), (2 * ctx.sm_count() + E - 1) / E));
+    const int by_rounding = int((std::int64_t(maxN) + std::int64_t(kThreads) * kPerThread - 1) / (std::int64_t(kThreads) * kPerThread));
+    bpe_ = std::max(1, std::min(int(blocks_for(maxN)), std::max(by_rounding, (2 * ctx.sm_count() + E - 1) / E)));
     const auto lock = ctx.acquire();
     dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
     dsizes_.upload(sizes_, ctx.stream());
@@ -160,19 +207,33 @@ class DenseLinearizer {
     Context& ctx = *ctx_;
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    prepare(model);
     auto* dposes = ctx.scratch<EdgePoses>(Slot::edge_poses, E);
     RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dposes, poses.data(), E * sizeof(EdgePoses), cudaMemcpyHostToDevice, st));
     double* partials = ctx.scratch<double>(Slot::edge_partials, E * std::size_t(bpe_) * 37);
     double* dout = ctx.scratch<double>(Slot::edge_out, E * kEdgeOut);
     const dim3 grid{static_cast<unsigned>(bpe_), static_cast<unsigned>(E)};
     const std::size_t stride = std::size_t(maxN_);
-    if (min_blocks_ == 2)
-      kernels::edge_linearize<Model, Loss, 2><<<grid, kThreads, 0, st>>>(
-          model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr_.data(), usable_.data(), partials);
-    else
-      kernels::edge_linearize<Model, Loss, 1><<<grid, kThreads, 0, st>>>(
-          model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr_.data(), usable_.data(), partials);
+    if constexpr (linearizes_in_float<Model, Loss>) {
+      const auto* corr = prepare<Model, EdgeCorrespondenceF>(model);
+      const auto mf = model.template cast<float>();
+      const auto lf = loss.template cast<float>();
+      using MF = decltype(mf);
+      using LF = decltype(lf);
+      if (min_blocks_ == 2)
+        kernels::edge_linearize_float<MF, LF, 3><<<grid, kThreads, 0, st>>>(mf, lf, prm_.weighting, dsizes_.data(),
+                                                                            dposes, stride, corr, usable_.data(), partials);
+      else
+        kernels::edge_linearize_float<MF, LF, 1><<<grid, kThreads, 0, st>>>(mf, lf, prm_.weighting, dsizes_.data(),
+                                                                            dposes, stride, corr, usable_.data(), partials);
+    } else {
+      const auto* corr = prepare<Model, TrackCorrespondence>(model);
+      if (min_blocks_ == 2)
+        kernels::edge_linearize<Model, Loss, 2><<<grid, kThreads, 0, st>>>(
+            model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
+      else
+        kernels::edge_linearize<Model, Loss, 1><<<grid, kThreads, 0, st>>>(
+            model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
+    }
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_linearize kernel");
     kernels::edge_finalize<><<<unsigned(E), 64, 0, st>>>(partials, bpe_, dposes, dout);
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_finalize kernel");
@@ -194,24 +255,31 @@ class DenseLinearizer {
   std::vector<DeviceBuffer<unsigned char>>& owned() { return owned_; }
 
  private:
-  /// The pose-independent correspondences of every edge, prepared at the first linearisation and again whenever the
-  /// model changes (compared byte for byte: models are small trivially copyable structs). Called under the lock.
-  template <class Model>
-  void prepare(const Model& model) const {
+  /// The pose-independent correspondences of every edge (evaluated in the model's scalar, stored as Corr), prepared
+  /// at the first linearisation and again whenever the model or the storage changes (models are compared byte for
+  /// byte: they are small trivially copyable structs). Called under the lock.
+  template <class Model, class Corr>
+  const Corr* prepare(const Model& model) const {
     static_assert(std::is_trivially_copyable<Model>::value, "device residual models must be trivially copyable");
     const unsigned char* b = reinterpret_cast<const unsigned char*>(&model);
     std::vector<unsigned char> key(b, b + sizeof(Model));
-    if (prepared_ && key == model_key_ && model_type_ && *model_type_ == typeid(Model)) return;
+    Corr* corr = reinterpret_cast<Corr*>(corr_.data());
+    if (prepared_ && key == model_key_ && model_type_ && *model_type_ == typeid(Model) && corr_type_ &&
+        *corr_type_ == typeid(Corr))
+      return corr;
     const std::size_t total = edges_.size() * std::size_t(maxN_);
-    corr_.reserve(total);
+    corr_.reserve(total * sizeof(Corr));
     usable_.reserve(total);
+    corr = reinterpret_cast<Corr*>(corr_.data());
     const cudaStream_t st = ctx_->stream();
-    kernels::edge_prepare<Model><<<dim3(blocks_for(maxN_), unsigned(edges_.size())), kThreads, 0, st>>>(
-        model, prm_.C_conf, prm_.Q_conf, dedges_.data(), std::size_t(maxN_), corr_.data(), usable_.data());
+    kernels::edge_prepare<Model, Corr><<<dim3(blocks_for(maxN_), unsigned(edges_.size())), kThreads, 0, st>>>(
+        model, prm_.C_conf, prm_.Q_conf, dedges_.data(), std::size_t(maxN_), corr, usable_.data());
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_prepare kernel");
     model_key_ = std::move(key);
     model_type_ = &typeid(Model);
+    corr_type_ = &typeid(Corr);
     prepared_ = true;
+    return corr;
   }
 
   Context* ctx_;
@@ -223,10 +291,11 @@ class DenseLinearizer {
   std::vector<DeviceBuffer<unsigned char>> owned_;
   int bpe_ = 1, maxN_ = 0, min_blocks_ = 1;
   // The prepared correspondences (mutable: linearize() is logically const and prepares on first use).
-  mutable DeviceBuffer<TrackCorrespondence> corr_;
+  mutable DeviceBuffer<unsigned char> corr_;  // TrackCorrespondence or EdgeCorrespondenceF (cudaMalloc aligns for both)
   mutable DeviceBuffer<std::uint8_t> usable_;
   mutable std::vector<unsigned char> model_key_;
   mutable const std::type_info* model_type_ = nullptr;
+  mutable const std::type_info* corr_type_ = nullptr;
   mutable bool prepared_ = false;
 };
 

@@ -6,7 +6,10 @@
 /// summation order of float-descriptor dot products, which Eigen vectorises on the host).
 ///
 /// match_batch_device matches several pairs in one launch per stage (grid.y = pair), as the backend needs for both
-/// directions of every new edge; all views point to device memory.
+/// directions of every new edge; all views point to device memory. The ray image is built as 9 planes
+/// (projective.hpp's RayPlanes), and image 1's descriptors are first rewritten as
+/// chunk planes (refine.hpp's ChunkedDescriptors, 4 µs-class per pair): the refinement's loads then read contiguous
+/// runs where neighbouring pixels have neighbouring matches, which is what bounds it (L1 wavefronts).
 #include <cstdint>
 #include <vector>
 
@@ -36,7 +39,7 @@ __global__ void ray_image_rays(const MatchPair<S, T, F>* pairs, float* rays, int
   if (n >= N) return;
   const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
   const int W = pr.X11.width;
-  match::ray_image_rays(pr.X11, n % W, n / W, rays + (std::size_t(blockIdx.y) * N + n) * 9);
+  match::ray_image_rays(pr.X11, n % W, n / W, match::RayPlanes<float>(rays + std::size_t(blockIdx.y) * N * 9, W, pr.X11.height));
 }
 
 template <class S, class T, int F>
@@ -44,18 +47,39 @@ __global__ void ray_image_gradients(const MatchPair<S, T, F>* pairs, float* rays
   const int n = blockIdx.x * blockDim.x + threadIdx.x;
   if (n >= N) return;
   const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
-  const ImageView<float, 9> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
+  const match::RayPlanes<float> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
   match::ray_image_gradients(img, n % pr.X11.width, n / pr.X11.width);
 }
 
-template <class S, class T, int F>
-__global__ void match_pixels(const MatchPair<S, T, F>* pairs, const float* rays, int N, match::MatchParams prm) {
+template <class S, class T, int F, bool Aligned16>
+__global__ void chunk_descriptors(const MatchPair<S, T, F>* pairs, match::Chunk16* chunks, int N) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n >= N) return;
+  constexpr int K = match::ChunkedDescriptors<T, F>::kChunks;
+  match::chunk_descriptor<T, F, Aligned16>(pairs[blockIdx.y].D11, n, chunks + std::size_t(blockIdx.y) * N * K);
+}
+
+/// chunks: image 1's descriptors of every pair as chunk planes (Chunked), or unused (the pairs' D11 views are read).
+template <class S, class T, int F, bool Chunked>
+__global__ void match_pixels(const MatchPair<S, T, F>* pairs, const float* rays, const match::Chunk16* chunks, int N,
+                             match::MatchParams prm) {
   const int n = blockIdx.x * blockDim.x + threadIdx.x;
   if (n >= N) return;
   const MatchPair<S, T, F>& pr = pairs[blockIdx.y];
-  const ImageView<const float, 9> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
-  match::match_pixel<S, T, F>(n, img, pr.X11, pr.X21, pr.D11, pr.D21, pr.idx_init, prm, pr.idx_out, pr.valid_out,
-                              pr.p_out);
+  const match::RayPlanes<const float> img(rays + std::size_t(blockIdx.y) * N * 9, pr.X11.width, pr.X11.height);
+  if constexpr (Chunked) {
+    match::ChunkedDescriptors<T, F> d11;
+    if (chunks && pr.D11.data) {
+      d11.data = chunks + std::size_t(blockIdx.y) * N * match::ChunkedDescriptors<T, F>::kChunks;
+      d11.width = pr.D11.width;
+      d11.height = pr.D11.height;
+    }
+    match::match_pixel<S, T, F>(n, img, pr.X11, pr.X21, d11, pr.D21, pr.idx_init, prm, pr.idx_out, pr.valid_out,
+                                pr.p_out);
+  } else {
+    match::match_pixel<S, T, F>(n, img, pr.X11, pr.X21, pr.D11, pr.D21, pr.idx_init, prm, pr.idx_out, pr.valid_out,
+                                pr.p_out);
+  }
 }
 
 }  // namespace kernels
@@ -78,6 +102,7 @@ void match_batch_device(Context& ctx, const match::MatchParams& prm, const std::
     RAYSLAM_CHECK(!p.D11.data || (p.D11.width == W && p.D11.height == H && p.D21.data && p.D21.width == W &&
                                   p.D21.height == H),
                   "match: pair " << k << " descriptors are not " << W << "x" << H);
+    RAYSLAM_CHECK(!p.D11.data == !pairs[0].D11.data, "match: pair " << k << " differs from pair 0 in having descriptors");
   }
   const cudaStream_t st = ctx.stream();
   auto* dpairs = ctx.scratch<MatchPair<S, T, F>>(Slot::match_pairs, pairs.size());
@@ -89,7 +114,23 @@ void match_batch_device(Context& ctx, const match::MatchParams& prm, const std::
   RAYSLAM_CUDA_CHECK_LAUNCH("match: ray_image_rays kernel");
   kernels::ray_image_gradients<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N);
   RAYSLAM_CUDA_CHECK_LAUNCH("match: ray_image_gradients kernel");
-  kernels::match_pixels<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N, prm);
+  if constexpr ((F * sizeof(T)) % 16 == 0) {
+    match::Chunk16* chunks = nullptr;
+    if (prm.dilation_max > 0 && pairs[0].D11.data) {  // all pairs have descriptors or none (checked above)
+      const std::size_t K = match::ChunkedDescriptors<T, F>::kChunks;
+      chunks = ctx.scratch<match::Chunk16>(Slot::match_chunks, pairs.size() * std::size_t(N) * K);
+      bool aligned = true;
+      for (const auto& p : pairs) aligned = aligned && match::descriptors_aligned16(p.D11);
+      if (aligned)
+        kernels::chunk_descriptors<S, T, F, true><<<grid, kThreads, 0, st>>>(dpairs, chunks, N);
+      else
+        kernels::chunk_descriptors<S, T, F, false><<<grid, kThreads, 0, st>>>(dpairs, chunks, N);
+      RAYSLAM_CUDA_CHECK_LAUNCH("match: chunk_descriptors kernel");
+    }
+    kernels::match_pixels<S, T, F, true><<<grid, kThreads, 0, st>>>(dpairs, rays, chunks, N, prm);
+  } else {
+    kernels::match_pixels<S, T, F, false><<<grid, kThreads, 0, st>>>(dpairs, rays, nullptr, N, prm);
+  }
   RAYSLAM_CUDA_CHECK_LAUNCH("match: match_pixels kernel");
 }
 

@@ -144,6 +144,7 @@ class PinnedBuffer {
 /// Scratch slots of a context, one per buffer an algorithm keeps between calls.
 enum class Slot : int {
   match_x11, match_x21, match_d11, match_d21, match_init, match_idx, match_valid, match_p, match_rays, match_pairs,
+  match_chunks,
   track_xf, track_xk, track_cf, track_ck, track_idx, track_valid, track_q, track_psub, track_seen, track_corr,
   track_usable, track_counts, track_partials, track_result, track_rows,
   fuse_x, fuse_c, fuse_xn, fuse_cn,

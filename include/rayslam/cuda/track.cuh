@@ -19,22 +19,25 @@
 namespace rayslam {
 namespace cuda {
 
-/// A prepared correspondence: source and measurement points (after the model's prepare_*), measurement pixel, q.
-struct TrackCorrespondence {
-  double xs[3], xm[3], um, vm, q;
-  RAYSLAM_HD static TrackCorrespondence make(const Eigen::Vector3d& xs, const Eigen::Vector3d& xm, double um, double vm,
-                                             double q) {
-    TrackCorrespondence c;
+/// A prepared correspondence: source and measurement points (after the model's prepare_*), measurement pixel, q,
+/// stored in S (prepared in double either way).
+template <class S>
+struct PreparedCorrespondence {
+  S xs[3], xm[3], um, vm, q;
+  RAYSLAM_HD static PreparedCorrespondence make(const Eigen::Vector3d& xs, const Eigen::Vector3d& xm, double um,
+                                                double vm, double q) {
+    PreparedCorrespondence c;
     for (int d = 0; d < 3; ++d) {
-      c.xs[d] = xs[d];
-      c.xm[d] = xm[d];
+      c.xs[d] = S(xs[d]);
+      c.xm[d] = S(xm[d]);
     }
-    c.um = um;
-    c.vm = vm;
-    c.q = q;
+    c.um = S(um);
+    c.vm = S(vm);
+    c.q = S(q);
     return c;
   }
 };
+using TrackCorrespondence = PreparedCorrespondence<double>;
 
 /// A Sim(3) by value for kernel arguments.
 struct Sim3Params {

@@ -36,10 +36,11 @@ struct MatchWorkspace {
   std::vector<float> rays;
 };
 
-/// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels).
-template <class S, class T, int F>
-RAYSLAM_HD inline void match_pixel(int n, const ImageView<const float, 9>& rays, const PointmapView<const S>& X11,
-                                   const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
+/// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels, which pass the ray image as
+/// RayPlanes and image 1's descriptors as ChunkedDescriptors).
+template <class S, class T, int F, class Image1 = ImageView<const T, F>, class RayImage = ImageView<const float, 9>>
+RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapView<const S>& X11,
+                                   const PointmapView<const S>& X21, const Image1& D11,
                                    const ImageView<const T, F>& D21, const std::int32_t* idx_init,
                                    const MatchParams& prm, std::int32_t* idx_out, std::uint8_t* valid_out,
                                    float* p_out) {
@@ -98,8 +99,8 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
     const int W = X11.width, H = X11.height, N = W * H;
     ws.rays.resize(std::size_t(N) * 9);
     float* rays = ws.rays.data();
-    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_rays(X11, int(k % W), int(k / W), rays + 9 * k); });
     const ImageView<float, 9> rw(rays, W, H);
+    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_rays(X11, int(k % W), int(k / W), rw); });
     exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_gradients(rw, int(k % W), int(k / W)); });
     const ImageView<const float, 9> rv(rays, W, H);
     const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();

@@ -9,6 +9,12 @@
 /// reference), p clamped to [1, W−2]×[1, H−2], λ from lambda_init, ×0.1 on success and ×10 on failure, all max_iter
 /// iterations run; converged when the accepted cost ‖e‖² is below the threshold.
 /// Non-finite points give NaN rays: costs compare false, so such pixels never converge and p stays finite.
+///
+/// The ray image is an ImageView<float, 9> (interleaved: the CPU policies) or RayPlanes (one plane per channel:
+/// the CUDA matcher, where a warp's 32 neighbouring pixels then read one contiguous run per channel). Every
+/// function reads it through ray_at / ray_set, so both layouts give the same numbers.
+#include <cstddef>
+
 #include <Eigen/Core>
 
 #include "rayslam/core/hd.hpp"
@@ -45,6 +51,31 @@ RAYSLAM_HD inline float clampf(float x, float lo, float hi) { return x > lo ? (x
 
 }  // namespace detail
 
+/// The 9-channel ray image as 9 planes: channel c of pixel (u, v) at data[(c·height + v)·width + u].
+template <class T>
+struct RayPlanes {
+  T* data = nullptr;
+  int width = 0, height = 0;
+  RayPlanes() = default;
+  RAYSLAM_HD RayPlanes(T* d, int w, int h) : data(d), width(w), height(h) {}
+  template <class U>
+  RAYSLAM_HD RayPlanes(const RayPlanes<U>& o) : data(o.data), width(o.width), height(o.height) {}
+};
+
+/// Channel c of pixel (u, v) of either layout.
+template <class T>
+RAYSLAM_HD inline float ray_at(const ImageView<T, 9>& img, int u, int v, int c) {
+  return img.at(u, v)[c];
+}
+template <class T>
+RAYSLAM_HD inline float ray_at(const RayPlanes<T>& img, int u, int v, int c) {
+  return img.data[(std::ptrdiff_t(c) * img.height + v) * img.width + u];
+}
+RAYSLAM_HD inline void ray_set(const ImageView<float, 9>& img, int u, int v, int c, float x) { img.at(u, v)[c] = x; }
+RAYSLAM_HD inline void ray_set(const RayPlanes<float>& img, int u, int v, int c, float x) {
+  img.data[(std::ptrdiff_t(c) * img.height + v) * img.width + u] = x;
+}
+
 /// Unit ray of the pointmap at pixel (u, v); NaN for a non-finite or zero point.
 template <class S>
 RAYSLAM_HD inline Eigen::Vector3f unit_ray(const PointmapView<const S>& X, int u, int v) {
@@ -54,17 +85,17 @@ RAYSLAM_HD inline Eigen::Vector3f unit_ray(const PointmapView<const S>& X, int u
   return (n > 0.f && sm::isfinite(n)) ? Eigen::Vector3f(x / n) : Eigen::Vector3f::Constant(sm::quiet_nan<float>());
 }
 
-/// Channels 0–2 of the ray image: the unit ray of pixel (u, v) (first pass).
-template <class S>
-RAYSLAM_HD inline void ray_image_rays(const PointmapView<const S>& X, int u, int v, float* out) {
+/// Channels 0–2 of the ray image: the unit ray of pixel (u, v) (first pass); img is ImageView<float, 9> or
+/// RayPlanes<float>.
+template <class S, class Img>
+RAYSLAM_HD inline void ray_image_rays(const PointmapView<const S>& X, int u, int v, const Img& img) {
   const Eigen::Vector3f r = unit_ray(X, u, v);
-  out[0] = r[0];
-  out[1] = r[1];
-  out[2] = r[2];
+  for (int c = 0; c < 3; ++c) ray_set(img, u, v, c, r[c]);
 }
 
 /// Channels 3–8, [∂r/∂u, ∂r/∂v], of pixel (u, v) from the rays already in channels 0–2 (second pass).
-RAYSLAM_HD inline void ray_image_gradients(const ImageView<float, 9>& img, int u, int v) {
+template <class Img>
+RAYSLAM_HD inline void ray_image_gradients(const Img& img, int u, int v) {
   const int W = img.width, H = img.height;
   const float k[3] = {3.f / 32.f, 10.f / 32.f, 3.f / 32.f};
   float gx[3] = {0.f, 0.f, 0.f}, gy[3] = {0.f, 0.f, 0.f};
@@ -72,40 +103,33 @@ RAYSLAM_HD inline void ray_image_gradients(const ImageView<float, 9>& img, int u
   const int vp = detail::reflect(v + 1, H), vm = detail::reflect(v - 1, H);
   for (int d = 0; d < 3; ++d) {
     const int vv = detail::reflect(v + d - 1, H), uu = detail::reflect(u + d - 1, W);
-    const float* a = img.at(up, vv);
-    const float* b = img.at(um, vv);
-    const float* c = img.at(uu, vp);
-    const float* e = img.at(uu, vm);
     for (int ch = 0; ch < 3; ++ch) {
-      gx[ch] += k[d] * (a[ch] - b[ch]);
-      gy[ch] += k[d] * (c[ch] - e[ch]);
+      gx[ch] += k[d] * (ray_at(img, up, vv, ch) - ray_at(img, um, vv, ch));
+      gy[ch] += k[d] * (ray_at(img, uu, vp, ch) - ray_at(img, uu, vm, ch));
     }
   }
-  float* o = img.at(u, v);
   for (int ch = 0; ch < 3; ++ch) {
-    o[3 + ch] = gx[ch];
-    o[6 + ch] = gy[ch];
+    ray_set(img, u, v, 3 + ch, gx[ch]);
+    ray_set(img, u, v, 6 + ch, gy[ch]);
   }
 }
 
 /// Bilinear sample of the first C channels of the 9-channel image at (x, y) ∈ [0, W−1]×[0, H−1]
 /// (C = 9: rays and gradients; C = 3: rays only, for trial points).
-template <int C>
-RAYSLAM_HD inline void sample(const ImageView<const float, 9>& img, float x, float y, float* out) {
+template <int C, class Img>
+RAYSLAM_HD inline void sample(const Img& img, float x, float y, float* out) {
   const int x0 = int(x), y0 = int(y);
   const int x1 = x0 + 1 < img.width ? x0 + 1 : x0, y1 = y0 + 1 < img.height ? y0 + 1 : y0;
   const float ax = x - float(x0), ay = y - float(y0);
-  const float* p00 = img.at(x0, y0);
-  const float* p10 = img.at(x1, y0);
-  const float* p01 = img.at(x0, y1);
-  const float* p11 = img.at(x1, y1);
   for (int c = 0; c < C; ++c) {
-    out[c] = (1.f - ay) * ((1.f - ax) * p00[c] + ax * p10[c]) + ay * ((1.f - ax) * p01[c] + ax * p11[c]);
+    out[c] = (1.f - ay) * ((1.f - ax) * ray_at(img, x0, y0, c) + ax * ray_at(img, x1, y0, c)) +
+             ay * ((1.f - ax) * ray_at(img, x0, y1, c) + ax * ray_at(img, x1, y1, c));
   }
 }
 
 /// ‖normalize(r(p)) − q‖² and, optionally, the 3×2 J and e at p.
-RAYSLAM_HD inline float ray_cost(const ImageView<const float, 9>& img, const Eigen::Vector2f& p,
+template <class Img>
+RAYSLAM_HD inline float ray_cost(const Img& img, const Eigen::Vector2f& p,
                                  const Eigen::Vector3f& q, Eigen::Matrix<float, 3, 2>* J = nullptr,
                                  Eigen::Vector3f* e = nullptr) {
   float s[9];
@@ -125,7 +149,8 @@ RAYSLAM_HD inline float ray_cost(const ImageView<const float, 9>& img, const Eig
 }
 
 /// LM iterations for one target ray q from the initial pixel p (updated in place). Returns `converged`.
-RAYSLAM_HD inline bool project_ray(const ImageView<const float, 9>& img, const Eigen::Vector3f& q,
+template <class Img>
+RAYSLAM_HD inline bool project_ray(const Img& img, const Eigen::Vector3f& q,
                                    Eigen::Vector2f& p, const MatchParams& prm) {
   const float umax = float(img.width - 2), vmax = float(img.height - 2);
   const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;

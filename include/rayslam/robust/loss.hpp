@@ -5,7 +5,8 @@
 /// Convention (Ceres's): a kernel maps the squared whitened residual s = ‖r‖² ≥ 0 to ρ(s); the cost of a residual
 /// is ½·ρ(s). Every kernel has ρ(0) = 0 and, except Student-t, ρ′(0) = 1 (so for small residuals it is least
 /// squares). ρ′(s) is the IRLS weight: minimising Σ½ρ(‖rᵢ‖²) by Gauss–Newton with weights ρ′ is IRLS.
-/// operator()(s) returns {ρ, ρ′, ρ″}; weight(s) returns ρ′ alone (what the hot loops need).
+/// operator()(s) returns {ρ, ρ′, ρ″}; weight(s) returns ρ′ alone (what the hot loops need); cast<T>() the same kernel
+/// in scalar T.
 #include "rayslam/core/hd.hpp"
 #include "rayslam/core/scalar.hpp"
 
@@ -21,6 +22,10 @@ struct LossValue {
 template <class S>
 struct NoLoss {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD NoLoss<T> cast() const {
+    return {};
+  }
   RAYSLAM_HD LossValue<S> operator()(const S& s) const { return {s, S(1), S(0)}; }
   RAYSLAM_HD S weight(const S&) const { return S(1); }
 };
@@ -29,6 +34,12 @@ struct NoLoss {
 template <class S>
 struct Huber {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD Huber<T> cast() const {
+    Huber<T> l;
+    l.k = T(k);
+    return l;
+  }
   S k = S(1.345);
   RAYSLAM_HD LossValue<S> operator()(const S& s) const {
     if (s <= k * k) return {s, S(1), S(0)};
@@ -42,6 +53,12 @@ struct Huber {
 template <class S>
 struct Cauchy {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD Cauchy<T> cast() const {
+    Cauchy<T> l;
+    l.k = T(k);
+    return l;
+  }
   S k = S(2.3849);
   RAYSLAM_HD LossValue<S> operator()(const S& s) const {
     const S c2 = k * k, u = S(1) + s / c2;
@@ -54,6 +71,12 @@ struct Cauchy {
 template <class S>
 struct Tukey {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD Tukey<T> cast() const {
+    Tukey<T> l;
+    l.k = T(k);
+    return l;
+  }
   S k = S(4.6851);
   RAYSLAM_HD LossValue<S> operator()(const S& s) const {
     const S c2 = k * k;
@@ -73,6 +96,12 @@ struct Tukey {
 template <class S>
 struct GemanMcClure {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD GemanMcClure<T> cast() const {
+    GemanMcClure<T> l;
+    l.k = T(k);
+    return l;
+  }
   S k = S(1);
   RAYSLAM_HD LossValue<S> operator()(const S& s) const {
     const S c2 = k * k, d = c2 + s;
@@ -89,6 +118,13 @@ struct GemanMcClure {
 template <class S>
 struct StudentT {
   using Scalar = S;
+  template <class T>
+  RAYSLAM_HD StudentT<T> cast() const {
+    StudentT<T> l;
+    l.nu = T(nu);
+    l.k = T(k);
+    return l;
+  }
   S nu = S(5);
   S k = S(1);
   RAYSLAM_HD LossValue<S> operator()(const S& s) const {
@@ -106,6 +142,14 @@ struct Scaled {
   using Scalar = typename Loss::Scalar;
   Loss loss{};
   Scalar mu2 = Scalar(1);
+  /// The same kernel in scalar T (needs Loss::cast).
+  template <class T>
+  RAYSLAM_HD auto cast() const {
+    Scaled<decltype(loss.template cast<T>())> l;
+    l.loss = loss.template cast<T>();
+    l.mu2 = T(mu2);
+    return l;
+  }
   RAYSLAM_HD LossValue<Scalar> operator()(const Scalar& s) const {
     const LossValue<Scalar> v = loss(s / mu2);
     return {mu2 * v.rho, v.d1, v.d2 / mu2};
