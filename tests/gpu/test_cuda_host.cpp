@@ -10,6 +10,7 @@
 
 #include "rayslam/cuda_host.hpp"
 #include "support/synth_pairs.hpp"
+#include "support/track_case.hpp"
 
 #ifdef __CUDACC__
 #error "test_cuda_host.cpp must be compiled by the host compiler"
@@ -31,14 +32,14 @@ rayslam::cuda_host::Context& context() {
 
 TEST_CASE("cuda_host: matching, tracking (Cauchy, PointError) and backend blocks (Tukey, NoLoss) equal exec::seq") {
   const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard(), 256, 192);
-  std::mt19937_64 rng(5);
-  const auto s = rayslam_test::make_pair(P, rng, 6.0, 0.1, 5);
+  // Tracking frame (image 1) against keyframe (image 2) with the CPU's matches.
+  const rayslam_test::TrackCase t = rayslam_test::make_track_case(P, 5, 105);
+  const auto& s = t.s;
   const cuda_host::Policy gpu(context());
   CHECK(!context().name().empty());
   CHECK(context().sm_count() > 0);
 
-  const auto ma = match::match(exec::seq, match::MatchParams{}, s.pred.ii.points(), s.pred.ji.points(),
-                               s.pred.ii.desc(), s.pred.ji.desc());
+  const auto& ma = t.m;
   const auto mb = match::match(gpu, match::MatchParams{}, s.pred.ii.points(), s.pred.ji.points(), s.pred.ii.desc(),
                                s.pred.ji.desc());
   std::size_t same = 0;
@@ -46,19 +47,9 @@ TEST_CASE("cuda_host: matching, tracking (Cauchy, PointError) and backend blocks
   MESSAGE("matching: equal on " << 100.0 * double(same) / double(ma.idx.size()) << " % of pixels");
   CHECK(double(same) >= 0.999 * double(ma.idx.size()));
 
-  // Tracking frame (image 1) against keyframe (image 2) with the CPU's matches.
-  const auto kf = P.predict_mono(s.T_WCj, 105);
-  std::vector<float> q(ma.idx.size());
-  for (std::size_t n = 0; n < q.size(); ++n) q[n] = std::sqrt(s.pred.ii.Q[std::size_t(ma.idx[n])] * kf.Q[n]);
-  track::TrackInput in;
-  in.X_frame = s.pred.ii.points();
-  in.C_frame = s.pred.ii.conf();
-  in.X_kf = kf.points();
-  in.C_kf = kf.conf();
-  in.idx = ma.idx.data();
-  in.valid = ma.valid.data();
-  in.q = q.data();
-  in.p_sub = ma.p.data();
+  const track::TrackInput in = t.in(true);
+  const auto& kf = t.kf;
+  const auto& q = t.q;
   auto check_track = [&](const auto& model, const auto& loss) {
     const auto a = track::track(exec::seq, track::TrackParams{}, model, loss, in, lie::Sim3d());
     const auto b = track::track(gpu, track::TrackParams{}, model, loss, in, lie::Sim3d());

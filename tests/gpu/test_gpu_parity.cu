@@ -12,6 +12,7 @@
 #include "rayslam/cuda.cuh"
 #include "rayslam/residual/models.hpp"
 #include "support/synth_pairs.hpp"
+#include "support/track_case.hpp"
 
 using namespace rayslam;
 using lie::Sim3d;
@@ -25,10 +26,7 @@ cuda::Context& context() {
   return ctx;
 }
 
-rayslam_test::SynthPair pair_with_motion(const synth::Predictor& P, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  return rayslam_test::make_pair(P, rng, 6.0, 0.1, seed);
-}
+using rayslam_test::pair_with_motion;
 
 double fraction_equal(const std::vector<std::int32_t>& a, const std::vector<std::int32_t>& b) {
   std::size_t same = 0;
@@ -138,35 +136,10 @@ TEST_CASE("cuda batched matching equals one pair at a time") {
 namespace {
 
 /// Frame f = image 1, keyframe k = image 2 of a pair (the system's tracking set-up), matched on the CPU.
-struct TrackSetup {
-  rayslam_test::SynthPair s;
-  synth::ImagePrediction kf;
-  match::MatchResult m;
-  std::vector<float> q;
-  track::TrackInput in(bool sub_pixel) const {
-    track::TrackInput t;
-    t.X_frame = s.pred.ii.points();
-    t.C_frame = s.pred.ii.conf();
-    t.X_kf = kf.points();
-    t.C_kf = kf.conf();
-    t.idx = m.idx.data();
-    t.valid = m.valid.data();
-    t.q = q.data();
-    t.p_sub = sub_pixel ? m.p.data() : nullptr;
-    return t;
-  }
-};
+using TrackSetup = rayslam_test::TrackCase;
 
 TrackSetup track_setup(const synth::Predictor& P, std::uint64_t seed) {
-  TrackSetup t;
-  t.s = pair_with_motion(P, seed);
-  t.kf = P.predict_mono(t.s.T_WCj, seed + 100);
-  t.m = match::match(exec::seq, match::MatchParams{}, t.s.pred.ii.points(), t.s.pred.ji.points(), t.s.pred.ii.desc(),
-                     t.s.pred.ji.desc());
-  t.q.resize(t.m.idx.size());
-  for (std::size_t n = 0; n < t.q.size(); ++n)
-    t.q[n] = std::sqrt(t.s.pred.ii.Q[std::size_t(t.m.idx[n])] * t.kf.Q[n]);
-  return t;
+  return rayslam_test::make_track_case(P, seed, seed + 100);
 }
 
 template <class Model, class Loss>
