@@ -325,7 +325,7 @@ void backend_iterations(benchmark::State& st, const Linearizer& lin) {
 }
 
 /// Arg: the linearisation kernel's register budget (cuda::DenseLinearizer's min_blocks_per_sm: 1 the compiler's
-/// choice, 2 capped for more resident warps). RayDistance/Huber: the float evaluation.
+/// choice, 2 capped for more resident warps). RayDistance/Huber: the mixed (float-accumulating) linearisation.
 void BM_backend_iteration_gpu(benchmark::State& st) {
   Fixture& f = fx();
   const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
@@ -341,8 +341,8 @@ void BM_backend_linearize_gpu(benchmark::State& st) {
   }
 }
 
-/// RayDistance without cast<float>(): the linearisation's double evaluation, for comparison in the same run.
-struct RayDistanceDoubleOnly : residual::RayDistance<double> {
+/// Huber without cast<float>(): the linearisation all in double, for comparison in the same run.
+struct HuberDoubleOnly : robust::Huber<double> {
   template <class T>
   void cast() const = delete;
 };
@@ -351,7 +351,7 @@ void BM_backend_linearize_gpu_double(benchmark::State& st) {
   Fixture& f = fx();
   const cuda::DenseLinearizer lin(ctx(), solve::DenseBackendParams{}, f.device_edges(), int(st.range(0)));
   for (auto _ : st) {
-    const auto b = lin.linearize(RayDistanceDoubleOnly{}, robust::Huber<double>{}, f.T_init);
+    const auto b = lin.linearize(residual::RayDistance<double>{}, HuberDoubleOnly{}, f.T_init);
     benchmark::DoNotOptimize(b.data());
   }
 }

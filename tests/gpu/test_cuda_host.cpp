@@ -82,7 +82,7 @@ TEST_CASE("cuda_host: matching, tracking (Cauchy, PointError) and backend blocks
     const auto cpu = solve::detail::HostDenseLinearizer<exec::Seq>{exec::seq, prm, views, edges}.linearize(model, loss, T);
     const auto dev = solve::detail::make_dense_linearizer(gpu, prm, views, edges).linearize(model, loss, T);
     REQUIRE(dev.size() == 1);
-    CHECK(std::abs(dev[0].rows - cpu[0].rows) <= cpu[0].rows / 10000);  // float evaluation: a border may flip
+    CHECK(std::abs(dev[0].rows - cpu[0].rows) <= cpu[0].rows / 10000);  // float-stored calibrated points: a border may flip
     CHECK(cpu[0].rows > 1000);
     const double dH = (cpu[0].Hm - dev[0].Hm).norm() / cpu[0].Hm.norm();
     MESSAGE("backend blocks: relative difference " << dH);

@@ -316,31 +316,31 @@ BackendSetup backend_setup(const synth::Predictor& P) {
   return b;
 }
 
-/// RayDistance without cast<float>(): the backend evaluates it in double (the path for user models without a cast).
-struct RayDistanceDoubleOnly : residual::RayDistance<double> {
+/// Huber without cast<float>(): the backend accumulates it all in double (the path for user losses without a cast).
+struct HuberDoubleOnly : robust::Huber<double> {
   template <class T>
   void cast() const = delete;
 };
-static_assert(!has_cast<RayDistanceDoubleOnly, float>::value, "the wrapper hides the cast");
+static_assert(!has_cast<HuberDoubleOnly, float>::value, "the wrapper hides the cast");
 static_assert(cuda::linearizes_in_float<residual::RayDistance<double>, robust::Huber<double>>, "");
 
-/// A float evaluation may put a correspondence on the other side of a validity border (in_image, min_range) than
-/// the CPU's double one: allow one row in 10 000.
+/// The float storage of the calibrated model's prepared points (z·K⁻¹[u, v, 1], rounded) may put a correspondence
+/// on the other side of the image border than the CPU's double one: allow one row in 10 000.
 bool rows_agree(int cpu, int dev) { return std::abs(cpu - dev) <= cpu / 10000; }
 
 }  // namespace
 
-TEST_CASE("cuda backend blocks equal the CPU's per edge (double evaluation to rounding, float to 1e-4 relative), and a whole optimisation agrees") {
+TEST_CASE("cuda backend blocks equal the CPU's per edge (all-double to rounding, mixed to 1e-4 relative), and a whole optimisation agrees") {
   const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard(), W, H);
   const BackendSetup b = backend_setup(P);
   const auto kfs = b.views();
   std::vector<const solve::DenseEdge*> ptrs;
   for (const auto& e : b.edges) ptrs.push_back(&e);
   exec::Cuda gpu(context());
-  {  // A model without cast<float>(): evaluated in double.
+  {  // A loss without cast<float>(): all in double.
     const solve::DenseBackendParams prm;
-    const RayDistanceDoubleOnly model;
-    const robust::Huber<double> loss;
+    const residual::RayDistance<double> model;
+    const HuberDoubleOnly loss;
     const auto cpu = solve::detail::HostDenseLinearizer<exec::Seq>{exec::seq, prm, kfs, ptrs}.linearize(model, loss, b.T_init);
     const auto dev = cuda::device_dense_linearizer(gpu, prm, kfs, ptrs).linearize(model, loss, b.T_init);
     REQUIRE(cpu.size() == dev.size());
@@ -350,7 +350,7 @@ TEST_CASE("cuda backend blocks equal the CPU's per edge (double evaluation to ro
       worst = std::max(worst, (cpu[k].Hm - dev[k].Hm).norm() / cpu[k].Hm.norm());
       CHECK(std::abs(cpu[k].cost - dev[k].cost) <= 1e-9 * cpu[k].cost);
     }
-    MESSAGE("double evaluation: largest relative block difference H " << worst);
+    MESSAGE("all-double linearisation: largest relative block difference H " << worst);
     CHECK(worst < 1e-12);
   }
   for (bool sub : {false, true}) {

@@ -9,6 +9,7 @@
 #include <random>
 #include <string>
 
+#include "rayslam/core/cast.hpp"
 #include "rayslam/residual/models.hpp"
 #include "rayslam/robust/loss.hpp"
 #include "rayslam/track/tracker.hpp"
@@ -342,4 +343,82 @@ TEST_CASE("moment and packed (device) accumulation equal the direct normal equat
   CHECK((m.g - direct.g).norm() < 1e-10 * std::max(1.0, direct.g.norm()));
   CHECK(m.cost == doctest::Approx(direct.cost));
   CHECK(m.rows == direct.rows);
+}
+
+namespace {
+
+/// A user loss without cast<T>(): the CUDA backend accumulates it in double.
+struct NoCastLoss : robust::Huber<double> {
+  template <class T>
+  void cast() const = delete;
+};
+
+/// H, g and cost of n random correspondences at a random T (inputs representable in float, as the device stores
+/// them), accumulated into Acc (PackedNormalEquations7<double>, or <float> with a float loss: the CUDA backend's
+/// mixed precision) in chunks of 32, then in double, as a device thread and its block do.
+template <class Acc, class Model, class Loss>
+residual::NormalEquations7<double> packed_in_chunks(const Model& model, const Loss& loss, std::uint64_t seed, int n) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Sim3d::Tangent xi;
+  for (int c = 0; c < 7; ++c) xi[c] = 0.2 * u(rng);
+  const Sim3d T = Sim3d::exp(xi);
+  residual::PackedNormalEquations7<double> total;
+  total.set_zero();
+  Acc chunk;
+  chunk.set_zero();
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d Xs = Eigen::Vector3f(u(rng), u(rng), 2 + u(rng)).cast<double>();
+    const Eigen::Vector3d Xm = (T.act(Xs) + 0.02 * Eigen::Vector3d(u(rng), u(rng), u(rng))).cast<float>().cast<double>();
+    // The measurement pixel: Xm through the pinhole the calibrated case uses, plus up to 2 px (others ignore it).
+    const double um = float(200 * Xm.x() / Xm.z() + 100 + 2 * u(rng)), vm = float(210 * Xm.y() / Xm.z() + 80 + 2 * u(rng));
+    const double q = float(1.5 + u(rng));
+    residual::accumulate_pose_packed(model, loss, robust::Weighting::per_row, T, Xs, Xm, um, vm, q, chunk);
+    if (k % 32 == 31 || k == n - 1) {
+      double v[37];
+      chunk.to_array(v);
+      for (int c = 0; c < 37; ++c) total.v[c] += v[c];
+      chunk.set_zero();
+    }
+  }
+  return total.unpack();
+}
+
+template <class Model, class Loss>
+void check_mixed(const Model& model, const Loss& loss, const char* what) {
+  static_assert(has_cast<Loss, float>::value, "the library's losses cast");
+  const auto d = packed_in_chunks<residual::PackedNormalEquations7<double>>(model, loss, 41, 3000);
+  const auto f = packed_in_chunks<residual::PackedNormalEquations7<float>>(model, loss.template cast<float>(), 41, 3000);
+  // g nearly cancels (the correspondences scatter around T), so its error is judged through the Gauss–Newton step
+  // it causes: the pose update's difference in tangent units.
+  const double dH = (d.H - f.H).norm() / d.H.norm();
+  const Eigen::Matrix<double, 7, 1> sd = d.H.ldlt().solve(d.g), sf = f.H.ldlt().solve(f.g);
+  const double dstep = (sd - sf).norm();
+  if (rayslam_test::verbose())
+    MESSAGE(what << ": mixed vs double, H " << dH << ", step " << dstep << " (step " << sd.norm() << ")");
+  CHECK(d.rows == f.rows);
+  CHECK(d.rows > 1000);
+  CHECK(dH < 1e-5);
+  CHECK(dstep < 1e-7);
+  CHECK(std::abs(d.cost - f.cost) <= 1e-5 * d.cost);
+}
+
+}  // namespace
+
+TEST_CASE("mixed-precision accumulation (model and ∂r/∂T in double, weights, rows and sums in float) equals double's") {
+  static_assert(!has_cast<NoCastLoss, float>::value, "a loss without cast is detected");
+  static_assert(has_cast<robust::Scaled<robust::Tukey<double>>, float>::value, "Scaled casts through its loss");
+  check_mixed(residual::RayDistance<double>{}, robust::Huber<double>{}, "ray distance, Huber");
+  check_mixed(residual::PointError<double>{}, robust::Cauchy<double>{}, "point error, Cauchy");
+  residual::PixelLogDepth<double> calib;
+  calib.cam = camera::Pinholed::make(200.0, 210.0, 100.0, 80.0, 200, 160);
+  check_mixed(calib, robust::Scaled<robust::Tukey<double>>{robust::Tukey<double>{}, 4.0}, "pixel log-depth, Tukey");
+  check_mixed(residual::RayDistance<double>{}, robust::StudentT<double>{}, "ray distance, Student-t");
+  check_mixed(residual::RayDistance<double>{}, robust::GemanMcClure<double>{}, "ray distance, Geman-McClure");
+  check_mixed(residual::PointError<double>{}, robust::NoLoss<double>{}, "point error, no loss");
+  // The cast keeps the parameters.
+  const auto t = robust::Scaled<robust::StudentT<double>>{robust::StudentT<double>{3.0, 2.0}, 4.0}.cast<float>();
+  CHECK(t.loss.nu == 3.f);
+  CHECK(t.loss.k == 2.f);
+  CHECK(t.mu2 == 4.f);
 }

@@ -23,14 +23,6 @@ struct CentralRay {
 
   S min_range = S(1e-6);
 
-  /// The same camera in scalar T (Sophus-style cast).
-  template <class T>
-  RAYSLAM_HD CentralRay<T> cast() const {
-    CentralRay<T> c;
-    c.min_range = T(min_range);
-    return c;
-  }
-
   RAYSLAM_HD bool valid_point(const Vector3& X) const {
     const S n2 = X.squaredNorm();
     return sm::isfinite(n2) && n2 > min_range * min_range;

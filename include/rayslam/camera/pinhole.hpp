@@ -28,20 +28,6 @@ struct Pinhole {
   int width = 0, height = 0;
   S depth_eps = S(1e-6);
 
-  /// The same camera in scalar T (Sophus-style cast).
-  template <class T>
-  RAYSLAM_HD Pinhole<T> cast() const {
-    Pinhole<T> c;
-    c.fx = T(fx);
-    c.fy = T(fy);
-    c.cx = T(cx);
-    c.cy = T(cy);
-    c.width = width;
-    c.height = height;
-    c.depth_eps = T(depth_eps);
-    return c;
-  }
-
   /// Validated construction (host): focal lengths finite and positive, principal point finite, size positive.
   static Pinhole make(S fx_, S fy_, S cx_, S cy_, int width_, int height_) {
     RAYSLAM_CHECK(sm::isfinite(fx_) && sm::isfinite(fy_) && fx_ > S(0) && fy_ > S(0),

@@ -7,12 +7,14 @@
 /// gradient (−g_m, g_m) of the pair. 58 numbers per edge come back; the sparse solve stays with the host's
 /// linear solver (CHOLMOD), which the measured sizes (≤ a few hundred keyframes × 7) favour.
 ///
-/// Precision: when the model and the loss provide cast<float>() (every model and loss of this library does), the
-/// correspondences are prepared in double (as on the CPU), stored in float, and each one's residual, Jacobian,
-/// robust weight and rank-one update run in float; a thread sums at most kPerThread of them in float, and
-/// everything after that (block, edge, H_m = MᵀHM) is summed in double. That keeps the blocks within about 1e-6
-/// relative of the CPU's double sums (the issue allows 1e-4) at twice the FP32 rate, half the registers and half
-/// the memory traffic of double. Models or losses without cast<float>() are evaluated in their own scalar.
+/// Precision: when the loss provides cast<float>() (every loss of this library does), the correspondences are
+/// prepared in double (as on the CPU) and stored in float (the pointmaps they come from are float); per
+/// correspondence P = T·X_s, the model (residual, Jacobian, √information) and ∂r/∂T are evaluated in double, then
+/// the robust weights, the weighted rows and their rank-one updates in float (residual::accumulate_pose_packed into
+/// PackedNormalEquations7<float>); a thread sums at most kPerThread correspondences in float, and everything after
+/// that (block, edge, H_m = MᵀHM) is summed in double. On the CPU tests' problems that keeps H within ~3e-8
+/// relative and the Gauss–Newton step within ~1e-6 relative of all-double (the issue allows 1e-4 on blocks), with
+/// fewer registers and half the memory traffic. A loss without cast<float>() is evaluated all in double.
 #include <cstdint>
 #include <type_traits>
 #include <typeinfo>
@@ -51,9 +53,9 @@ constexpr int kEdgeOut = 58;  ///< per edge: H_m (49, row-major), g_m (7), cost,
 /// A prepared correspondence rounded to float, for the float linearisation (36 bytes instead of 72).
 using EdgeCorrespondenceF = PreparedCorrespondence<float>;
 
-/// True when the backend can evaluate (Model, Loss) in float (both provide cast<float>()).
+/// True when the backend accumulates (Model, Loss) in float (the loss provides cast<float>()).
 template <class Model, class Loss>
-constexpr bool linearizes_in_float = has_cast<Model, float>::value && has_cast<Loss, float>::value;
+constexpr bool linearizes_in_float = has_cast<Loss, float>::value;
 
 /// Correspondences per thread and linearisation at most (with enough blocks to fill the device): bounds the float
 /// partial sums' rounding.
@@ -94,15 +96,15 @@ __global__ void __launch_bounds__(kThreads, MinBlocks) edge_linearize(Model mode
   block_sum_to<37>(acc.v, partials + (e * gridDim.x + blockIdx.x) * 37);
 }
 
-/// The float form of edge_linearize: ModelF / LossF are the float casts, the correspondences float; the thread's
-/// float sums go to the block reduction in double.
-template <class ModelF, class LossF, int MinBlocks>
+/// The mixed form of edge_linearize: the model in double, LossF the loss's float cast, the correspondences stored
+/// in float; the thread's float sums go to the block reduction in double.
+template <class Model, class LossF, int MinBlocks>
 __global__ void __launch_bounds__(kThreads, MinBlocks)
-    edge_linearize_float(ModelF model, LossF loss, robust::Weighting mode, const int* sizes, const EdgePoses* poses,
+    edge_linearize_float(Model model, LossF loss, robust::Weighting mode, const int* sizes, const EdgePoses* poses,
                          std::size_t stride, const EdgeCorrespondenceF* corr, const std::uint8_t* usable,
                          double* partials) {
   const std::size_t e = blockIdx.y;
-  const lie::Sim3f T = poses[e].T_ij.get().template cast<float>();
+  const lie::Sim3d T = poses[e].T_ij.get();
   residual::PackedNormalEquations7<float> acc;
   acc.set_zero();
   const EdgeCorrespondenceF* c = corr + e * stride;
@@ -110,12 +112,12 @@ __global__ void __launch_bounds__(kThreads, MinBlocks)
   for (int k = int(blockIdx.x * blockDim.x + threadIdx.x); k < sizes[e]; k += int(gridDim.x * blockDim.x)) {
     if (!u[k]) continue;
     const EdgeCorrespondenceF x = c[k];
-    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3f(x.xs[0], x.xs[1], x.xs[2]),
-                                     Eigen::Vector3f(x.xm[0], x.xm[1], x.xm[2]), x.um, x.vm, x.q, acc);
+    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3d(x.xs[0], x.xs[1], x.xs[2]),
+                                     Eigen::Vector3d(x.xm[0], x.xm[1], x.xm[2]), double(x.um), double(x.vm),
+                                     double(x.q), acc);
   }
   double v[37];
-#pragma unroll
-  for (int k = 0; k < 37; ++k) v[k] = double(acc.v[k]);
+  acc.to_array(v);
   block_sum_to<37>(v, partials + (e * gridDim.x + blockIdx.x) * 37);
 }
 
@@ -151,9 +153,9 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 /// take 37 bytes per pixel per edge of device memory in float (58 edges at 512×384: 0.42 GB), 73 in double.
 class DenseLinearizer {
  public:
-  /// min_blocks_per_sm: the linearisation kernel's register budget. 1: the compiler's choice (double: 186 registers,
-  /// one 256-thread block per SM; float: 106, two blocks); 2: capped for more resident warps (double: ≤ 128, two
-  /// blocks; float: ≤ 85, three blocks), with a little spilling.
+  /// min_blocks_per_sm: the linearisation kernel's register budget (sm_90). 1: without spilling (double: 186
+  /// registers, one 256-thread block per SM; mixed: 127, two blocks); 2: capped for more resident warps (double:
+  /// ≤ 128, two blocks; mixed: ≤ 80, three blocks), with some spilling.
   DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges,
                   int min_blocks_per_sm = 1)
       : ctx_(&ctx), prm_(prm), edges_(std::move(edges)), min_blocks_(min_blocks_per_sm) {
@@ -215,16 +217,14 @@ class DenseLinearizer {
     const std::size_t stride = std::size_t(maxN_);
     if constexpr (linearizes_in_float<Model, Loss>) {
       const auto* corr = prepare<Model, EdgeCorrespondenceF>(model);
-      const auto mf = model.template cast<float>();
       const auto lf = loss.template cast<float>();
-      using MF = decltype(mf);
       using LF = decltype(lf);
       if (min_blocks_ == 2)
-        kernels::edge_linearize_float<MF, LF, 3><<<grid, kThreads, 0, st>>>(mf, lf, prm_.weighting, dsizes_.data(),
-                                                                            dposes, stride, corr, usable_.data(), partials);
+        kernels::edge_linearize_float<Model, LF, 3><<<grid, kThreads, 0, st>>>(
+            model, lf, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
       else
-        kernels::edge_linearize_float<MF, LF, 1><<<grid, kThreads, 0, st>>>(mf, lf, prm_.weighting, dsizes_.data(),
-                                                                            dposes, stride, corr, usable_.data(), partials);
+        kernels::edge_linearize_float<Model, LF, 2><<<grid, kThreads, 0, st>>>(
+            model, lf, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
     } else {
       const auto* corr = prepare<Model, TrackCorrespondence>(model);
       if (min_blocks_ == 2)

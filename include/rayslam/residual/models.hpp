@@ -11,8 +11,6 @@
 /// A model provides: Scalar, Dim; prepare_measurement(X, u, v), prepare_source(X, u, v) (calibrated models put the
 /// points on the calibrated rays there, once per solve); and
 ///   bool evaluate(P, X_m, u_m, v_m, q, r*, J_r_P*, sqrt_info*) — false when the correspondence is unusable.
-/// Optionally cast<T>(): the same model in scalar T. With it (and a loss with cast<T>()), the CUDA backend
-/// evaluates the per-correspondence arithmetic in float (cuda/backend.cuh); without it, in the model's scalar.
 #include <Eigen/Core>
 
 #include "rayslam/camera/central_ray.hpp"
@@ -35,15 +33,6 @@ struct RayDistance {
   S sigma_ray = S(0.003);
   S sigma_dist = S(10);
   camera::CentralRay<S> cam{};
-
-  template <class T>
-  RAYSLAM_HD RayDistance<T> cast() const {
-    RayDistance<T> m;
-    m.sigma_ray = T(sigma_ray);
-    m.sigma_dist = T(sigma_dist);
-    m.cam = cam.template cast<T>();
-    return m;
-  }
 
   RAYSLAM_HD Vec3 prepare_measurement(const Vec3& X, S, S) const { return X; }
   RAYSLAM_HD Vec3 prepare_source(const Vec3& X, S, S) const { return X; }
@@ -78,16 +67,6 @@ struct PixelLogDepth {
   S sigma_depth = S(10);
   S pixel_border = S(-10);
 
-  template <class T>
-  RAYSLAM_HD PixelLogDepth<T> cast() const {
-    PixelLogDepth<T> m;
-    m.cam = cam.template cast<T>();
-    m.sigma_pixel = T(sigma_pixel);
-    m.sigma_depth = T(sigma_depth);
-    m.pixel_border = T(pixel_border);
-    return m;
-  }
-
   RAYSLAM_HD Vec3 prepare_measurement(const Vec3& X, S u, S v) const { return cam.constrain_to_ray(X, u, v); }
   RAYSLAM_HD Vec3 prepare_source(const Vec3& X, S u, S v) const { return cam.constrain_to_ray(X, u, v); }
 
@@ -117,13 +96,6 @@ struct PointError {
   using Residual = Eigen::Matrix<S, Dim, 1>;
   using Jacobian = Eigen::Matrix<S, Dim, 3>;
   S sigma_point = S(0.05);
-
-  template <class T>
-  RAYSLAM_HD PointError<T> cast() const {
-    PointError<T> m;
-    m.sigma_point = T(sigma_point);
-    return m;
-  }
 
   RAYSLAM_HD Vec3 prepare_measurement(const Vec3& X, S, S) const { return X; }
   RAYSLAM_HD Vec3 prepare_source(const Vec3& X, S, S) const { return X; }
