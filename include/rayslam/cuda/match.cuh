@@ -7,9 +7,9 @@
 ///
 /// match_batch_device matches several pairs in one launch per stage (grid.y = pair), as the backend needs for both
 /// directions of every new edge; all views point to device memory. The ray image is built as 9 planes
-/// (projective.hpp's RayPlanes), and image 1's descriptors are first rewritten as
-/// chunk planes (refine.hpp's ChunkedDescriptors, 4 µs-class per pair): the refinement's loads then read contiguous
-/// runs where neighbouring pixels have neighbouring matches, which is what bounds it (L1 wavefronts).
+/// (projective.hpp's RayPlanes), and image 1's descriptors are first rewritten as chunk planes (refine.hpp's
+/// ChunkedDescriptors; one read and one write of them per pair): the LM's and the refinement's loads then read
+/// contiguous runs where neighbouring pixels have neighbouring matches — L1 wavefronts are what bound the kernel.
 #include <cstdint>
 #include <vector>
 
