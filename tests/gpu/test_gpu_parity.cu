@@ -322,7 +322,7 @@ struct HuberDoubleOnly : robust::Huber<double> {
   void cast() const = delete;
 };
 static_assert(!has_cast<HuberDoubleOnly, float>::value, "the wrapper hides the cast");
-static_assert(cuda::linearizes_in_float<residual::RayDistance<double>, robust::Huber<double>>, "");
+static_assert(cuda::linearizes_in_float<robust::Huber<double>>, "");
 
 /// The float storage of the calibrated model's prepared points (z·K⁻¹[u, v, 1], rounded) may put a correspondence
 /// on the other side of the image border than the CPU's double one: allow one row in 10 000.

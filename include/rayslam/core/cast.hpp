@@ -1,8 +1,8 @@
 #pragma once
 /// \file cast.hpp
-/// Detection of a scalar cast: has_cast<X, T> is true when x.template cast<T>() exists (the groups, cameras,
-/// residual models and robust losses provide it). Code that can run in a cheaper scalar (the CUDA backend's
-/// per-correspondence arithmetic) uses it where a user type offers it and stays in the type's own scalar otherwise.
+/// Detection of a scalar cast: has_cast<X, T> is true when x.template cast<T>() exists (the Lie groups and the
+/// robust losses provide it). Code that can run in a cheaper scalar (the CUDA backend's float sums) uses it where a
+/// user type offers it and stays in the type's own scalar otherwise.
 #include <type_traits>
 #include <utility>
 

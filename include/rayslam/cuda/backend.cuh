@@ -53,8 +53,8 @@ constexpr int kEdgeOut = 58;  ///< per edge: H_m (49, row-major), g_m (7), cost,
 /// A prepared correspondence rounded to float, for the float linearisation (36 bytes instead of 72).
 using EdgeCorrespondenceF = PreparedCorrespondence<float>;
 
-/// True when the backend accumulates (Model, Loss) in float (the loss provides cast<float>()).
-template <class Model, class Loss>
+/// True when the backend accumulates with Loss in float (the loss provides cast<float>()).
+template <class Loss>
 constexpr bool linearizes_in_float = has_cast<Loss, float>::value;
 
 /// Correspondences per thread and linearisation at most (with enough blocks to fill the device): bounds the float
@@ -154,7 +154,7 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 class DenseLinearizer {
  public:
   /// min_blocks_per_sm: the linearisation kernel's register budget (sm_90). 1: without spilling (double: 186
-  /// registers, one 256-thread block per SM; mixed: 127, two blocks); 2: capped for more resident warps (double:
+  /// registers, one 256-thread block per SM; mixed: 128, two blocks); 2: capped for more resident warps (double:
   /// ≤ 128, two blocks; mixed: ≤ 80, three blocks), with some spilling.
   DenseLinearizer(Context& ctx, const solve::DenseBackendParams& prm, std::vector<DeviceEdgeView> edges,
                   int min_blocks_per_sm = 1)
@@ -175,7 +175,8 @@ class DenseLinearizer {
     // Blocks per edge: at most kPerThread correspondences per thread, and the device filled about twice over by all
     // edges together; at least one, at most one thread per pixel.
     const int E = int(edges_.size() ? edges_.size() : 1);
-    const int by_rounding = int((std::int64_t(maxN) + std::int64_t(kThreads) * kPerThread - 1) / (std::int64_t(kThreads) * kPerThread));
+    const std::int64_t per_block = std::int64_t(kThreads) * kPerThread;
+    const int by_rounding = int((std::int64_t(maxN) + per_block - 1) / per_block);
     bpe_ = std::max(1, std::min(int(blocks_for(maxN)), std::max(by_rounding, (2 * ctx.sm_count() + E - 1) / E)));
     const auto lock = ctx.acquire();
     dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
@@ -215,24 +216,21 @@ class DenseLinearizer {
     double* dout = ctx.scratch<double>(Slot::edge_out, E * kEdgeOut);
     const dim3 grid{static_cast<unsigned>(bpe_), static_cast<unsigned>(E)};
     const std::size_t stride = std::size_t(maxN_);
-    if constexpr (linearizes_in_float<Model, Loss>) {
-      const auto* corr = prepare<Model, EdgeCorrespondenceF>(model);
+    // The kernel instance for the register budget (min_blocks_), then one launch.
+    if constexpr (linearizes_in_float<Loss>) {
       const auto lf = loss.template cast<float>();
-      using LF = decltype(lf);
-      if (min_blocks_ == 2)
-        kernels::edge_linearize_float<Model, LF, 3><<<grid, kThreads, 0, st>>>(
-            model, lf, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
-      else
-        kernels::edge_linearize_float<Model, LF, 2><<<grid, kThreads, 0, st>>>(
-            model, lf, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
+      using LF = std::decay_t<decltype(lf)>;
+      const auto* corr = prepare<Model, EdgeCorrespondenceF>(model);
+      const auto kernel = min_blocks_ == 2 ? &kernels::edge_linearize_float<Model, LF, 3>
+                                           : &kernels::edge_linearize_float<Model, LF, 2>;
+      kernel<<<grid, kThreads, 0, st>>>(model, lf, prm_.weighting, dsizes_.data(), dposes, stride, corr,
+                                        usable_.data(), partials);
     } else {
       const auto* corr = prepare<Model, TrackCorrespondence>(model);
-      if (min_blocks_ == 2)
-        kernels::edge_linearize<Model, Loss, 2><<<grid, kThreads, 0, st>>>(
-            model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
-      else
-        kernels::edge_linearize<Model, Loss, 1><<<grid, kThreads, 0, st>>>(
-            model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr, usable_.data(), partials);
+      const auto kernel =
+          min_blocks_ == 2 ? &kernels::edge_linearize<Model, Loss, 2> : &kernels::edge_linearize<Model, Loss, 1>;
+      kernel<<<grid, kThreads, 0, st>>>(model, loss, prm_.weighting, dsizes_.data(), dposes, stride, corr,
+                                        usable_.data(), partials);
     }
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_linearize kernel");
     kernels::edge_finalize<><<<unsigned(E), 64, 0, st>>>(partials, bpe_, dposes, dout);

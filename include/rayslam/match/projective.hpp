@@ -60,6 +60,7 @@ struct RayPlanes {
   RAYSLAM_HD RayPlanes(T* d, int w, int h) : data(d), width(w), height(h) {}
   template <class U>
   RAYSLAM_HD RayPlanes(const RayPlanes<U>& o) : data(o.data), width(o.width), height(o.height) {}
+  RAYSLAM_HD T& at(int u, int v, int c) const { return data[(std::ptrdiff_t(c) * height + v) * width + u]; }
 };
 
 /// Channel c of pixel (u, v) of either layout.
@@ -69,12 +70,10 @@ RAYSLAM_HD inline float ray_at(const ImageView<T, 9>& img, int u, int v, int c) 
 }
 template <class T>
 RAYSLAM_HD inline float ray_at(const RayPlanes<T>& img, int u, int v, int c) {
-  return img.data[(std::ptrdiff_t(c) * img.height + v) * img.width + u];
+  return img.at(u, v, c);
 }
 RAYSLAM_HD inline void ray_set(const ImageView<float, 9>& img, int u, int v, int c, float x) { img.at(u, v)[c] = x; }
-RAYSLAM_HD inline void ray_set(const RayPlanes<float>& img, int u, int v, int c, float x) {
-  img.data[(std::ptrdiff_t(c) * img.height + v) * img.width + u] = x;
-}
+RAYSLAM_HD inline void ray_set(const RayPlanes<float>& img, int u, int v, int c, float x) { img.at(u, v, c) = x; }
 
 /// Unit ray of the pointmap at pixel (u, v); NaN for a non-finite or zero point.
 template <class S>

@@ -89,21 +89,11 @@ RAYSLAM_HD inline bool accumulate_pose(const Model& model, const Loss& loss, rob
 template <class S>
 struct PackedNormalEquations7 {
   static constexpr int kSize = 37;
-  using RowScalar = S;  ///< the scalar of the weighted rows accumulate_pose_packed adds
   S v[kSize];
 
   RAYSLAM_HD void set_zero() {
     for (int k = 0; k < kSize; ++k) v[k] = S(0);
   }
-  /// H += rowᵀrow, g += rowᵀrr (one weighted residual row).
-  RAYSLAM_HD void add_row(const Eigen::Matrix<S, 1, 7>& row, S rr) {
-    int k = 0;
-    for (int i = 0; i < 7; ++i)
-      for (int c = i; c < 7; ++c) v[k++] += row[i] * row[c];
-    for (int i = 0; i < 7; ++i) v[28 + i] += row[i] * rr;
-  }
-  RAYSLAM_HD void add_cost(S c) { v[35] += c; }
-  RAYSLAM_HD void add_correspondence() { v[36] += S(1); }
   RAYSLAM_HD void to_array(double (&out)[kSize]) const {
     for (int k = 0; k < kSize; ++k) out[k] = double(v[k]);
   }
@@ -126,16 +116,16 @@ struct PackedNormalEquations7 {
 /// rank-one update of H and g): the same sums as Jwᵀ·Jw, with only one 7-vector of the Jacobian live at a time,
 /// which keeps a device thread's registers for the 37 accumulators.
 ///
-/// Acc is PackedNormalEquations7<A>. With A = S everything is in S. With A = float and a double model (the CUDA
+/// The sums are in A. With A = S everything is in S. With A = float and a double model (the CUDA
 /// backend's mixed precision), P = T·X_s, the model's residual, Jacobian and √information and each row's ∂r/∂T are
 /// still evaluated in S — ψ(P) − ψ(X_m) cancels (five digits lost in float), and the ray rows' scale column
 /// (I − ψψᵀ)P/‖P‖ is exactly zero, which float would turn into noise in the weakly constrained scale direction —
 /// then the whitened residual, the robust weights (Loss in float), the weighted rows and the 37 sums run in float.
-template <class Model, class Loss, class S, class Acc>
+template <class Model, class Loss, class S, class A>
 RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& loss, robust::Weighting mode,
                                               const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
-                                              const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q, Acc& acc) {
-  using A = typename Acc::RowScalar;
+                                              const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
+                                              PackedNormalEquations7<A>& acc) {
   typename lie::Sim3<S>::ActJacobian J_P_T;
   const Eigen::Matrix<S, 3, 1> P = T.act(Xs, &J_P_T);
   typename Model::Residual r, s;
@@ -145,16 +135,20 @@ RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& lo
   if (!sm::all_finite(w) || !sm::all_finite(J_r_P)) return false;
   const Eigen::Matrix<A, Model::Dim, 1> wa = w.template cast<A>();
   const Eigen::Matrix<A, Model::Dim, 1> rw = robust::irls_weights(loss, wa, mode);
-  acc.add_cost(robust::robust_cost(loss, wa, mode));
+  acc.v[35] += robust::robust_cost(loss, wa, mode);
   for (int d = 0; d < Model::Dim; ++d) {
     // ∂r_d/∂T in S: for the ray rows (I − ψψᵀ)/‖P‖ annihilates the scale column P exactly, which float would replace
     // by rounding noise in the weakly constrained scale direction.
     const Eigen::Matrix<S, 1, 7> J_d = J_r_P.row(d) * J_P_T;
     const A a = A(s[d]) * sm::sqrt(rw[d]);
     const Eigen::Matrix<A, 1, 7> row = a * J_d.template cast<A>();
-    acc.add_row(row, a * A(r[d]));
+    const A rr = a * A(r[d]);
+    int k = 0;
+    for (int i = 0; i < 7; ++i)
+      for (int c = i; c < 7; ++c) acc.v[k++] += row[i] * row[c];
+    for (int i = 0; i < 7; ++i) acc.v[28 + i] += row[i] * rr;
   }
-  acc.add_correspondence();
+  acc.v[36] += A(1);
   return true;
 }
 
