@@ -1,11 +1,46 @@
 #!/usr/bin/env bash
-# Builds .device-carry/prefix (≈ 11 MB, git-ignored) from this machine's Debian packages: the headers and CMake
-# configs of Eigen and doctest and Google Benchmark's library, which the GPU machine lacks. Carry `.device-carry`
-# with the device tool and run scripts/gpu_check.sh there (it finds the prefix and sets LD_LIBRARY_PATH).
+# Fills .device-carry (git-ignored) for the device tool; carry `.device-carry` with it.
+#   scripts/make_device_carry.sh                     the headers and CMake configs of Eigen, doctest and Google
+#                                                    Benchmark's library (≈ 11 MB, in prefix/), which the GPU machine
+#                                                    lacks; run scripts/gpu_check.sh there (it builds on the device)
+#   scripts/make_device_carry.sh --prebuilt BUILD    the GPU binaries of BUILD (a build made here with RAYSLAM_CUDA=ON
+#                                                    for sm_90), every shared library they load (reference BLAS in
+#                                                    place of OpenBLAS, to stay small) and the dynamic loader, in
+#                                                    bin/ and lib/ (≈ 30 MB); run scripts/gpu_prebuilt.sh there —
+#                                                    no device time goes to compiling
 set -euo pipefail
 cd "$(dirname "$0")/.."
-P=.device-carry/prefix
 A=lib/x86_64-linux-gnu
+if [ "${1:-}" = "--prebuilt" ]; then
+  B=${2:?usage: make_device_carry.sh --prebuilt BUILD_DIR}
+  C=.device-carry
+  rm -rf "$C/bin" "$C/lib"
+  mkdir -p "$C/bin" "$C/lib"
+  for t in bench_gpu rayslam-demo test_gpu_foundation_smoke test_gpu_parity test_gpu_system test_cuda_host; do
+    f=$(find "$B" -name $t -type f -executable | head -1)
+    [ -n "$f" ] || { echo "make_device_carry: $t is not built in $B" >&2; exit 1; }
+    cp "$f" "$C/bin/"
+  done
+  strip "$C/bin/"*
+  for b in "$C/bin/"*; do ldd "$b"; done | awk '$3 ~ /^\// {print $3}' | sort -u | while read -r l; do
+    case $(basename "$l") in
+      libblas.so.3) cp -L /usr/$A/blas/libblas.so.3 "$C/lib/" ;;
+      liblapack.so.3) cp -L /usr/$A/lapack/liblapack.so.3 "$C/lib/" ;;
+      libopenblas.so.0) ;;
+      *) cp -L "$l" "$C/lib/" ;;
+    esac
+  done
+  cp -L /lib64/ld-linux-x86-64.so.2 "$C/lib/"
+  cp ../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt "$C/"  # the demo's trajectory
+  for b in "$C/bin/"*; do  # everything resolves inside the carry (the driver's libcuda is loaded at run time)
+    if "$C/lib/ld-linux-x86-64.so.2" --library-path "$C/lib" --list "$b" | grep -q "not found"; then
+      echo "make_device_carry: $b has an unresolved library" >&2; exit 1
+    fi
+  done
+  du -sh "$C/bin" "$C/lib"
+  exit 0
+fi
+P=.device-carry/prefix
 rm -rf "$P"
 mkdir -p "$P/include" "$P/share" "$P/lib/cmake" "$P/$A/cmake"
 cp -r /usr/include/eigen3 "$P/include/"

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Runs GPU binaries built on the development machine (scripts/make_device_carry.sh --prebuilt BUILD_DIR copies them,
+# with every shared library they load and the dynamic loader, into .device-carry), so a short device lease is spent
+# running rather than compiling. Steps in priority order; each step's logs reach ${OUT:-gpu-out}/logs.tgz as soon as it ends.
+#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize]...   (default: test bench demo sanitize)
+set -u
+cd "$(dirname "$0")/.."
+C=$PWD/.device-carry
+DEST=${OUT:-$PWD/gpu-out}
+OUT=/tmp/gpu-logs                   # logs here; after each step all of them go to $DEST/logs.tgz (one file back)
+mkdir -p "$OUT" "$DEST"
+ms() { echo $(( ($(date +%s%N) - $1) / 1000000 )); }
+# The driver's libcuda comes from the device; everything else from the carried libraries, through the carried loader.
+drv=$(ldconfig -p | awk '/libcuda\.so\.1/ {print $NF; exit}')
+LP="$C/lib${drv:+:$(dirname "$drv")}:/usr/local/nvidia/lib64"
+run() { "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" "$@"; }
+nvidia-smi -L | tee "$OUT/device.txt"
+steps=("$@")
+[ ${#steps[@]} -eq 0 ] && steps=(test bench demo sanitize)
+for s in "${steps[@]}"; do
+  case $s in
+    test)
+      for t in test_gpu_foundation_smoke test_gpu_parity test_cuda_host test_gpu_system; do
+        t0=$(date +%s%N)
+        run "$C/bin/$t" > "$OUT/$t.log" 2>&1
+        echo "$t: exit $? in $(ms $t0) ms"
+        grep -h "FAILED\|ERROR\|SKIPPED\|test cases\|assertions" "$OUT/$t.log" | head -12
+      done ;;
+    bench)
+      run "$C/bin/bench_gpu" --benchmark_min_time=0.1 --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
+        --benchmark_out="$OUT/bench_gpu.json" --benchmark_out_format=json > "$OUT/bench_gpu.txt" 2>&1
+      echo "bench_gpu: exit $?"; grep -v "_mean\|_stddev\|_cv" "$OUT/bench_gpu.txt" | tail -40 ;;
+    demo)
+      for pol in cuda seq; do
+        mkdir -p "$OUT/demo_$pol"
+        t0=$(date +%s%N)
+        run "$C/bin/rayslam-demo" --trajectory "$C/fr1_xyz_groundtruth.txt" --policy $pol --frames 80 --width 512 \
+          --height 384 --out "$OUT/demo_$pol" > "$OUT/demo_$pol/stdout.txt" 2> "$OUT/demo_$pol/stderr.txt"
+        echo "demo $pol: exit $? in $(ms $t0) ms"; cat "$OUT/demo_$pol/report.json"; echo
+      done ;;
+    sanitize)
+      for tool in memcheck racecheck; do
+        compute-sanitizer --tool $tool --error-exitcode 9 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" \
+          "$C/bin/test_gpu_parity" --test-case-exclude="CUDA runtime failures*" > "$OUT/sanitizer_$tool.log" 2>&1
+        echo "compute-sanitizer $tool: exit $?"; grep -h "ERROR SUMMARY\|RACECHECK SUMMARY" "$OUT/sanitizer_$tool.log"
+      done ;;
+  esac
+  tar -czf "$DEST/logs.tgz" -C "$OUT" .
+done
