@@ -21,6 +21,10 @@ using GpuPolicy = rayslam::cuda_host::Policy;
 #define GPU_POLICY_NAME "cuda_host::Policy"
 #include "system_parity.hpp"
 
+// The compiled wrapper runs System's host path (its entry points take host views).
+static_assert(!rayslam::slam::detail::resident_front_end<rayslam::cuda_host::Policy>::value,
+              "cuda_host::Policy has no resident front end");
+
 namespace {
 
 rayslam::cuda_host::Context& context() {

@@ -3,6 +3,7 @@
 /// Keyframes of the SLAM system (canonical pointmap, pose, retrieval features) and the directed dense edge built
 /// from one pair prediction.
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <mutex>
@@ -19,7 +20,16 @@
 namespace rayslam {
 namespace slam {
 
+/// A process-wide unique keyframe id (never reused, unlike addresses), for caches of keyframe maps.
+inline std::uint64_t next_keyframe_uid() {
+  static std::atomic<std::uint64_t> n{0};
+  return ++n;
+}
+
 struct Keyframe {
+  std::uint64_t uid = next_keyframe_uid();
+  /// Bumped by every change of map/conf_avg after creation: with uid, says whether a device copy is current.
+  std::uint64_t map_version = 0;
   int frame = 0;
   double timestamp = 0;
   track::CanonicalMap map;     ///< canonical pointmap in the keyframe's frame (fused while it is the current one)

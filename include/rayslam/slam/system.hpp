@@ -30,6 +30,7 @@
 #include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/keyframe_graph.hpp"
+#include "rayslam/slam/resident_front_end.hpp"
 #include "rayslam/slam/task_worker.hpp"
 
 namespace rayslam {
@@ -48,7 +49,8 @@ template <class Predictor, class Model, class Policy = exec::Seq, class Loss = r
 class System {
  public:
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
-      : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss), g_(cfg_.retrieval) {
+      : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss),
+        fe_(detail::make_front_end(policy_)), g_(cfg_.retrieval) {
     RAYSLAM_CHECK(cfg_.width >= 1 && cfg_.height >= 1, "System: image size " << cfg_.width << "x" << cfg_.height);
     RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 0 && cfg_.max_features >= 0,
                   "System: retrieval_k, feature_stride and max_features must be non-negative");
@@ -235,6 +237,8 @@ class System {
   track::TrackResult track_against(const ImagePrediction& Xff, const ImagePrediction& Xkf, const Keyframe& kf,
                                    const std::vector<float>& kf_conf, const lie::Sim3d& T0,
                                    const std::vector<std::int32_t>* init) {
+    if constexpr (kResidentFrontEnd)
+      return fe_.track(cfg_, model_, loss_, Xff, Xkf, kf, kf_conf, T0, init != nullptr);
     const int N = Xff.size();
     idx_.resize(std::size_t(N));
     valid_.resize(std::size_t(N));
@@ -259,6 +263,11 @@ class System {
 
   /// Fuses the keyframe's new prediction Xkf (in the frame's coordinates), moved into the keyframe's frame by T_kf.
   void fuse_into(Keyframe& kf, const ImagePrediction& Xkf, const lie::Sim3d& T_kf) {
+    if constexpr (kResidentFrontEnd) {
+      std::lock_guard<std::mutex> lk(kf.map_mutex);
+      fe_.fuse(cfg_, kf, Xkf, T_kf);
+      return;
+    }
     const int N = Xkf.size();
     fuse_buf_.resize(3 * std::size_t(N));
     for (int n = 0; n < N; ++n) {
@@ -269,6 +278,7 @@ class System {
     track::fuse(exec::seq, cfg_.fusion, kf.map, PointmapView<const float>(fuse_buf_.data(), Xkf.width, Xkf.height),
                 Xkf.conf());
     kf.refresh_conf();
+    ++kf.map_version;
   }
 
   /// Keyframe reuse (SystemConfig::reuse_keyframes): tracks the frame against the best retrieved older keyframes
@@ -322,7 +332,7 @@ class System {
         }
         fuse_into(ckf, p.ji, tr.T_kf);
         T_kf_last_ = tr.T_kf;
-        prev_idx_ = idx_;
+        keep_matches_as_init();
         r.tracking = tr;
         r.outcome = FrameOutcome::reused_keyframe;
         r.keyframe = cur_;
@@ -344,7 +354,7 @@ class System {
     const auto& tr = r.tracking;
     if (tr.status != Status::ok || tr.match_frac < cfg_.tracking.min_match_frac) {
       mode_ = Mode::relocalizing;
-      prev_idx_.clear();
+      drop_matches_init();
       {
         std::lock_guard<std::mutex> l(state_m_);
         records_.push_back({frame, ts, -1, lie::Sim3d(), {}});
@@ -356,7 +366,7 @@ class System {
     }
     T_kf_last_ = tr.T_kf;
     fuse_into(kf, p.ji, tr.T_kf);
-    prev_idx_ = idx_;
+    keep_matches_as_init();
     r.outcome = FrameOutcome::tracked;
     r.keyframe = cur_;
     if (tr.needs_new_keyframe(cfg_.keyframe_threshold)) {
@@ -390,7 +400,7 @@ class System {
         cur_ = k;
       }
       T_kf_last_ = lie::Sim3d();
-      prev_idx_.clear();
+      drop_matches_init();
       r.outcome = FrameOutcome::new_keyframe;
       r.keyframe = k;
       timings_.frontend_s += since(t0);
@@ -485,7 +495,7 @@ class System {
       cur_ = n_new;
     }
     T_kf_last_ = lie::Sim3d();
-    prev_idx_.clear();
+    drop_matches_init();
     mode_ = Mode::tracking;
     timings_.frontend_s += front + since(t0);
     r.outcome = FrameOutcome::relocalized;
@@ -493,6 +503,16 @@ class System {
     r.tracking = best_track;
     schedule({n_new, -1, {}, true});
     return r;
+  }
+
+  /// The last match starts the next frame's matcher / the next match starts from scratch.
+  void keep_matches_as_init() {
+    if constexpr (kResidentFrontEnd) fe_.keep_matches_as_init();
+    else prev_idx_ = idx_;
+  }
+  void drop_matches_init() {
+    if constexpr (kResidentFrontEnd) fe_.drop_matches_init();
+    else prev_idx_.clear();
   }
 
   // ---- backend -------------------------------------------------------------------------------------------------
@@ -624,6 +644,9 @@ class System {
   Model model_;
   Policy policy_;
   Loss loss_;
+  /// Device policies with a resident front end (exec::Cuda) run track_against/fuse_into through it.
+  static constexpr bool kResidentFrontEnd = detail::resident_front_end<Policy>::value;
+  typename detail::resident_front_end<Policy>::type fe_;
 
   // Front end (its thread only; cur_ is also read by the backend, so it is written under state_m_).
   Mode mode_ = Mode::initializing;

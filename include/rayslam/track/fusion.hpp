@@ -132,19 +132,20 @@ void fuse_all(const Policy& policy, FusionOp op, CanonicalMap& map, const Pointm
 }
 }  // namespace detail
 
-/// Fuses (X_new, C_new), both in the keyframe's frame, into `map`. The first call initialises the map.
-template <class Policy>
-void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const PointmapView<const float>& X_new,
-          const ImageView<const float, 1>& C_new, FusionScore score = FusionScore::median) {
-  X_new.check("fuse: X_new");
-  C_new.check("fuse: C_new", X_new.width, X_new.height);
-  const int W = X_new.width, H = X_new.height, N = W * H;
+namespace detail {
+/// track::fuse's bookkeeping, shared with device-resident maps (rayslam/cuda/frontend.cuh): the first call sizes
+/// the map and copies, then the mode decides the per-pixel operation (apply(op) runs it over every pixel), the
+/// counters and best_score's decision (from C_new, on the host).
+template <class Apply>
+void fuse_steps(FusionMode mode, CanonicalMap& map, const ImageView<const float, 1>& C_new, FusionScore score,
+                Apply&& apply) {
+  const int W = C_new.width, H = C_new.height, N = W * H;
   if (map.updates == 0) {
     map.width = W;
     map.height = H;
     map.X.resize(std::size_t(3) * N);
     map.C.resize(std::size_t(N));
-    detail::fuse_all(policy, FusionOp::copy, map, X_new, C_new);
+    apply(FusionOp::copy);
     map.count = 1;
     map.updates = 1;
     map.score = map_score(C_new, score);
@@ -156,13 +157,11 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
   switch (mode) {
     case FusionMode::weighted_pointmap:
     case FusionMode::weighted_spherical:
-      detail::fuse_all(policy, mode == FusionMode::weighted_pointmap ? FusionOp::weighted_pointmap
-                                                                     : FusionOp::weighted_spherical,
-                       map, X_new, C_new);
+      apply(mode == FusionMode::weighted_pointmap ? FusionOp::weighted_pointmap : FusionOp::weighted_spherical);
       ++map.count;
       break;
     case FusionMode::recent:
-      detail::fuse_all(policy, FusionOp::replace, map, X_new, C_new);
+      apply(FusionOp::replace);
       map.count = 1;
       break;
     case FusionMode::first:
@@ -170,17 +169,27 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
     case FusionMode::best_score: {
       const float s = map_score(C_new, score);
       if (s > map.score) {
-        detail::fuse_all(policy, FusionOp::replace, map, X_new, C_new);
+        apply(FusionOp::replace);
         map.score = s;
         map.count = 1;
       }
       break;
     }
     case FusionMode::indep_conf:
-      detail::fuse_all(policy, FusionOp::indep_conf, map, X_new, C_new);
+      apply(FusionOp::indep_conf);
       map.count = 1;
       break;
   }
+}
+}  // namespace detail
+
+/// Fuses (X_new, C_new), both in the keyframe's frame, into `map`. The first call initialises the map.
+template <class Policy>
+void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const PointmapView<const float>& X_new,
+          const ImageView<const float, 1>& C_new, FusionScore score = FusionScore::median) {
+  X_new.check("fuse: X_new");
+  C_new.check("fuse: C_new", X_new.width, X_new.height);
+  detail::fuse_steps(mode, map, C_new, score, [&](FusionOp op) { detail::fuse_all(policy, op, map, X_new, C_new); });
 }
 
 }  // namespace track
