@@ -22,8 +22,8 @@ using GpuPolicy = rayslam::cuda_host::Policy;
 #include "system_parity.hpp"
 
 // The compiled wrapper runs System's host path (its entry points take host views).
-static_assert(!rayslam::slam::detail::resident_front_end<rayslam::cuda_host::Policy>::value,
-              "cuda_host::Policy has no resident front end");
+static_assert(!rayslam::slam::front_end_for<rayslam::cuda_host::Policy>::resident,
+              "cuda_host::Policy runs the host front end");
 
 namespace {
 

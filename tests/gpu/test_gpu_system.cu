@@ -12,45 +12,10 @@ using GpuPolicy = rayslam::exec::Cuda;
 #define GPU_POLICY_NAME "exec::Cuda"
 #include "system_parity.hpp"
 
-static_assert(slam::detail::resident_front_end<exec::Cuda>::value, "exec::Cuda brings a resident front end");
-static_assert(!slam::detail::resident_front_end<exec::Seq>::value, "exec::seq runs System's host path");
+static_assert(slam::front_end_for<exec::Cuda>::resident, "exec::Cuda brings a resident front end");
+static_assert(!slam::front_end_for<exec::Seq>::resident, "exec::seq runs the host front end");
 
 namespace {
-
-/// System's host path for one frame (track_against, then fuse_into) on exec::seq.
-track::TrackResult host_frame(const slam::SystemConfig& cfg, const residual::RayDistance<double>& model,
-                              const slam::PairPrediction& p, slam::Keyframe& kf, const lie::Sim3d& T0,
-                              std::vector<std::int32_t>& prev) {
-  const int N = p.ii.size();
-  const std::size_t n_px = static_cast<std::size_t>(N);
-  std::vector<std::int32_t> idx(n_px);
-  std::vector<std::uint8_t> valid(n_px);
-  std::vector<float> q(n_px), psub(2 * n_px);
-  match::MatchWorkspace ws;
-  match::match_into(exec::seq, cfg.matching, p.ii.points(), p.ji.points(), p.ii.desc(), p.ji.desc(),
-                    prev.size() == std::size_t(N) ? prev.data() : nullptr, idx.data(), valid.data(), psub.data(), ws);
-  for (std::size_t n = 0; n < n_px; ++n) q[n] = std::sqrt(p.ii.Q[std::size_t(idx[n])] * p.ji.Q[n]);
-  track::TrackInput in;
-  in.X_frame = p.ii.points();
-  in.C_frame = p.ii.conf();
-  in.X_kf = PointmapView<const float>(kf.map.X.data(), kf.map.width, kf.map.height);
-  in.C_kf = ImageView<const float, 1>(kf.conf_avg.data(), kf.map.width, kf.map.height);
-  in.idx = idx.data();
-  in.valid = valid.data();
-  in.q = q.data();
-  in.p_sub = psub.data();
-  const track::TrackResult tr = track::track(exec::seq, cfg.tracking, model, robust::Huber<double>{}, in, T0);
-  std::vector<float> moved(3 * n_px);
-  for (int n = 0; n < N; ++n) {
-    const Eigen::Vector3d x = tr.T_kf.act(point_at(p.ji.points(), n).cast<double>());
-    for (int c = 0; c < 3; ++c) moved[3 * std::size_t(n) + std::size_t(c)] = float(x[c]);
-  }
-  track::fuse(exec::seq, cfg.fusion, kf.map, PointmapView<const float>(moved.data(), p.ii.width, p.ii.height),
-              p.ji.conf());
-  kf.refresh_conf();
-  prev = idx;
-  return tr;
-}
 
 double largest_difference(const std::vector<float>& a, const std::vector<float>& b) {
   REQUIRE(a.size() == b.size());
@@ -80,8 +45,8 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     k->refresh_conf();
   }
   cuda::Context ctx;
+  slam::HostFrontEnd<exec::Seq> host{exec::seq};
   cuda::ResidentFrontEnd fe{exec::Cuda(ctx)};
-  std::vector<std::int32_t> prev;
   lie::Sim3d Th, Td;
   for (int f = 1; f < int(poses.size()); ++f) {
     CAPTURE(f);
@@ -92,12 +57,12 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
       }
     }
     const slam::PairPrediction p = net.pair(f, 0);
-    const track::TrackResult th = host_frame(cfg, model, p, kh, Th, prev);
-    const track::TrackResult td = fe.track(cfg, model, robust::Huber<double>{}, p.ii, p.ji, kd, kd.conf_avg, Td, f > 1);
-    {
-      std::lock_guard<std::mutex> l(kd.map_mutex);
-      fe.fuse(cfg, kd, p.ji, td.T_kf);
-    }
+    const robust::Huber<double> loss;
+    const track::TrackResult th = host.track(cfg, model, loss, p.ii, p.ji, kh, kh.conf_avg, Th, true);
+    const track::TrackResult td = fe.track(cfg, model, loss, p.ii, p.ji, kd, kd.conf_avg, Td, true);
+    host.fuse(cfg, kh, p.ji, th.T_kf);
+    fe.fuse(cfg, kd, p.ji, td.T_kf);
+    host.keep_matches_as_init();
     fe.keep_matches_as_init();
     Th = th.T_kf;
     Td = td.T_kf;
@@ -117,6 +82,7 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     CHECK(kd.map.updates == kh.map.updates);
   }
   CHECK(kd.map_version == 1 + 7);  // one edit, seven fusions
+  CHECK(kh.map_version == kd.map_version);
 }
 
 int main(int argc, char** argv) {

@@ -7,8 +7,10 @@
 /// export and culling read stays current. The per-pixel arithmetic is the host path's (match_pixel,
 /// accumulate_pose_packed, Sim3::act then fuse_pixel, C/N), so both give the same frames.
 ///
-/// System finds it through make_resident_front_end(policy) (argument-dependent lookup; slam/resident_front_end.hpp).
+/// The interface is slam::HostFrontEnd's (slam/front_end.hpp); System finds this one through
+/// make_resident_front_end(policy) (argument-dependent lookup, slam::front_end_for).
 #include <cstdint>
+#include <mutex>
 #include <utility>
 #include <vector>
 
@@ -115,8 +117,8 @@ class ResidentFrontEnd {
     return track_device(ctx, cfg.tracking, model, loss, in, T0);
   }
 
-  /// Fuses Xkf moved by T_kf into kf's map (System::fuse_into's contract; the caller holds kf.map_mutex): on the
-  /// device when kf's map is the resident one, then the map and C/N come back into kf.map and kf.conf_avg.
+  /// Fuses Xkf moved by T_kf into kf's map on the device (uploading kf's map first unless it is the resident one);
+  /// the map and C/N come back into kf.map and kf.conf_avg, under kf.map_mutex.
   void fuse(const slam::SystemConfig& cfg, slam::Keyframe& kf, const slam::ImagePrediction& Xkf,
             const lie::Sim3d& T_kf) {
     const int W = Xkf.width, H = Xkf.height, N = W * H;
@@ -124,6 +126,7 @@ class ResidentFrontEnd {
                   "front end: fusing a " << W << "x" << H << " prediction into a " << kf.map.width << "x"
                                          << kf.map.height << " map");
     Context& ctx = policy_.context();
+    std::lock_guard<std::mutex> map_lock(kf.map_mutex);
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
     if (kf_pred_source_ != Xkf.X.data()) kf_pred_.upload(Xkf, st);  // not the prediction track() just uploaded

@@ -30,7 +30,7 @@
 #include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/keyframe_graph.hpp"
-#include "rayslam/slam/resident_front_end.hpp"
+#include "rayslam/slam/front_end.hpp"
 #include "rayslam/slam/task_worker.hpp"
 
 namespace rayslam {
@@ -50,7 +50,7 @@ class System {
  public:
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
       : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss),
-        fe_(detail::make_front_end(policy_)), g_(cfg_.retrieval) {
+        fe_(front_end_for<Policy>::make(policy_)), g_(cfg_.retrieval) {
     RAYSLAM_CHECK(cfg_.width >= 1 && cfg_.height >= 1, "System: image size " << cfg_.width << "x" << cfg_.height);
     RAYSLAM_CHECK(cfg_.retrieval_k >= 0 && cfg_.feature_stride >= 0 && cfg_.max_features >= 0,
                   "System: retrieval_k, feature_stride and max_features must be non-negative");
@@ -233,53 +233,15 @@ class System {
     return r;
   }
 
-  /// Matches the keyframe's pixels into the frame and tracks T_kf_f; fills idx/valid/q/p_sub.
+  /// Matches the keyframe's pixels into the frame and tracks T_kf_f (front_end.hpp); use_init: from the matches
+  /// of the previous frame, when kept.
   track::TrackResult track_against(const ImagePrediction& Xff, const ImagePrediction& Xkf, const Keyframe& kf,
-                                   const std::vector<float>& kf_conf, const lie::Sim3d& T0,
-                                   const std::vector<std::int32_t>* init) {
-    if constexpr (kResidentFrontEnd)
-      return fe_.track(cfg_, model_, loss_, Xff, Xkf, kf, kf_conf, T0, init != nullptr);
-    const int N = Xff.size();
-    idx_.resize(std::size_t(N));
-    valid_.resize(std::size_t(N));
-    q_.resize(std::size_t(N));
-    psub_.resize(2 * std::size_t(N));
-    match::match_into(policy_, cfg_.matching, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(),
-                      init && init->size() == std::size_t(N) ? init->data() : nullptr, idx_.data(), valid_.data(),
-                      psub_.data(), mws_);
-    for (int n = 0; n < N; ++n)
-      q_[std::size_t(n)] = std::sqrt(Xff.Q[std::size_t(idx_[std::size_t(n)])] * Xkf.Q[std::size_t(n)]);
-    track::TrackInput in;
-    in.X_frame = Xff.points();
-    in.C_frame = Xff.conf();
-    in.X_kf = PointmapView<const float>(kf.map.X.data(), kf.map.width, kf.map.height);
-    in.C_kf = ImageView<const float, 1>(kf_conf.data(), kf.map.width, kf.map.height);
-    in.idx = idx_.data();
-    in.valid = valid_.data();
-    in.q = q_.data();
-    in.p_sub = cfg_.subpixel ? psub_.data() : nullptr;
-    return track::track(policy_, cfg_.tracking, model_, loss_, in, T0, &tws_);
+                                   const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
+    return fe_.track(cfg_, model_, loss_, Xff, Xkf, kf, kf_conf, T0, use_init);
   }
 
   /// Fuses the keyframe's new prediction Xkf (in the frame's coordinates), moved into the keyframe's frame by T_kf.
-  void fuse_into(Keyframe& kf, const ImagePrediction& Xkf, const lie::Sim3d& T_kf) {
-    if constexpr (kResidentFrontEnd) {
-      std::lock_guard<std::mutex> lk(kf.map_mutex);
-      fe_.fuse(cfg_, kf, Xkf, T_kf);
-      return;
-    }
-    const int N = Xkf.size();
-    fuse_buf_.resize(3 * std::size_t(N));
-    for (int n = 0; n < N; ++n) {
-      const Eigen::Vector3d x = T_kf.act(point_at(Xkf.points(), n).cast<double>());
-      for (int c = 0; c < 3; ++c) fuse_buf_[3 * std::size_t(n) + std::size_t(c)] = float(x[c]);
-    }
-    std::lock_guard<std::mutex> lk(kf.map_mutex);
-    track::fuse(exec::seq, cfg_.fusion, kf.map, PointmapView<const float>(fuse_buf_.data(), Xkf.width, Xkf.height),
-                Xkf.conf());
-    kf.refresh_conf();
-    ++kf.map_version;
-  }
+  void fuse_into(Keyframe& kf, const ImagePrediction& Xkf, const lie::Sim3d& T_kf) { fe_.fuse(cfg_, kf, Xkf, T_kf); }
 
   /// Keyframe reuse (SystemConfig::reuse_keyframes): tracks the frame against the best retrieved older keyframes
   /// from the pose the current estimate predicts; on a good track switches to that keyframe and fills r. `Xff` is
@@ -313,7 +275,7 @@ class System {
         std::lock_guard<std::mutex> lk(ckf.map_mutex);
         conf = ckf.conf_avg;
       }
-      const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, nullptr);
+      const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, false);
       // A good track: converged (a reuse that ran out of iterations would fuse a wrong pose into an old keyframe's
       // map for good) and covering the view.
       if (tr.status == Status::ok && tr.iterations < cfg_.tracking.max_iters &&
@@ -350,7 +312,7 @@ class System {
     const PairPrediction p = predict_pair(frame, kf.frame);
     auto t0 = clock::now();
     FrameResult r;
-    r.tracking = track_against(p.ii, p.ji, kf, kf.conf_avg, T_kf_last_, &prev_idx_);
+    r.tracking = track_against(p.ii, p.ji, kf, kf.conf_avg, T_kf_last_, true);
     const auto& tr = r.tracking;
     if (tr.status != Status::ok || tr.match_frac < cfg_.tracking.min_match_frac) {
       mode_ = Mode::relocalizing;
@@ -455,7 +417,7 @@ class System {
           {
             std::lock_guard<std::mutex> lk(ckf.map_mutex);
             conf = ckf.conf_avg;
-            best_track = track_against(p2.ii, p2.ji, ckf, conf, lie::Sim3d(), nullptr);
+            best_track = track_against(p2.ii, p2.ji, ckf, conf, lie::Sim3d(), false);
           }
         }
         accepted.push_back(std::move(a));
@@ -506,14 +468,8 @@ class System {
   }
 
   /// The last match starts the next frame's matcher / the next match starts from scratch.
-  void keep_matches_as_init() {
-    if constexpr (kResidentFrontEnd) fe_.keep_matches_as_init();
-    else prev_idx_ = idx_;
-  }
-  void drop_matches_init() {
-    if constexpr (kResidentFrontEnd) fe_.drop_matches_init();
-    else prev_idx_.clear();
-  }
+  void keep_matches_as_init() { fe_.keep_matches_as_init(); }
+  void drop_matches_init() { fe_.drop_matches_init(); }
 
   // ---- backend -------------------------------------------------------------------------------------------------
 
@@ -644,19 +600,13 @@ class System {
   Model model_;
   Policy policy_;
   Loss loss_;
-  /// Device policies with a resident front end (exec::Cuda) run track_against/fuse_into through it.
-  static constexpr bool kResidentFrontEnd = detail::resident_front_end<Policy>::value;
-  typename detail::resident_front_end<Policy>::type fe_;
+  typename front_end_for<Policy>::type fe_;  ///< match, track, fuse (the front end thread's)
 
   // Front end (its thread only; cur_ is also read by the backend, so it is written under state_m_).
   Mode mode_ = Mode::initializing;
   int cur_ = -1;
   lie::Sim3d T_kf_last_;
-  std::vector<std::int32_t> prev_idx_, idx_;
-  std::vector<std::uint8_t> valid_;
-  std::vector<float> q_, psub_, fuse_buf_;
-  match::MatchWorkspace mws_;
-  track::TrackWorkspace tws_;
+  match::MatchWorkspace mws_;  ///< relocalisation's edges
   Timings timings_;
 
   // Shared state (state_m_).
