@@ -9,6 +9,7 @@
 #include <random>
 #include <vector>
 
+#include "rayslam/core/uid.hpp"
 #include "rayslam/cuda.cuh"
 #include "rayslam/residual/models.hpp"
 #include "support/synth_pairs.hpp"
@@ -406,6 +407,54 @@ TEST_CASE("cuda backend blocks equal the CPU's per edge (all-double to rounding,
   const auto cb = solve::dense_marginal_covariances(gpu, prm, residual::RayDistance<double>{}, robust::Huber<double>{},
                                                     kfs, ptrs, b.T_init, {1, 2});
   for (std::size_t k = 0; k < ca.size(); ++k) CHECK((ca[k] - cb[k]).norm() <= 1e-4 * ca[k].norm());
+}
+
+TEST_CASE("cuda backend keeps keyframes and edges with uids on the device between optimisations") {
+  const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard(), W, H);
+  const BackendSetup b = backend_setup(P);
+  std::vector<solve::DenseKeyframe> kfs = b.views();
+  for (auto& k : kfs) k.uid = next_uid();
+  std::vector<solve::DenseEdge> edges = b.edges;
+  for (auto& e : edges) e.uid = next_uid();
+  std::vector<const solve::DenseEdge*> ep;
+  for (const auto& e : edges) ep.push_back(&e);
+  cuda::Context ctx;  // its own store
+  const exec::Cuda gpu(ctx);
+  const solve::DenseBackendParams prm;
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  auto largest = [](const std::vector<Sim3d>& a, const std::vector<Sim3d>& c) {
+    double d = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) d = std::max(d, (a[k].params() - c[k].params()).cwiseAbs().maxCoeff());
+    return d;
+  };
+  std::vector<Sim3d> Ta = b.T_init, Tb = b.T_init;
+  solve::optimize_dense(gpu, prm, model, loss, kfs, ep, Ta);
+  CHECK(ctx.resident().size() == 3 * 2 + 6 * 4);  // X and C per keyframe; idx, valid, q, p_sub per edge
+  solve::optimize_dense(gpu, prm, model, loss, kfs, ep, Tb);  // from the kept copies
+  CHECK(ctx.resident().size() == 3 * 2 + 6 * 4);
+  CHECK(largest(Ta, Tb) == 0.0);
+
+  // Keyframe 1's map changes (new data, new version): the device copy is replaced, the result follows the CPU's.
+  std::vector<float> X1(b.kf[1].X);
+  for (float& x : X1) x *= 1.01f;
+  kfs[1].X = PointmapView<const float>(X1.data(), kfs[1].X.width, kfs[1].X.height);
+  kfs[1].version = 1;
+  std::vector<Sim3d> Tc = b.T_init, Td = b.T_init;
+  solve::optimize_dense(exec::seq, prm, model, loss, kfs, ep, Tc);
+  solve::optimize_dense(gpu, prm, model, loss, kfs, ep, Td);
+  MESSAGE("after the change: CPU/GPU largest pose difference " << largest(Tc, Td) << ", before/after " << largest(Ta, Td));
+  CHECK(largest(Tc, Td) < 1e-5);
+  CHECK(largest(Ta, Td) > 1e-4);
+
+  // An optimisation over a subset: the store keeps what it used (keyframes 0 and 1, the two edges between them).
+  std::vector<const solve::DenseEdge*> sub;
+  for (const auto& e : edges)
+    if (e.i < 2 && e.j < 2) sub.push_back(&e);
+  REQUIRE(sub.size() == 2);
+  std::vector<Sim3d> Te = b.T_init;
+  solve::optimize_dense(gpu, prm, model, loss, kfs, sub, Te);
+  CHECK(ctx.resident().size() == 2 * 2 + 2 * 4);
 }
 
 int main(int argc, char** argv) {

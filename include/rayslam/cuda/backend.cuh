@@ -249,8 +249,8 @@ class DenseLinearizer {
     return out;
   }
 
-  /// Device copies this linearizer owns (host uploads); kept alive with it.
-  std::vector<DeviceBuffer<unsigned char>>& owned() { return owned_; }
+  /// Device copies this linearizer holds (host uploads, shared with the context's ResidentStore); kept alive with it.
+  std::vector<ResidentStore::Buffer>& owned() { return owned_; }
 
  private:
   /// The pose-independent correspondences of every edge (evaluated in the model's scalar, stored as Corr), prepared
@@ -286,7 +286,7 @@ class DenseLinearizer {
   DeviceBuffer<DeviceEdgeView> dedges_;
   std::vector<int> sizes_;
   DeviceBuffer<int> dsizes_;
-  std::vector<DeviceBuffer<unsigned char>> owned_;
+  std::vector<ResidentStore::Buffer> owned_;
   int bpe_ = 1, maxN_ = 0, min_blocks_ = 1;
   // The prepared correspondences (mutable: linearize() is logically const and prepares on first use).
   mutable DeviceBuffer<unsigned char> corr_;  // TrackCorrespondence or EdgeCorrespondenceF (cudaMalloc aligns for both)
@@ -297,41 +297,47 @@ class DenseLinearizer {
   mutable bool prepared_ = false;
 };
 
-/// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: uploads the keyframes the active edges
-/// use and the edges' arrays once, for all iterations.
+/// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: the keyframes the active edges use and the
+/// edges' arrays on the device for all iterations. Keyframes and edges with a uid (System's do) stay in the
+/// context's ResidentStore between optimisations and are uploaded only when new or changed (a keyframe's version);
+/// the store then keeps what this optimisation uses and lets the rest go.
 inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve::DenseBackendParams& prm,
                                                const std::vector<solve::DenseKeyframe>& kfs,
                                                const std::vector<const solve::DenseEdge*>& active) {
   Context& ctx = policy.context();
-  std::vector<DeviceBuffer<unsigned char>> owned;
+  std::vector<ResidentStore::Buffer> owned;
   std::vector<std::pair<PointmapView<const float>, ImageView<const float, 1>>> dk(kfs.size());
   std::vector<bool> need(kfs.size(), false);
   for (const auto* e : active) need[std::size_t(e->i)] = need[std::size_t(e->j)] = true;
   std::vector<DeviceEdgeView> views;
   views.reserve(active.size());
+  enum Kind : int { kf_X, kf_C, edge_idx, edge_valid, edge_q, edge_p_sub };
   {
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    auto put = [&](const void* src, std::size_t bytes) -> unsigned char* {
-      if (!src || bytes == 0) return nullptr;
-      owned.emplace_back(bytes);
-      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(owned.back().data(), src, bytes, cudaMemcpyHostToDevice, st));
-      return owned.back().data();
+    ResidentStore& store = ctx.resident();
+    auto put = [&](int kind, std::uint64_t uid, const auto& v) -> const void* {
+      const std::size_t bytes = v.size() * sizeof(v[0]);
+      if (bytes == 0) return nullptr;
+      owned.push_back(store.get(kind, uid, 0, bytes, [&](unsigned char* d) {
+        RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, v.data(), bytes, cudaMemcpyHostToDevice, st));
+      }));
+      return owned.back()->data();
     };
-    auto put_view = [&](const auto& v) {
+    auto put_view = [&](int kind, const solve::DenseKeyframe& k, const auto& v) {
       using V = std::decay_t<decltype(v)>;
       using T = std::remove_const_t<typename V::Element>;
       const std::size_t row = std::size_t(v.width) * V::channels;
-      owned.emplace_back(row * std::size_t(v.height) * sizeof(T));
-      RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(owned.back().data(), row * sizeof(T), v.data,
-                                           std::size_t(v.row_stride) * sizeof(T), row * sizeof(T),
-                                           std::size_t(v.height), cudaMemcpyHostToDevice, st));
-      return ImageView<const T, V::channels>(reinterpret_cast<const T*>(owned.back().data()), v.width, v.height);
+      owned.push_back(store.get(kind, k.uid, k.version, row * std::size_t(v.height) * sizeof(T), [&](unsigned char* d) {
+        RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(d, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
+                                             row * sizeof(T), std::size_t(v.height), cudaMemcpyHostToDevice, st));
+      }));
+      return ImageView<const T, V::channels>(reinterpret_cast<const T*>(owned.back()->data()), v.width, v.height);
     };
     for (std::size_t k = 0; k < kfs.size(); ++k) {
       if (!need[k]) continue;
       kfs[k].C.check("dense backend: keyframe confidence", kfs[k].X.width, kfs[k].X.height);
-      dk[k] = {put_view(kfs[k].X), put_view(kfs[k].C)};
+      dk[k] = {put_view(kf_X, kfs[k], kfs[k].X), put_view(kf_C, kfs[k], kfs[k].C)};
     }
     for (const auto* e : active) {
       DeviceEdgeView v;
@@ -341,13 +347,13 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       v.Ci = dk[std::size_t(e->i)].second;
       v.Xj = dk[std::size_t(e->j)].first;
       v.Cj = dk[std::size_t(e->j)].second;
-      v.idx = reinterpret_cast<const std::int32_t*>(put(e->idx.data(), e->idx.size() * sizeof(std::int32_t)));
-      v.valid = reinterpret_cast<const std::uint8_t*>(put(e->valid.data(), e->valid.size()));
-      v.q = reinterpret_cast<const float*>(put(e->q.data(), e->q.size() * sizeof(float)));
-      v.p_sub = e->p_sub.empty() ? nullptr
-                                 : reinterpret_cast<const float*>(put(e->p_sub.data(), e->p_sub.size() * sizeof(float)));
+      v.idx = static_cast<const std::int32_t*>(put(edge_idx, e->uid, e->idx));
+      v.valid = static_cast<const std::uint8_t*>(put(edge_valid, e->uid, e->valid));
+      v.q = static_cast<const float*>(put(edge_q, e->uid, e->q));
+      v.p_sub = static_cast<const float*>(put(edge_p_sub, e->uid, e->p_sub));
       views.push_back(v);
     }
+    store.keep_only_used();
     ctx.synchronize();
   }  // the linearizer's constructor takes the lock itself
   DenseLinearizer lin(ctx, prm, std::move(views));

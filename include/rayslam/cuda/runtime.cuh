@@ -14,7 +14,10 @@
 #include <cuda_runtime.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <cstring>
+#include <map>
+#include <memory>
 #include <mutex>
 #include <sstream>
 #include <string>
@@ -152,6 +155,56 @@ enum class Slot : int {
   count
 };
 
+/// Device copies of host data kept between calls, keyed by (kind, uid) with a version (core/uid.hpp: keyframes' maps
+/// and dense edges carry uids). Buffers are shared: a holder keeps its copy alive after the store lets it go.
+class ResidentStore {
+ public:
+  using Buffer = std::shared_ptr<DeviceBuffer<unsigned char>>;
+
+  /// The kept copy of (kind, uid) if it has `version` and `bytes`, else a new one filled by fill(device pointer)
+  /// and kept (uid 0: never kept). Marks it used.
+  template <class Fill>
+  Buffer get(int kind, std::uint64_t uid, std::uint64_t version, std::size_t bytes, Fill&& fill) {
+    if (uid != 0) {
+      const auto it = entries_.find({kind, uid});
+      if (it != entries_.end() && it->second.version == version && it->second.buffer->capacity() == bytes) {
+        it->second.used = true;
+        return it->second.buffer;
+      }
+    }
+    Buffer b = std::make_shared<DeviceBuffer<unsigned char>>(bytes);
+    fill(b->data());
+    if (uid != 0) entries_[{kind, uid}] = Entry{version, b, true};
+    return b;
+  }
+  /// Lets go of the copies not asked for since the last call (the store then holds what the latest user needed).
+  void keep_only_used() {
+    for (auto it = entries_.begin(); it != entries_.end();) {
+      if (!it->second.used) {
+        it = entries_.erase(it);
+      } else {
+        it->second.used = false;
+        ++it;
+      }
+    }
+  }
+  void clear() { entries_.clear(); }
+  std::size_t bytes() const {
+    std::size_t n = 0;
+    for (const auto& e : entries_) n += e.second.buffer->capacity();
+    return n;
+  }
+  std::size_t size() const { return entries_.size(); }
+
+ private:
+  struct Entry {
+    std::uint64_t version = 0;
+    Buffer buffer;
+    bool used = false;
+  };
+  std::map<std::pair<int, std::uint64_t>, Entry> entries_;
+};
+
 /// A device, a stream on it, and scratch memory reused across calls. Not copyable; policies hold a pointer.
 class Context {
  public:
@@ -191,6 +244,9 @@ class Context {
   T* scratch(Slot s, std::size_t n) {
     return reinterpret_cast<T*>(slots_[int(s)].reserve(n * sizeof(T) + 1));
   }
+  /// Device copies kept between calls (the dense backend's keyframes and edges). Use under acquire().
+  ResidentStore& resident() { return resident_; }
+
   template <class T>
   T* pinned(std::size_t n) {
     return reinterpret_cast<T*>(pinned_.reserve(n * sizeof(T) + 1));
@@ -223,6 +279,7 @@ class Context {
   mutable std::mutex mutex_;
   DeviceBuffer<unsigned char> slots_[int(Slot::count)];
   PinnedBuffer<unsigned char> pinned_;
+  ResidentStore resident_;
 };
 
 /// The CUDA execution policy: a pointer to a context (exec::DevicePolicy).

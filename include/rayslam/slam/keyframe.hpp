@@ -3,13 +3,13 @@
 /// Keyframes of the SLAM system (canonical pointmap, pose, retrieval features) and the directed dense edge built
 /// from one pair prediction.
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <mutex>
 #include <numeric>
 #include <vector>
 
+#include "rayslam/core/uid.hpp"
 #include "rayslam/graph/kmeans.hpp"
 #include "rayslam/match/match.hpp"
 #include "rayslam/slam/config.hpp"
@@ -20,14 +20,8 @@
 namespace rayslam {
 namespace slam {
 
-/// A process-wide unique keyframe id (never reused, unlike addresses), for caches of keyframe maps.
-inline std::uint64_t next_keyframe_uid() {
-  static std::atomic<std::uint64_t> n{0};
-  return ++n;
-}
-
 struct Keyframe {
-  std::uint64_t uid = next_keyframe_uid();
+  std::uint64_t uid = next_uid();  ///< process-wide unique (core/uid.hpp), for device copies of the map
   /// Bumped by every change of map/conf_avg after creation: with uid, says whether a device copy is current.
   std::uint64_t map_version = 0;
   int frame = 0;
@@ -45,7 +39,7 @@ struct Keyframe {
   }
   solve::DenseKeyframe view() const {
     return {PointmapView<const float>(map.X.data(), map.width, map.height),
-            ImageView<const float, 1>(conf_avg.data(), map.width, map.height)};
+            ImageView<const float, 1>(conf_avg.data(), map.width, map.height), uid, map_version};
   }
 };
 
@@ -101,6 +95,7 @@ DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const Pai
                         match::MatchWorkspace& ws) {
   const int N = p.ii.size();
   DirectedEdge d;
+  d.edge.uid = next_uid();
   d.edge.i = i;
   d.edge.j = j;
   d.edge.idx.resize(std::size_t(N));

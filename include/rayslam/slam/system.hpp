@@ -575,6 +575,8 @@ class System {
         std::lock_guard<std::mutex> lk(kfs[k]->map_mutex);
         copy.map = kfs[k]->map;
         copy.conf_avg = kfs[k]->conf_avg;
+        copy.uid = kfs[k]->uid;  // the same data: a device copy kept from the last run still serves
+        copy.map_version = kfs[k]->map_version;
         views[k] = copy.view();
       } else {
         views[k] = kfs[k]->view();

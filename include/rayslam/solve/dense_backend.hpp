@@ -32,12 +32,18 @@ namespace rayslam {
 namespace solve {
 
 /// A keyframe's canonical pointmap (its own frame) and average confidence C/N.
+/// A keyframe's canonical map and confidence (views). uid ≠ 0 (core/uid.hpp) with a version lets device policies
+/// keep their copy between optimisations: the same (uid, version) promises the same data.
 struct DenseKeyframe {
   PointmapView<const float> X;
   ImageView<const float, 1> C;
+  std::uint64_t uid = 0, version = 0;
 };
 
+/// A directed dense edge. uid ≠ 0 (core/uid.hpp) promises that the arrays stay as they are while the edge keeps
+/// it (device policies then keep their copy between optimisations); give an edited edge a new uid.
 struct DenseEdge {
+  std::uint64_t uid = 0;
   int i = 0, j = 0;                 ///< measurement keyframe i, source keyframe j
   std::vector<std::int32_t> idx;    ///< per pixel of j: pixel in i
   std::vector<std::uint8_t> valid;  ///< per pixel of j
