@@ -3,7 +3,10 @@
 #define DOCTEST_CONFIG_IMPLEMENT
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <cstdio>
+#include <limits>
+#include <string>
 
 #include "rayslam/cuda.cuh"
 
@@ -83,6 +86,81 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
   }
   CHECK(kd.map_version == 1 + 7);  // one edit, seven fusions
   CHECK(kh.map_version == kd.map_version);
+}
+
+TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equals exec::seq on host ones") {
+  const auto poses = sweep(24);
+  std::vector<Eigen::Vector3d> c;
+  for (const auto& p : poses) c.push_back(p.translation());
+  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
+                           synth::NoiseModel::standard(), 3);
+  const residual::RayDistance<double> model;
+  const Run a = run(P, poses, model, exec::seq, false);
+
+  synth::Network host_net(P, poses);
+  cuda::Context ctx;
+  cuda::UploadingPredictor<synth::Network> net(host_net, ctx);
+  slam::SystemConfig cfg;
+  cfg.width = W;
+  cfg.height = H;
+  cfg.feature_stride = 8;
+  slam::System<cuda::UploadingPredictor<synth::Network>, residual::RayDistance<double>, exec::Cuda> sys(
+      net, cfg, model, exec::Cuda(ctx));
+  for (int f = 0; f < int(poses.size()); ++f) sys.process(f, double(f));
+  std::vector<io::StampedPose> gt, est;
+  double worst = 0;
+  const auto frames = sys.frame_poses();
+  REQUIRE(frames.size() == a.frames.size());
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    est.push_back({frames[k].timestamp, lie::SE3d(frames[k].T_WC.so3(), frames[k].T_WC.translation())});
+    gt.push_back({double(k), poses[k]});
+    worst = std::max(worst, (frames[k].T_WC.params() - a.frames[k].params()).cwiseAbs().maxCoeff());
+  }
+  const double ate = eval::trajectory_ate(gt, est, eval::Alignment::sim3).error.rmse;
+  MESSAGE("device predictions: keyframes " << a.keyframes << " / " << sys.num_keyframes() << ", edges " << a.edges
+                                           << " / " << sys.state().edges.size() << ", ATE " << a.ate << " / " << ate
+                                           << " m, largest pose parameter difference " << worst << ", upload "
+                                           << net.upload_s() << " s");
+  CHECK(sys.num_keyframes() == a.keyframes);
+  CHECK(int(sys.state().edges.size()) == a.edges);
+  CHECK(std::abs(ate - a.ate) < 1e-4);
+  CHECK(worst < 1e-5);
+}
+
+TEST_CASE("check_prediction names a device prediction's first bad pixel as ImagePrediction::check does") {
+  const auto poses = sweep(2);
+  const synth::Predictor P(synth::Scene::around({poses[0].translation()}, 3, 1.5),
+                           synth::ImagingModel::pinhole(W, H, 0.8 * W), synth::NoiseModel::standard(), 3);
+  synth::Network net(P, poses);
+  cuda::Context ctx;
+  slam::ImagePrediction h = net.pair(1, 0).ii;
+  CHECK_NOTHROW(cuda::check_prediction(cuda::DeviceImagePrediction(ctx, h), W, H, "pair"));
+  CHECK_THROWS_WITH_AS(cuda::check_prediction(cuda::DeviceImagePrediction(ctx, h), W + 1, H, "pair"),
+                       doctest::Contains("expected"), Error);
+  auto message = [](auto&& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      return m.substr(m.find("pair:"));  // without the file and line
+    }
+    return std::string("no error");
+  };
+  const int bad[3] = {W * 7 + 5, W * 40 + 90, W * 3 + 2};
+  for (int kind = 0; kind < 3; ++kind) {
+    slam::ImagePrediction b = h;
+    const std::size_t k = std::size_t(bad[kind]);
+    if (kind == 0) b.Q[k] = -1.f;                                                       // negative confidence
+    if (kind == 1) b.X[3 * k + 1] = std::numeric_limits<float>::quiet_NaN();            // NaN point, C > 0
+    if (kind == 2) b.D[std::size_t(slam::ImagePrediction::desc_dim) * k + 3] = INFINITY;  // bad descriptor
+    if (kind == 1) b.C[k] = 2.f;
+    if (kind == 2) b.D[std::size_t(slam::ImagePrediction::desc_dim) * (k + W) + 1] = INFINITY;  // a later one
+    const std::string host = message([&] { b.check(W, H, "pair"); });
+    const std::string dev = message([&] { cuda::check_prediction(cuda::DeviceImagePrediction(ctx, b), W, H, "pair"); });
+    CAPTURE(kind);
+    CHECK(host != "no error");
+    CHECK(dev == host);
+  }
 }
 
 int main(int argc, char** argv) {

@@ -1,7 +1,7 @@
 #pragma once
 /// \file frontend.cuh
 /// slam::System's per-frame steps under exec::Cuda with their data kept on the device: the frame's pair prediction
-/// is uploaded once, then matching (from the previous frame's matches), q = √(Q_f[idx]·Q_k), tracking and fusion
+/// is uploaded once (or read where it is: device predictions, prediction.cuh), then matching (from the previous frame's matches), q = √(Q_f[idx]·Q_k), tracking and fusion
 /// into the current keyframe's map read it there; the keyframe's map stays resident between frames (keyed by
 /// Keyframe::uid and map_version) and only the fused map comes back, so the host copy that the backend, the map
 /// export and culling read stays current. The per-pixel arithmetic is the host path's (match_pixel,
@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "rayslam/cuda/match.cuh"
+#include "rayslam/cuda/prediction.cuh"
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/cuda/track.cuh"
 #include "rayslam/slam/config.hpp"
@@ -25,13 +26,6 @@
 namespace rayslam {
 namespace cuda {
 namespace kernels {
-
-/// q[n] = √(Q_f[idx[n]] · Q_k[n]) (keyframe.hpp's match_pair and System::track_against).
-template <int Unused = 0>
-__global__ void match_confidence(const std::int32_t* idx, const float* Q_frame, const float* Q_kf, float* q, int N) {
-  const int n = blockIdx.x * blockDim.x + threadIdx.x;
-  if (n < N) q[n] = sqrtf(Q_frame[idx[n]] * Q_kf[n]);
-}
 
 /// The keyframe's new prediction moved into its frame (x' = T_kf·x in double, then float), fused into the map.
 template <int Unused = 0>
@@ -60,23 +54,96 @@ class ResidentFrontEnd {
 
   /// Matches the keyframe's pixels (Xkf, the keyframe's prediction in the frame's coordinates) into the frame's
   /// (Xff) and tracks T_kf_f from T0 against kf's map with confidence kf_conf; use_init starts the matcher from the
-  /// matches kept by keep_matches_as_init(). System::track_against's contract.
+  /// matches kept by keep_matches_as_init(). Host predictions are uploaded first.
   template <class Model, class Loss>
   track::TrackResult track(const slam::SystemConfig& cfg, const Model& model, const Loss& loss,
                            const slam::ImagePrediction& Xff, const slam::ImagePrediction& Xkf, const slam::Keyframe& kf,
                            const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
-    const int W = Xff.width, H = Xff.height, N = W * H;
-    RAYSLAM_CHECK(Xkf.width == W && Xkf.height == H && kf.map.width == W && kf.map.height == H &&
-                      kf_conf.size() == std::size_t(N),
-                  "front end: frame " << W << "x" << H << ", keyframe prediction " << Xkf.width << "x" << Xkf.height
-                                      << ", keyframe map " << kf.map.width << "x" << kf.map.height);
+    RAYSLAM_CHECK(Xkf.width == Xff.width && Xkf.height == Xff.height,
+                  "front end: frame " << Xff.width << "x" << Xff.height << ", keyframe prediction " << Xkf.width << "x"
+                                      << Xkf.height);
+    {
+      Context& ctx = policy_.context();
+      const auto lock = ctx.acquire();
+      frame_.upload(Xff, ctx.stream());
+      kf_pred_.upload(Xkf, ctx.stream());
+    }
+    kf_pred_source_ = Xkf.X.data();
+    return track_views(cfg, model, loss, frame_.views(Xff.width, Xff.height), kf_pred_.views(Xff.width, Xff.height),
+                       kf, kf_conf, T0, use_init);
+  }
+  /// The same from device predictions, read in place.
+  template <class Model, class Loss>
+  track::TrackResult track(const slam::SystemConfig& cfg, const Model& model, const Loss& loss,
+                           const DeviceImagePrediction& Xff, const DeviceImagePrediction& Xkf, const slam::Keyframe& kf,
+                           const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
+    RAYSLAM_CHECK(Xkf.width() == Xff.width() && Xkf.height() == Xff.height(),
+                  "front end: frame " << Xff.width() << "x" << Xff.height() << ", keyframe prediction " << Xkf.width()
+                                      << "x" << Xkf.height());
+    kf_pred_source_ = nullptr;
+    return track_views(cfg, model, loss, Views::of(Xff), Views::of(Xkf), kf, kf_conf, T0, use_init);
+  }
+
+  /// Fuses Xkf moved by T_kf into kf's map on the device (uploading kf's map first unless it is the resident one);
+  /// the map and C/N come back into kf.map and kf.conf_avg, under kf.map_mutex.
+  void fuse(const slam::SystemConfig& cfg, slam::Keyframe& kf, const slam::ImagePrediction& Xkf,
+            const lie::Sim3d& T_kf) {
+    if (kf_pred_source_ != Xkf.X.data()) {  // not the prediction track() just uploaded
+      Context& ctx = policy_.context();
+      const auto lock = ctx.acquire();
+      kf_pred_.upload(Xkf, ctx.stream());
+    }
+    kf_pred_source_ = nullptr;  // consumed: a later prediction may reuse the address
+    fuse_views(cfg, kf, kf_pred_.views(Xkf.width, Xkf.height), T_kf,
+               [&] { return track::map_score(Xkf.conf(), track::FusionScore::median); });
+  }
+  void fuse(const slam::SystemConfig& cfg, slam::Keyframe& kf, const DeviceImagePrediction& Xkf,
+            const lie::Sim3d& T_kf) {
+    // The new confidences' score (a first fusion, best_score) reads the host copy: fetched here, outside the locks.
+    if (kf.map.updates == 0 || cfg.fusion == track::FusionMode::best_score) (void)Xkf.host();
+    fuse_views(cfg, kf, Views::of(Xkf), T_kf,
+               [&] { return track::map_score(Xkf.host().conf(), track::FusionScore::median); });
+  }
+
+  /// The last track()'s matches start the next frame's matcher (System: prev_idx_ = idx_).
+  void keep_matches_as_init() {
+    std::swap(idx_, prev_);
+    have_prev_ = true;
+  }
+  /// The next match starts from scratch (new keyframe, tracking lost, relocalised).
+  void drop_matches_init() { have_prev_ = false; }
+
+ private:
+  /// One image's device arrays (X, C, D, Q) and size.
+  struct Views {
+    const float *X, *C, *D, *Q;
+    int width, height;
+    static Views of(const DeviceImagePrediction& p) { return {p.X(), p.C(), p.D(), p.Q(), p.width(), p.height()}; }
+  };
+  /// One image of a host pair prediction, uploaded.
+  struct DeviceImage {
+    DeviceBuffer<float> X, C, D, Q;
+    void upload(const slam::ImagePrediction& p, cudaStream_t st) {
+      X.upload(p.X, st);
+      C.upload(p.C, st);
+      D.upload(p.D, st);
+      Q.upload(p.Q, st);
+    }
+    Views views(int w, int h) const { return {X.data(), C.data(), D.data(), Q.data(), w, h}; }
+  };
+
+  template <class Model, class Loss>
+  track::TrackResult track_views(const slam::SystemConfig& cfg, const Model& model, const Loss& loss, const Views& ff,
+                                 const Views& kp, const slam::Keyframe& kf, const std::vector<float>& kf_conf,
+                                 const lie::Sim3d& T0, bool use_init) {
+    const int W = ff.width, H = ff.height, N = W * H;
+    RAYSLAM_CHECK(kf.map.width == W && kf.map.height == H && kf_conf.size() == std::size_t(N),
+                  "front end: frame " << W << "x" << H << ", keyframe map " << kf.map.width << "x" << kf.map.height
+                                      << " with " << kf_conf.size() << " confidences");
     Context& ctx = policy_.context();
     {
       const auto lock = ctx.acquire();
       const cudaStream_t st = ctx.stream();
-      frame_.upload(Xff, st);
-      kf_pred_.upload(Xkf, st);
-      kf_pred_source_ = Xkf.X.data();
       if (!(map_uid_ == kf.uid && map_version_ == kf.map_version)) {
         map_X_.upload(kf.map.X, st);
         map_C_.upload(kf.map.C, st);
@@ -88,26 +155,24 @@ class ResidentFrontEnd {
       valid_.reserve(std::size_t(N));
       q_.reserve(std::size_t(N));
       psub_.reserve(2 * std::size_t(N));
-      const bool refine = cfg.matching.dilation_max > 0;
       MatchPair<float, float, slam::ImagePrediction::desc_dim> p;
-      p.X11 = PointmapView<const float>(frame_.X.data(), W, H);
-      p.X21 = PointmapView<const float>(kf_pred_.X.data(), W, H);
-      if (refine) {
-        p.D11 = ImageView<const float, slam::ImagePrediction::desc_dim>(frame_.D.data(), W, H);
-        p.D21 = ImageView<const float, slam::ImagePrediction::desc_dim>(kf_pred_.D.data(), W, H);
+      p.X11 = PointmapView<const float>(ff.X, W, H);
+      p.X21 = PointmapView<const float>(kp.X, W, H);
+      if (cfg.matching.dilation_max > 0) {
+        p.D11 = ImageView<const float, slam::ImagePrediction::desc_dim>(ff.D, W, H);
+        p.D21 = ImageView<const float, slam::ImagePrediction::desc_dim>(kp.D, W, H);
       }
       p.idx_init = use_init && have_prev_ ? prev_.data() : nullptr;
       p.idx_out = idx_.data();
       p.valid_out = valid_.data();
       p.p_out = psub_.data();
       match_device(ctx, cfg.matching, p);
-      kernels::match_confidence<><<<blocks_for(N), kThreads, 0, st>>>(idx_.data(), frame_.Q.data(), kf_pred_.Q.data(),
-                                                                      q_.data(), N);
+      kernels::match_confidence<><<<blocks_for(N), kThreads, 0, st>>>(idx_.data(), ff.Q, kp.Q, q_.data(), N);
       RAYSLAM_CUDA_CHECK_LAUNCH("front end: match_confidence kernel");
     }
     track::TrackInput in;
-    in.X_frame = PointmapView<const float>(frame_.X.data(), W, H);
-    in.C_frame = ImageView<const float, 1>(frame_.C.data(), W, H);
+    in.X_frame = PointmapView<const float>(ff.X, W, H);
+    in.C_frame = ImageView<const float, 1>(ff.C, W, H);
     in.X_kf = PointmapView<const float>(map_X_.data(), W, H);
     in.C_kf = ImageView<const float, 1>(conf_.data(), W, H);
     in.idx = idx_.data();
@@ -117,11 +182,10 @@ class ResidentFrontEnd {
     return track_device(ctx, cfg.tracking, model, loss, in, T0);
   }
 
-  /// Fuses Xkf moved by T_kf into kf's map on the device (uploading kf's map first unless it is the resident one);
-  /// the map and C/N come back into kf.map and kf.conf_avg, under kf.map_mutex.
-  void fuse(const slam::SystemConfig& cfg, slam::Keyframe& kf, const slam::ImagePrediction& Xkf,
-            const lie::Sim3d& T_kf) {
-    const int W = Xkf.width, H = Xkf.height, N = W * H;
+  template <class NewScore>
+  void fuse_views(const slam::SystemConfig& cfg, slam::Keyframe& kf, const Views& kp, const lie::Sim3d& T_kf,
+                  NewScore&& new_score) {
+    const int W = kp.width, H = kp.height, N = W * H;
     RAYSLAM_CHECK(kf.map.updates == 0 || (kf.map.width == W && kf.map.height == H),
                   "front end: fusing a " << W << "x" << H << " prediction into a " << kf.map.width << "x"
                                          << kf.map.height << " map");
@@ -129,8 +193,6 @@ class ResidentFrontEnd {
     std::lock_guard<std::mutex> map_lock(kf.map_mutex);
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    if (kf_pred_source_ != Xkf.X.data()) kf_pred_.upload(Xkf, st);  // not the prediction track() just uploaded
-    kf_pred_source_ = nullptr;  // consumed: a later prediction may reuse the address
     if (!(map_uid_ == kf.uid && map_version_ == kf.map_version)) {
       map_X_.upload(kf.map.X, st);
       map_C_.upload(kf.map.C, st);
@@ -141,13 +203,11 @@ class ResidentFrontEnd {
     map_uid_ = 0;  // the device map is in flux until the end; a CUDA failure leaves the host map as it was
     const track::CanonicalMap counters{kf.map.width, kf.map.height, {}, {}, kf.map.count, kf.map.updates, kf.map.score};
     try {
-      track::detail::fuse_steps(cfg.fusion, kf.map, ImageView<const float, 1>(Xkf.C.data(), W, H),
-                                track::FusionScore::median, [&](track::FusionOp op) {
-                                  kernels::transform_and_fuse<><<<blocks_for(N), kThreads, 0, st>>>(
-                                      op, Sim3Params::of(T_kf), kf_pred_.X.data(), kf_pred_.C.data(), map_X_.data(),
-                                      map_C_.data(), N);
-                                  RAYSLAM_CUDA_CHECK_LAUNCH("front end: transform_and_fuse kernel");
-                                });
+      track::detail::fuse_steps(cfg.fusion, kf.map, W, H, new_score, [&](track::FusionOp op) {
+        kernels::transform_and_fuse<><<<blocks_for(N), kThreads, 0, st>>>(op, Sim3Params::of(T_kf), kp.X, kp.C,
+                                                                          map_X_.data(), map_C_.data(), N);
+        RAYSLAM_CUDA_CHECK_LAUNCH("front end: transform_and_fuse kernel");
+      });
       kernels::average_confidence<><<<blocks_for(N), kThreads, 0, st>>>(map_C_.data(), kf.map.count, conf_.data(), N);
       RAYSLAM_CUDA_CHECK_LAUNCH("front end: average_confidence kernel");
       // Into staging vectors, swapped in once complete (they then hold the old map: no allocation next frame).
@@ -173,26 +233,6 @@ class ResidentFrontEnd {
     map_uid_ = kf.uid;
     map_version_ = kf.map_version;
   }
-
-  /// The last track()'s matches start the next frame's matcher (System: prev_idx_ = idx_).
-  void keep_matches_as_init() {
-    std::swap(idx_, prev_);
-    have_prev_ = true;
-  }
-  /// The next match starts from scratch (new keyframe, tracking lost, relocalised).
-  void drop_matches_init() { have_prev_ = false; }
-
- private:
-  /// One image of a pair prediction on the device.
-  struct DeviceImage {
-    DeviceBuffer<float> X, C, D, Q;
-    void upload(const slam::ImagePrediction& p, cudaStream_t st) {
-      X.upload(p.X, st);
-      C.upload(p.C, st);
-      D.upload(p.D, st);
-      Q.upload(p.Q, st);
-    }
-  };
 
   Policy policy_;
   DeviceImage frame_, kf_pred_;

@@ -151,6 +151,7 @@ enum class Slot : int {
   track_xf, track_xk, track_cf, track_ck, track_idx, track_valid, track_q, track_psub, track_seen, track_corr,
   track_usable, track_counts, track_partials, track_result, track_rows,
   fuse_x, fuse_c, fuse_xn, fuse_cn,
+  prediction_check, match_q,
   edge_partials, edge_out, edge_poses, edge_views,
   count
 };
@@ -222,6 +223,7 @@ class Context {
   ~Context() {
     if (stream_) {
       (void)cudaStreamSynchronize(stream_);
+      if (pool_) (void)cudaMemPoolDestroy(pool_);
       (void)cudaStreamDestroy(stream_);
     }
   }
@@ -238,6 +240,24 @@ class Context {
     return lock;
   }
   void synchronize() const { RAYSLAM_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
+
+  /// The context's stream-ordered memory pool (created on first use; it keeps freed memory for reuse, so per-frame
+  /// buffers cost no cudaMalloc/cudaFree). For PooledBuffer.
+  cudaMemPool_t pool() {
+    if (!pool_) {
+      int supported = 0;
+      RAYSLAM_CUDA_CHECK(cudaDeviceGetAttribute(&supported, cudaDevAttrMemoryPoolsSupported, device_));
+      RAYSLAM_CHECK(supported, "cuda::Context: device " << device_ << " has no stream-ordered memory pools");
+      cudaMemPoolProps props{};
+      props.allocType = cudaMemAllocationTypePinned;
+      props.location.type = cudaMemLocationTypeDevice;
+      props.location.id = device_;
+      RAYSLAM_CUDA_CHECK(cudaMemPoolCreate(&pool_, &props));
+      cuuint64_t keep = ~cuuint64_t(0);  // never trim at synchronisation
+      RAYSLAM_CUDA_CHECK(cudaMemPoolSetAttribute(pool_, cudaMemPoolAttrReleaseThreshold, &keep));
+    }
+    return pool_;
+  }
 
   /// The slot's buffer with room for n elements of T (its contents are undefined after a grow).
   template <class T>
@@ -276,10 +296,56 @@ class Context {
   int sm_count_ = 1;
   std::string name_;
   cudaStream_t stream_ = nullptr;
+  cudaMemPool_t pool_ = nullptr;
   mutable std::mutex mutex_;
   DeviceBuffer<unsigned char> slots_[int(Slot::count)];
   PinnedBuffer<unsigned char> pinned_;
   ResidentStore resident_;
+};
+
+/// n elements of T from the context's memory pool, allocated and freed in order on its stream (cudaMallocFromPoolAsync
+/// / cudaFreeAsync): cheap to make per frame. Work on other streams that touches it must be ordered with the
+/// context's stream by the caller. Must not outlive its context. Move-only.
+template <class T>
+class PooledBuffer {
+ public:
+  PooledBuffer() = default;
+  PooledBuffer(Context& ctx, std::size_t n) : stream_(ctx.stream()), n_(n) {
+    if (n == 0) return;
+    void* p = nullptr;
+    RAYSLAM_CUDA_CHECK(cudaMallocFromPoolAsync(&p, n * sizeof(T), ctx.pool(), stream_));
+    p_ = static_cast<T*>(p);
+  }
+  PooledBuffer(const PooledBuffer&) = delete;
+  PooledBuffer& operator=(const PooledBuffer&) = delete;
+  PooledBuffer(PooledBuffer&& o) noexcept : p_(o.p_), n_(o.n_), stream_(o.stream_) {
+    o.p_ = nullptr;
+    o.n_ = 0;
+  }
+  PooledBuffer& operator=(PooledBuffer&& o) noexcept {
+    if (this != &o) {
+      release();
+      p_ = o.p_;
+      n_ = o.n_;
+      stream_ = o.stream_;
+      o.p_ = nullptr;
+      o.n_ = 0;
+    }
+    return *this;
+  }
+  ~PooledBuffer() { release(); }
+  T* data() const { return p_; }
+  std::size_t size() const { return n_; }
+
+ private:
+  void release() noexcept {
+    if (p_) (void)cudaFreeAsync(p_, stream_);
+    p_ = nullptr;
+    n_ = 0;
+  }
+  T* p_ = nullptr;
+  std::size_t n_ = 0;
+  cudaStream_t stream_ = nullptr;
 };
 
 /// The CUDA execution policy: a pointer to a context (exec::DevicePolicy).

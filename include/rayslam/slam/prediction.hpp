@@ -8,10 +8,12 @@
 /// image nothing).
 #include <cmath>
 #include <cstddef>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/core/hd.hpp"
 #include "rayslam/core/image.hpp"
 
 namespace rayslam {
@@ -39,22 +41,47 @@ struct ImagePrediction {
     RAYSLAM_CHECK(X.size() == 3 * n && C.size() == n && D.size() == std::size_t(desc_dim) * n && Q.size() == n,
                   what << ": prediction arrays have sizes X " << X.size() << ", C " << C.size() << ", D " << D.size()
                        << ", Q " << Q.size() << " for " << n << " pixels");
-    for (std::size_t k = 0; k < n; ++k) {
-      const bool finite_point = std::isfinite(X[3 * k]) && std::isfinite(X[3 * k + 1]) && std::isfinite(X[3 * k + 2]);
-      RAYSLAM_CHECK(std::isfinite(C[k]) && C[k] >= 0 && std::isfinite(Q[k]) && Q[k] >= 0,
-                    what << ": confidence C = " << C[k] << ", Q = " << Q[k] << " at pixel (" << k % std::size_t(width)
-                         << ", " << k / std::size_t(width) << ") is not a finite non-negative number");
-      RAYSLAM_CHECK(finite_point || C[k] == 0,
-                    what << ": non-finite point with confidence " << C[k] << " at pixel (" << k % std::size_t(width)
-                         << ", " << k / std::size_t(width) << ") (set C = 0 for pixels that image nothing)");
-      if (!finite_point) continue;
-      for (int c = 0; c < desc_dim; ++c)
-        RAYSLAM_CHECK(std::isfinite(D[std::size_t(desc_dim) * k + std::size_t(c)]),
-                      what << ": non-finite descriptor at pixel (" << k % std::size_t(width) << ", "
-                           << k / std::size_t(width) << ")");
-    }
+    for (std::size_t k = 0; k < n; ++k)
+      if (!pixel_ok(&X[3 * k], C[k], Q[k], &D[std::size_t(desc_dim) * k]))
+        ::rayslam::detail::throw_error(__FILE__, __LINE__,
+                                       pixel_problem(what, int(k % std::size_t(width)), int(k / std::size_t(width)),
+                                                     &X[3 * k], C[k], Q[k]));
+  }
+
+  /// check()'s per-pixel test (device-callable: device-resident predictions are checked with it too): C and Q
+  /// finite and ≥ 0, the point finite unless C = 0, and then its descriptor finite.
+  RAYSLAM_HD static bool pixel_ok(const float* x, float c, float q, const float* d) {
+    if (!(std::isfinite(c) && c >= 0 && std::isfinite(q) && q >= 0)) return false;
+    if (!(std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]))) return c == 0;
+    for (int k = 0; k < desc_dim; ++k)
+      if (!std::isfinite(d[k])) return false;
+    return true;
+  }
+
+  /// check()'s message for pixel (u, v) failing pixel_ok.
+  static std::string pixel_problem(const std::string& what, int u, int v, const float* x, float c, float q) {
+    std::ostringstream os;
+    const bool finite_point = std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]);
+    if (!(std::isfinite(c) && c >= 0 && std::isfinite(q) && q >= 0))
+      os << what << ": confidence C = " << c << ", Q = " << q << " at pixel (" << u << ", " << v
+         << ") is not a finite non-negative number";
+    else if (!finite_point)
+      os << what << ": non-finite point with confidence " << c << " at pixel (" << u << ", " << v
+         << ") (set C = 0 for pixels that image nothing)";
+    else
+      os << what << ": non-finite descriptor at pixel (" << u << ", " << v << ")";
+    return os.str();
   }
 };
+
+/// The host data of a prediction System keeps (a new keyframe's map, retrieval features): the prediction itself
+/// here; device predictions (rayslam/cuda/prediction.cuh) have an overload that downloads.
+inline const ImagePrediction& host_of(const ImagePrediction& p) { return p; }
+
+/// ImagePrediction::check under the name device predictions share (argument-dependent lookup).
+inline void check_prediction(const ImagePrediction& p, int expect_w, int expect_h, const std::string& what) {
+  p.check(expect_w, expect_h, what);
+}
 
 /// The pair (i, j): ii = image i, ji = image j, both in frame i.
 struct PairPrediction {

@@ -7,8 +7,10 @@
 ///
 /// System<Predictor, Model, Policy, Loss>:
 ///  * Predictor (the network, the caller's): `ImagePrediction mono(int frame)` (the image decoded against itself, in
-///    its own frame) and `PairPrediction pair(int i, int j)` (frames i and j, both in frame i); every prediction is
-///    cfg.width × cfg.height and is checked (ImagePrediction::check) before use;
+///    its own frame) and `PairPrediction pair(int i, int j)` (frames i and j, both in frame i); under exec::Cuda,
+///    pair() may return cuda::DevicePairPrediction instead (the network's outputs in device memory, read in place:
+///    rayslam/cuda/prediction.cuh). Every prediction is cfg.width × cfg.height and is checked
+///    (ImagePrediction::check, check_prediction) before use;
 ///  * Model: a residual model of residual/models.hpp (its camera model inside: RayDistance = generic central rays,
 ///    PixelLogDepth = calibrated pinhole); Policy: exec::Seq, exec::Par or a device policy (exec::Cuda,
 ///    cuda_host::Policy); Loss: a robust loss (Huber 1.345).
@@ -21,6 +23,7 @@
 #include <chrono>
 #include <memory>
 #include <mutex>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -175,6 +178,9 @@ class System {
 
  private:
   using clock = std::chrono::steady_clock;
+  /// What the predictor's pair() returns (PairPrediction, or cuda::DevicePairPrediction), and one image of it.
+  using Pair = decltype(std::declval<Predictor&>().pair(0, 0));
+  using Image = std::decay_t<decltype(std::declval<const Pair&>().ii)>;
   static double since(clock::time_point t0) { return std::chrono::duration<double>(clock::now() - t0).count(); }
 
   ImagePrediction predict_mono(int f) {
@@ -184,13 +190,13 @@ class System {
     p.check(cfg_.width, cfg_.height, "mono prediction of frame " + std::to_string(f));
     return p;
   }
-  PairPrediction predict_pair(int i, int j) {
+  Pair predict_pair(int i, int j) {
     const auto t0 = clock::now();
-    PairPrediction p = pred_.pair(i, j);
+    Pair p = pred_.pair(i, j);
     add_predict_time(since(t0));
     const std::string what = "pair prediction (" + std::to_string(i) + ", " + std::to_string(j) + ")";
-    p.ii.check(cfg_.width, cfg_.height, what + ", image " + std::to_string(i));
-    p.ji.check(cfg_.width, cfg_.height, what + ", image " + std::to_string(j));
+    check_prediction(p.ii, cfg_.width, cfg_.height, what + ", image " + std::to_string(i));
+    check_prediction(p.ji, cfg_.width, cfg_.height, what + ", image " + std::to_string(j));
     return p;
   }
   void add_predict_time(double s) {
@@ -235,21 +241,21 @@ class System {
 
   /// Matches the keyframe's pixels into the frame and tracks T_kf_f (front_end.hpp); use_init: from the matches
   /// of the previous frame, when kept.
-  track::TrackResult track_against(const ImagePrediction& Xff, const ImagePrediction& Xkf, const Keyframe& kf,
+  track::TrackResult track_against(const Image& Xff, const Image& Xkf, const Keyframe& kf,
                                    const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
     return fe_.track(cfg_, model_, loss_, Xff, Xkf, kf, kf_conf, T0, use_init);
   }
 
   /// Fuses the keyframe's new prediction Xkf (in the frame's coordinates), moved into the keyframe's frame by T_kf.
-  void fuse_into(Keyframe& kf, const ImagePrediction& Xkf, const lie::Sim3d& T_kf) { fe_.fuse(cfg_, kf, Xkf, T_kf); }
+  void fuse_into(Keyframe& kf, const Image& Xkf, const lie::Sim3d& T_kf) { fe_.fuse(cfg_, kf, Xkf, T_kf); }
 
   /// Keyframe reuse (SystemConfig::reuse_keyframes): tracks the frame against the best retrieved older keyframes
   /// from the pose the current estimate predicts; on a good track switches to that keyframe and fills r. `Xff` is
   /// the frame's own prediction, T_WF the frame's current world pose.
-  bool try_reuse_keyframe(int frame, double ts, const ImagePrediction& Xff, const lie::Sim3d& T_WF, FrameResult& r,
+  bool try_reuse_keyframe(int frame, double ts, const Image& Xff, const lie::Sim3d& T_WF, FrameResult& r,
                           double& front) {
     auto t0 = clock::now();
-    const graph::FeatureSet feats = features_of(frame, Xff);
+    const graph::FeatureSet feats = features_of(frame, host_of(Xff));
     std::vector<graph::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
@@ -268,7 +274,7 @@ class System {
         std::lock_guard<std::mutex> l(state_m_);
         T0 = g_.T_WC[std::size_t(c.id)].inverse() * T_WF;
       }
-      const PairPrediction p = predict_pair(frame, ckf.frame);
+      const Pair p = predict_pair(frame, ckf.frame);
       t0 = clock::now();
       std::vector<float> conf;
       {
@@ -309,7 +315,7 @@ class System {
   FrameResult track_frame(int frame, double ts) {
     const std::shared_ptr<Keyframe> held = kf_ptr(cur_);  // the current keyframe is never culled
     Keyframe& kf = *held;
-    const PairPrediction p = predict_pair(frame, kf.frame);
+    const Pair p = predict_pair(frame, kf.frame);
     auto t0 = clock::now();
     FrameResult r;
     r.tracking = track_against(p.ii, p.ji, kf, kf.conf_avg, T_kf_last_, true);
@@ -349,8 +355,9 @@ class System {
         // calls) carried over.
         t0 = clock::now() - std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(front));
       }
-      auto nk = make_keyframe(frame, ts, p.ii);
-      const graph::FeatureSet feats = features_of(frame, p.ii);
+      const ImagePrediction& ii = host_of(p.ii);  // a device prediction comes to the host once, here
+      auto nk = make_keyframe(frame, ts, ii);
+      const graph::FeatureSet feats = features_of(frame, ii);
       int k;
       const int prev = cur_;
       {
@@ -405,8 +412,8 @@ class System {
       const std::shared_ptr<Keyframe> held = kf_ptr(ck);
       if (!held) continue;  // culled since the query (asynchronous backend)
       Keyframe& ckf = *held;
-      const PairPrediction p1 = predict_pair(ckf.frame, frame);  // edge (ck ← new)
-      const PairPrediction p2 = predict_pair(frame, ckf.frame);  // edge (new ← ck)
+      const Pair p1 = predict_pair(ckf.frame, frame);  // edge (ck ← new)
+      const Pair p2 = predict_pair(frame, ckf.frame);  // edge (new ← ck)
       t0 = clock::now();
       DirectedEdge a = match_pair(policy_, cfg_, p1, ck, n_new, mws_);
       DirectedEdge b = match_pair(policy_, cfg_, p2, n_new, ck, mws_);
@@ -529,8 +536,8 @@ class System {
     for (const auto& pk : partners) {
       const std::shared_ptr<Keyframe> ok = kf_ptr(pk.first);
       if (!ok) continue;  // culled
-      const PairPrediction p1 = predict_pair(ok->frame, nk->frame);  // (partner ← new)
-      const PairPrediction p2 = predict_pair(nk->frame, ok->frame);  // (new ← partner)
+      const Pair p1 = predict_pair(ok->frame, nk->frame);  // (partner ← new)
+      const Pair p2 = predict_pair(nk->frame, ok->frame);  // (new ← partner)
       DirectedEdge a = match_pair(policy_, cfg_, p1, pk.first, t.kf, backend_mws_);
       DirectedEdge b = match_pair(policy_, cfg_, p2, t.kf, pk.first, backend_mws_);
       const bool keep = pk.second == EdgeKind::consecutive || std::min(a.frac, b.frac) >= cfg_.edge_min_match_frac;

@@ -135,11 +135,11 @@ void fuse_all(const Policy& policy, FusionOp op, CanonicalMap& map, const Pointm
 namespace detail {
 /// track::fuse's bookkeeping, shared with device-resident maps (rayslam/cuda/frontend.cuh): the first call sizes
 /// the map and copies, then the mode decides the per-pixel operation (apply(op) runs it over every pixel), the
-/// counters and best_score's decision (from C_new, on the host).
-template <class Apply>
-void fuse_steps(FusionMode mode, CanonicalMap& map, const ImageView<const float, 1>& C_new, FusionScore score,
-                Apply&& apply) {
-  const int W = C_new.width, H = C_new.height, N = W * H;
+/// counters and best_score's decision (new_score(): map_score of the new confidences, asked for only by the first
+/// call and best_score).
+template <class NewScore, class Apply>
+void fuse_steps(FusionMode mode, CanonicalMap& map, int W, int H, NewScore&& new_score, Apply&& apply) {
+  const int N = W * H;
   if (map.updates == 0) {
     map.width = W;
     map.height = H;
@@ -148,7 +148,7 @@ void fuse_steps(FusionMode mode, CanonicalMap& map, const ImageView<const float,
     apply(FusionOp::copy);
     map.count = 1;
     map.updates = 1;
-    map.score = map_score(C_new, score);
+    map.score = new_score();
     return;
   }
   RAYSLAM_CHECK(map.width == W && map.height == H,
@@ -167,7 +167,7 @@ void fuse_steps(FusionMode mode, CanonicalMap& map, const ImageView<const float,
     case FusionMode::first:
       break;  // frozen after the first prediction
     case FusionMode::best_score: {
-      const float s = map_score(C_new, score);
+      const float s = new_score();
       if (s > map.score) {
         apply(FusionOp::replace);
         map.score = s;
@@ -189,7 +189,9 @@ void fuse(const Policy& policy, FusionMode mode, CanonicalMap& map, const Pointm
           const ImageView<const float, 1>& C_new, FusionScore score = FusionScore::median) {
   X_new.check("fuse: X_new");
   C_new.check("fuse: C_new", X_new.width, X_new.height);
-  detail::fuse_steps(mode, map, C_new, score, [&](FusionOp op) { detail::fuse_all(policy, op, map, X_new, C_new); });
+  detail::fuse_steps(
+      mode, map, X_new.width, X_new.height, [&] { return map_score(C_new, score); },
+      [&](FusionOp op) { detail::fuse_all(policy, op, map, X_new, C_new); });
 }
 
 }  // namespace track

@@ -1,0 +1,239 @@
+#pragma once
+/// \file prediction.cuh
+/// Network outputs in device memory, for slam::System under exec::Cuda. A network that runs on the GPU hands over
+/// its pointmaps, confidences and descriptors without a round trip through the host: a predictor whose pair()
+/// returns DevicePairPrediction (write the network's outputs into it, device to device) makes System match, track
+/// and fuse (cuda::ResidentFrontEnd) and match new edges on the device straight from them. The host sees a
+/// prediction only where it keeps one: a new keyframe's map and retrieval features (host(), downloaded once).
+///
+///   DevicePairPrediction p{DeviceImagePrediction(ctx, W, H), DeviceImagePrediction(ctx, W, H)};
+///   cudaMemcpyAsync(p.ii.X(), net_X_ii, …, cudaMemcpyDeviceToDevice, ctx.stream());   // C, D, Q likewise
+///
+/// Layouts are slam::ImagePrediction's (X: H·W·3, C: H·W, D: H·W·24, Q: H·W floats, row-major). System checks every
+/// prediction as it does host ones (check_prediction: the same per-pixel test, ImagePrediction::pixel_ok, on the
+/// device; the first bad pixel is named). UploadingPredictor turns a host predictor into a device one (the demo's
+/// synthetic network).
+#include <chrono>
+#include <climits>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rayslam/cuda/match.cuh"
+#include "rayslam/cuda/runtime.cuh"
+#include "rayslam/slam/config.hpp"
+#include "rayslam/slam/keyframe.hpp"
+#include "rayslam/slam/prediction.hpp"
+
+namespace rayslam {
+namespace cuda {
+namespace kernels {
+
+/// The lowest pixel failing ImagePrediction::pixel_ok into *first (atomicMin; INT_MAX: none).
+template <int Unused = 0>
+__global__ void first_bad_pixel(const float* X, const float* C, const float* D, const float* Q, int N, int* first) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n < N && !slam::ImagePrediction::pixel_ok(X + 3 * std::size_t(n), C[n], Q[n],
+                                                 D + std::size_t(slam::ImagePrediction::desc_dim) * n))
+    atomicMin(first, n);
+}
+
+/// q[n] = √(Q_f[idx[n]] · Q_k[n]) (keyframe.hpp's match_pair and the front end's track).
+template <int Unused = 0>
+__global__ void match_confidence(const std::int32_t* idx, const float* Q_frame, const float* Q_kf, float* q, int N) {
+  const int n = blockIdx.x * blockDim.x + threadIdx.x;
+  if (n < N) q[n] = sqrtf(Q_frame[idx[n]] * Q_kf[n]);
+}
+
+}  // namespace kernels
+
+/// One image's prediction in device memory (the context's pool), with a host copy made on first demand.
+class DeviceImagePrediction {
+ public:
+  static constexpr int desc_dim = slam::ImagePrediction::desc_dim;
+
+  DeviceImagePrediction() = default;
+  /// Room for a width×height prediction on ctx; the caller writes X(), C(), D(), Q() (ordered with ctx's stream).
+  DeviceImagePrediction(Context& ctx, int width, int height) : ctx_(&ctx), w_(width), h_(height) {
+    RAYSLAM_CHECK(width >= 1 && height >= 1, "DeviceImagePrediction: size " << width << "x" << height);
+    const auto lock = ctx.acquire();
+    const std::size_t n = std::size_t(width) * std::size_t(height);
+    X_ = PooledBuffer<float>(ctx, 3 * n);
+    C_ = PooledBuffer<float>(ctx, n);
+    D_ = PooledBuffer<float>(ctx, std::size_t(desc_dim) * n);
+    Q_ = PooledBuffer<float>(ctx, n);
+  }
+  /// A copy of a host prediction (sizes checked; values are checked where System uses it).
+  DeviceImagePrediction(Context& ctx, const slam::ImagePrediction& p) : DeviceImagePrediction(ctx, p.width, p.height) {
+    const std::size_t n = std::size_t(size());
+    RAYSLAM_CHECK(p.X.size() == 3 * n && p.C.size() == n && p.D.size() == std::size_t(desc_dim) * n && p.Q.size() == n,
+                  "DeviceImagePrediction: host arrays have sizes X " << p.X.size() << ", C " << p.C.size() << ", D "
+                                                                     << p.D.size() << ", Q " << p.Q.size() << " for "
+                                                                     << n << " pixels");
+    const auto lock = ctx.acquire();
+    const cudaStream_t st = ctx.stream();
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(X(), p.X.data(), 3 * n * sizeof(float), cudaMemcpyHostToDevice, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(C(), p.C.data(), n * sizeof(float), cudaMemcpyHostToDevice, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(D(), p.D.data(), desc_dim * n * sizeof(float), cudaMemcpyHostToDevice, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(Q(), p.Q.data(), n * sizeof(float), cudaMemcpyHostToDevice, st));
+  }
+
+  int width() const { return w_; }
+  int height() const { return h_; }
+  int size() const { return w_ * h_; }
+  float* X() const { return X_.data(); }
+  float* C() const { return C_.data(); }
+  float* D() const { return D_.data(); }
+  float* Q() const { return Q_.data(); }
+  PointmapView<const float> points() const { return {X_.data(), w_, h_}; }
+  ImageView<const float, 1> conf() const { return {C_.data(), w_, h_}; }
+  ImageView<const float, desc_dim> desc() const { return {D_.data(), w_, h_}; }
+  ImageView<const float, 1> desc_conf() const { return {Q_.data(), w_, h_}; }
+
+  Context& context() const {
+    RAYSLAM_CHECK(ctx_, "DeviceImagePrediction: empty (made without a context)");
+    return *ctx_;
+  }
+  /// The host copy, downloaded on first use and kept (a new keyframe's map, retrieval features).
+  const slam::ImagePrediction& host() const {
+    if (host_) return *host_;
+    Context& ctx = context();
+    auto h = std::make_unique<slam::ImagePrediction>();
+    h->width = w_;
+    h->height = h_;
+    const std::size_t n = std::size_t(size());
+    h->X.resize(3 * n);
+    h->C.resize(n);
+    h->D.resize(std::size_t(desc_dim) * n);
+    h->Q.resize(n);
+    const auto lock = ctx.acquire();
+    const cudaStream_t st = ctx.stream();
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h->X.data(), X(), 3 * n * sizeof(float), cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h->C.data(), C(), n * sizeof(float), cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h->D.data(), D(), desc_dim * n * sizeof(float), cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h->Q.data(), Q(), n * sizeof(float), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+    host_ = std::move(h);
+    return *host_;
+  }
+
+ private:
+  Context* ctx_ = nullptr;
+  int w_ = 0, h_ = 0;
+  PooledBuffer<float> X_, C_, D_, Q_;
+  mutable std::unique_ptr<slam::ImagePrediction> host_;
+};
+
+/// The pair (i, j) in device memory: ii = image i, ji = image j, both in frame i (slam::PairPrediction's meaning).
+struct DevicePairPrediction {
+  DeviceImagePrediction ii, ji;
+  double scale = 1.0;
+};
+
+/// slam::ImagePrediction::check for a device prediction: the size, then ImagePrediction::pixel_ok over every pixel
+/// on the device; the first bad pixel is named with check()'s message. Throws rayslam::Error.
+inline void check_prediction(const DeviceImagePrediction& p, int expect_w, int expect_h, const std::string& what) {
+  RAYSLAM_CHECK(p.width() == expect_w && p.height() == expect_h,
+                what << ": prediction is " << p.width() << "x" << p.height() << ", expected " << expect_w << "x"
+                     << expect_h);
+  Context& ctx = p.context();
+  const int N = p.size();
+  int bad = INT_MAX;
+  {
+    const auto lock = ctx.acquire();
+    const cudaStream_t st = ctx.stream();
+    int* first = ctx.scratch<int>(Slot::prediction_check, 1);
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(first, &bad, sizeof(int), cudaMemcpyHostToDevice, st));
+    kernels::first_bad_pixel<><<<blocks_for(N), kThreads, 0, st>>>(p.X(), p.C(), p.D(), p.Q(), N, first);
+    RAYSLAM_CUDA_CHECK_LAUNCH("check_prediction: first_bad_pixel kernel");
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(&bad, first, sizeof(int), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+  }
+  if (bad == INT_MAX) return;
+  const slam::ImagePrediction& h = p.host();  // a malformed prediction: the message needs the pixel's values
+  const std::size_t k = std::size_t(bad);
+  ::rayslam::detail::throw_error(__FILE__, __LINE__,
+                                 slam::ImagePrediction::pixel_problem(what, bad % p.width(), bad / p.width(),
+                                                                      &h.X[3 * k], h.C[k], h.Q[k]));
+}
+
+/// The host copy System needs of a device prediction (argument-dependent twin of slam::host_of).
+inline const slam::ImagePrediction& host_of(const DeviceImagePrediction& p) { return p.host(); }
+
+/// A host predictor (mono, pair returning host predictions) whose pairs are uploaded into device predictions — the
+/// demo's synthetic network under exec::Cuda. upload_s(): seconds spent uploading (part of System's predictor
+/// time, as a GPU network's own output would be).
+template <class HostPredictor>
+class UploadingPredictor {
+ public:
+  UploadingPredictor(HostPredictor& p, Context& ctx) : p_(&p), ctx_(&ctx) {}
+  slam::ImagePrediction mono(int f) { return p_->mono(f); }
+  DevicePairPrediction pair(int i, int j) {
+    const slam::PairPrediction h = p_->pair(i, j);
+    const auto t0 = std::chrono::steady_clock::now();
+    DevicePairPrediction d{DeviceImagePrediction(*ctx_, h.ii), DeviceImagePrediction(*ctx_, h.ji), h.scale};
+    {
+      const auto lock = ctx_->acquire();
+      ctx_->synchronize();
+    }
+    upload_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return d;
+  }
+  double upload_s() const { return upload_s_; }
+  HostPredictor& host() { return *p_; }
+
+ private:
+  HostPredictor* p_;
+  Context* ctx_;
+  double upload_s_ = 0;
+};
+
+/// keyframe.hpp's match_pair for a device pair prediction (argument-dependent lookup): matched and q formed on the
+/// device, the edge's arrays downloaded.
+inline slam::DirectedEdge match_pair(const Policy& policy, const slam::SystemConfig& cfg, const DevicePairPrediction& p,
+                                     int i, int j, match::MatchWorkspace&) {
+  const int W = p.ii.width(), H = p.ii.height(), N = W * H;
+  RAYSLAM_CHECK(p.ji.width() == W && p.ji.height() == H, "match_pair: the pair's images differ in size");
+  const std::size_t n_px = static_cast<std::size_t>(N);
+  slam::DirectedEdge d;
+  d.edge.uid = next_uid();
+  d.edge.i = i;
+  d.edge.j = j;
+  d.edge.idx.resize(n_px);
+  d.edge.valid.resize(n_px);
+  d.edge.q.resize(n_px);
+  std::vector<float> psub(2 * n_px);
+  Context& ctx = policy.context();
+  {
+    const auto lock = ctx.acquire();
+    const cudaStream_t st = ctx.stream();
+    MatchPair<float, float, slam::ImagePrediction::desc_dim> m;
+    m.X11 = p.ii.points();
+    m.X21 = p.ji.points();
+    if (cfg.matching.dilation_max > 0) {
+      m.D11 = p.ii.desc();
+      m.D21 = p.ji.desc();
+    }
+    m.idx_out = ctx.scratch<std::int32_t>(Slot::match_idx, n_px);
+    m.valid_out = ctx.scratch<std::uint8_t>(Slot::match_valid, n_px);
+    m.p_out = ctx.scratch<float>(Slot::match_p, 2 * n_px);
+    float* q = ctx.scratch<float>(Slot::match_q, n_px);
+    match_device(ctx, cfg.matching, m);
+    kernels::match_confidence<><<<blocks_for(N), kThreads, 0, st>>>(m.idx_out, p.ii.Q(), p.ji.Q(), q, N);
+    RAYSLAM_CUDA_CHECK_LAUNCH("match_pair: match_confidence kernel");
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.idx.data(), m.idx_out, n_px * sizeof(std::int32_t), cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.valid.data(), m.valid_out, n_px, cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.q.data(), q, n_px * sizeof(float), cudaMemcpyDeviceToHost, st));
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(psub.data(), m.p_out, 2 * n_px * sizeof(float), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+  }
+  int good = 0;
+  for (std::size_t n = 0; n < n_px; ++n) good += d.edge.valid[n] && d.edge.q[n] > cfg.backend.Q_conf;
+  if (cfg.subpixel) d.edge.p_sub = std::move(psub);
+  d.frac = N > 0 ? double(good) / N : 0.0;
+  return d;
+}
+
+}  // namespace cuda
+}  // namespace rayslam
