@@ -9,10 +9,13 @@
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
 //              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes]
-//              [--max-keyframes N] [--out DIR]
+//              [--max-keyframes N] [--host-predictions] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
 //  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr;
-//  --max-keyframes N caps the keyframes held, culling redundant ones, and needs --window.)
+//  --max-keyframes N caps the keyframes held, culling redundant ones, and needs --window;
+//  --policy cuda hands System the predictions in device memory, as a GPU network would (cuda::UploadingPredictor:
+//  the upload counts as predictor time and is reported as upload_ms_per_frame); --host-predictions makes System
+//  take host predictions and upload them itself instead.)
 // Progress on stderr; the last line of stdout is one JSON object. `--trajectory synthetic:circuit` drives laps of a
 // 1 m circle instead of a file (long runs). With --out DIR it writes DIR/keyframes.tum,
 // DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
@@ -47,7 +50,7 @@ struct Options {
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
   int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
   int max_keyframes = 0;
-  bool calibrated = false, async = false, reuse = false;
+  bool calibrated = false, async = false, reuse = false, host_predictions = false;
   unsigned seed = 1;
 };
 
@@ -55,7 +58,7 @@ const char* kUsage =
     "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
     "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
     "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--reuse-keyframes] "
-    "[--max-keyframes N] [--out DIR]\n";
+    "[--max-keyframes N] [--host-predictions] [--out DIR]\n";
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -95,6 +98,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--calibrated") o.calibrated = true;
     else if (a == "--async") o.async = true;
     else if (a == "--reuse-keyframes") o.reuse = true;
+    else if (a == "--host-predictions") o.host_predictions = true;
     else if (a == "--help" || a == "-h") {
       std::printf("%s", kUsage);
       std::exit(0);
@@ -160,12 +164,14 @@ double rss_mib() {
 struct Summary {
   int frames = 0, keyframes = 0, culled = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
   double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
+  double non_network_ms = 0;  ///< front end + backend per frame (the predictor's time, uploads included, left out)
+  double upload_ms = 0;       ///< --policy cuda: the synthetic predictions' upload per frame (part of predict_ms)
   std::string status;
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
 };
 
-template <class Model, class Policy>
-Summary run(const Options& opt, synth::Network& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
+template <class Predictor, class Model, class Policy>
+Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
             const std::string& source) {
   slam::SystemConfig cfg;
   cfg.width = opt.width;
@@ -175,7 +181,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   cfg.backend.window = opt.window;
   cfg.max_keyframes = opt.max_keyframes;
   cfg.backend.max_iters = opt.backend_iters;
-  slam::System<synth::Network, Model, Policy> sys(net, cfg, model, policy);
+  slam::System<Predictor, Model, Policy> sys(net, cfg, model, policy);
   std::vector<std::array<double, 3>> memory;
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);
@@ -220,6 +226,7 @@ Summary run(const Options& opt, synth::Network& net, const std::vector<io::Stamp
   s.frontend_ms = 1e3 * st.timings.frontend_s / double(std::max(1, st.timings.frames));
   s.backend_ms = st.timings.backend_runs ? 1e3 * st.timings.backend_s / st.timings.backend_runs : 0.0;
   s.predict_ms = 1e3 * st.timings.predict_s / double(std::max(1, st.timings.frames));
+  s.non_network_ms = 1e3 * (st.timings.frontend_s + st.timings.backend_s) / double(std::max(1, st.timings.frames));
   s.status = sys.mode() == slam::Mode::relocalizing ? "lost" : (s.lost > 0 ? "relocalized" : "ok");
 
   if (!opt.out.empty()) {
@@ -313,8 +320,15 @@ int main(int argc, char** argv) {
 #ifdef RAYSLAM_DEMO_CUDA
       cuda::Context ctx;
       std::fprintf(stderr, "CUDA device: %s\n", ctx.name().c_str());
-      if (opt.calibrated) s = run(opt, net, gt, calib, exec::Cuda(ctx), source);
-      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+      if (opt.host_predictions) {  // System uploads host predictions itself (front-end time)
+        if (opt.calibrated) s = run(opt, net, gt, calib, exec::Cuda(ctx), source);
+        else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+      } else {  // the predictions arrive in device memory, as a GPU network's do (the upload is predictor time)
+        cuda::UploadingPredictor<synth::Network> dnet(net, ctx);
+        if (opt.calibrated) s = run(opt, dnet, gt, calib, exec::Cuda(ctx), source);
+        else s = run(opt, dnet, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+        s.upload_ms = 1e3 * dnet.upload_s() / double(std::max(1, s.frames));
+      }
 #endif
     } else {
       if (opt.calibrated) s = run(opt, net, gt, calib, exec::Par(pool), source);
@@ -330,12 +344,13 @@ int main(int argc, char** argv) {
                 "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
                 "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %s, \"ate_all_m\": %.6f, "
                 "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
-                "\"backend_ms_per_keyframe\": %.2f, \"predict_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
+                "\"backend_ms_per_keyframe\": %.2f, \"non_network_ms_per_frame\": %.2f, "
+                "\"predict_ms_per_frame\": %.2f, \"upload_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
                 "\"status\": \"%s\"}\n",
                 source.c_str(), s.frames, s.keyframes, s.culled, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
                 opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
                 opt.async ? "true" : "false", ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
-                s.predict_ms, wall, s.status.c_str());
+                s.non_network_ms, s.predict_ms, s.upload_ms, wall, s.status.c_str());
     return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "rayslam-demo: %s\n", e.what());

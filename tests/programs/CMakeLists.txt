@@ -5,7 +5,7 @@ set(OUT ${CMAKE_CURRENT_BINARY_DIR}/demo_out)
 add_test(NAME "program: rayslam-demo writes its outputs and JSON contract"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo>
                  "-DARGS=--frames;12;--width;128;--height;96;--noise;none;--out;${OUT}"
-                 "-DKEYS=frames;keyframes;lost_frames;reloc_count;loop_edges;ate_kf_m;ate_all_m;path_length_m;frontend_ms_per_frame;backend_ms_per_keyframe;status"
+                 "-DKEYS=frames;keyframes;lost_frames;reloc_count;loop_edges;ate_kf_m;ate_all_m;path_length_m;frontend_ms_per_frame;backend_ms_per_keyframe;non_network_ms_per_frame;status"
                  "-DEXPECT=frames=12;lost_frames=0;status=ok"
                  "-DFILES=${OUT}/keyframes.tum;${OUT}/frames.tum;${OUT}/map.ply;${OUT}/report.json;${OUT}/trajectory.svg"
                  -DOUTDIR=${OUT} -P ${RUN})
