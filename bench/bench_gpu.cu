@@ -1,6 +1,6 @@
 // GPU benchmarks at 512×384 (MASt3R's resolution), exec::Cuda against exec::Par on the same machine's CPUs in the
 // same run: matching (projection + refinement), tracking to convergence, one backend iteration for 20 keyframes /
-// 58 directed edges. The device-resident entry points are timed (a system keeps the network's outputs on the GPU);
+// 58 directed edges, the front end's whole frame (match, track, fuse) and the backend's optimisation per keyframe. The device-resident entry points are timed (a system keeps the network's outputs on the GPU);
 // the host-view forms, which add the PCIe copies, are timed beside them.
 //   build/bin/bench_gpu --benchmark_min_time=0.5
 #include <benchmark/benchmark.h>
@@ -10,7 +10,9 @@
 #include <random>
 #include <thread>
 
+#include "rayslam/core/uid.hpp"
 #include "rayslam/cuda.cuh"
+#include "rayslam/slam/front_end.hpp"
 #include "rayslam/residual/models.hpp"
 #include "support/synth_pairs.hpp"
 
@@ -368,8 +370,84 @@ void BM_backend_iteration_par(benchmark::State& st) {
   st.counters["threads"] = pool().size();
 }
 
+// --- the front end's frame: match (from the previous frame's matches), q, track, fuse into the keyframe ---
+/// One keyframe made from the fixture's keyframe prediction (as System's make_keyframe does).
+void make_keyframe(slam::Keyframe& k, const synth::ImagePrediction& p) {
+  track::fuse(exec::seq, track::FusionMode::weighted_pointmap, k.map, p.points(), p.conf());
+  k.refresh_conf();
+}
+
+template <class FrontEnd, class Image>
+void frontend_frames(benchmark::State& st, FrontEnd& fe, const Image& ii, const Image& ji) {
+  Fixture& f = fx();
+  slam::SystemConfig cfg;
+  cfg.width = W;
+  cfg.height = H;
+  slam::Keyframe k;
+  make_keyframe(k, f.kf);
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  bool init = false;
+  int iters = 0;
+  for (auto _ : st) {
+    const auto r = fe.track(cfg, model, loss, ii, ji, k, k.conf_avg, Sim3d(), init);
+    fe.fuse(cfg, k, ji, r.T_kf);
+    fe.keep_matches_as_init();
+    init = true;
+    iters = r.iterations;
+  }
+  st.counters["gn_iterations"] = iters;
+}
+
+/// Arg 0: the predictions in device memory (a GPU network's outputs); 1: host predictions, uploaded every frame.
+void BM_frontend_frame_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  cuda::ResidentFrontEnd fe{exec::Cuda(ctx())};
+  if (st.range(0) == 0) {
+    const cuda::DeviceImagePrediction ii(ctx(), f.pair.pred.ii), ji(ctx(), f.pair.pred.ji);
+    frontend_frames(st, fe, ii, ji);
+  } else {
+    frontend_frames(st, fe, f.pair.pred.ii, f.pair.pred.ji);
+  }
+}
+
+void BM_frontend_frame_par(benchmark::State& st) {
+  Fixture& f = fx();
+  slam::HostFrontEnd<exec::Par> fe{exec::Par(pool())};
+  frontend_frames(st, fe, f.pair.pred.ii, f.pair.pred.ji);
+  st.counters["threads"] = pool().size();
+}
+
+// --- the backend's optimisation per keyframe (System's default 10 iterations) over all 20 keyframes / 58 edges ---
+/// Arg 1: keyframes and edges carry uids, so the context keeps them on the device between optimisations (System's
+/// case); 0: no uids, everything is uploaded for every optimisation.
+void BM_backend_optimize_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  auto kfs = f.host_keyframes();
+  std::vector<solve::DenseEdge> edges = f.edges;
+  if (st.range(0)) {
+    for (auto& k : kfs) k.uid = next_uid();
+    for (auto& e : edges) e.uid = next_uid();
+  }
+  std::vector<const solve::DenseEdge*> ptrs;
+  for (const auto& e : edges) ptrs.push_back(&e);
+  const exec::Cuda gpu(ctx());
+  const solve::DenseBackendParams prm;
+  int iters = 0;
+  for (auto _ : st) {
+    std::vector<Sim3d> T = f.T_init;
+    const auto r = solve::optimize_dense(gpu, prm, residual::RayDistance<double>{}, robust::Huber<double>{}, kfs, ptrs, T);
+    iters = r.iterations;
+  }
+  st.counters["gn_iterations"] = iters;
+  ctx().resident().clear();
+}
+
 }  // namespace
 
+BENCHMARK(BM_frontend_frame_gpu)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_frontend_frame_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_optimize_gpu)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_float)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_half)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_projection_only)->Unit(benchmark::kMillisecond)->UseRealTime();
