@@ -164,7 +164,8 @@ double rss_mib() {
 struct Summary {
   int frames = 0, keyframes = 0, culled = 0, lost = 0, reloc = 0, loops = 0, backend_runs = 0;
   double ate_kf = 0, ate_all = 0, path = 0, frontend_ms = 0, backend_ms = 0, predict_ms = 0, rpe_t = 0, rpe_r = 0;
-  double non_network_ms = 0;  ///< front end + backend per frame (the predictor's time, uploads included, left out)
+  double non_network_ms = 0;  ///< front end + backend + prediction checks per frame (the predictor's time left out)
+  double check_ms = 0;        ///< checking the predictions, per frame
   double upload_ms = 0;       ///< --policy cuda: the synthetic predictions' upload per frame (part of predict_ms)
   std::string status;
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
@@ -226,7 +227,9 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
   s.frontend_ms = 1e3 * st.timings.frontend_s / double(std::max(1, st.timings.frames));
   s.backend_ms = st.timings.backend_runs ? 1e3 * st.timings.backend_s / st.timings.backend_runs : 0.0;
   s.predict_ms = 1e3 * st.timings.predict_s / double(std::max(1, st.timings.frames));
-  s.non_network_ms = 1e3 * (st.timings.frontend_s + st.timings.backend_s) / double(std::max(1, st.timings.frames));
+  s.non_network_ms = 1e3 * (st.timings.frontend_s + st.timings.backend_s + st.timings.check_s) /
+                     double(std::max(1, st.timings.frames));
+  s.check_ms = 1e3 * st.timings.check_s / double(std::max(1, st.timings.frames));
   s.status = sys.mode() == slam::Mode::relocalizing ? "lost" : (s.lost > 0 ? "relocalized" : "ok");
 
   if (!opt.out.empty()) {
@@ -344,13 +347,14 @@ int main(int argc, char** argv) {
                 "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
                 "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %s, \"ate_all_m\": %.6f, "
                 "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
-                "\"backend_ms_per_keyframe\": %.2f, \"non_network_ms_per_frame\": %.2f, "
-                "\"predict_ms_per_frame\": %.2f, \"upload_ms_per_frame\": %.2f, \"wall_s\": %.2f, "
+                "\"backend_ms_per_keyframe\": %.2f, \"check_ms_per_frame\": %.2f, "
+                "\"non_network_ms_per_frame\": %.2f, \"predict_ms_per_frame\": %.2f, \"upload_ms_per_frame\": %.2f, "
+                "\"wall_s\": %.2f, "
                 "\"status\": \"%s\"}\n",
                 source.c_str(), s.frames, s.keyframes, s.culled, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
                 opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
                 opt.async ? "true" : "false", ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
-                s.non_network_ms, s.predict_ms, s.upload_ms, wall, s.status.c_str());
+                s.check_ms, s.non_network_ms, s.predict_ms, s.upload_ms, wall, s.status.c_str());
     return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "rayslam-demo: %s\n", e.what());

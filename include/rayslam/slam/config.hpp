@@ -127,6 +127,7 @@ struct Timings {
   double predict_s = 0;   ///< inside the predictor (the "network")
   double frontend_s = 0;  ///< matching, tracking, fusion, keyframe test, relocalisation matching
   double backend_s = 0;   ///< edge matching and global optimisation
+  double check_s = 0;     ///< checking every prediction before use (ImagePrediction::check, check_prediction)
   int frames = 0, backend_runs = 0;
 };
 

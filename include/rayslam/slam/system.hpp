@@ -186,22 +186,26 @@ class System {
   ImagePrediction predict_mono(int f) {
     const auto t0 = clock::now();
     ImagePrediction p = pred_.mono(f);
-    add_predict_time(since(t0));
+    add_time(&Timings::predict_s, since(t0));
+    const auto t1 = clock::now();
     p.check(cfg_.width, cfg_.height, "mono prediction of frame " + std::to_string(f));
+    add_time(&Timings::check_s, since(t1));
     return p;
   }
   Pair predict_pair(int i, int j) {
     const auto t0 = clock::now();
     Pair p = pred_.pair(i, j);
-    add_predict_time(since(t0));
+    add_time(&Timings::predict_s, since(t0));
+    const auto t1 = clock::now();
     const std::string what = "pair prediction (" + std::to_string(i) + ", " + std::to_string(j) + ")";
     check_prediction(p.ii, cfg_.width, cfg_.height, what + ", image " + std::to_string(i));
     check_prediction(p.ji, cfg_.width, cfg_.height, what + ", image " + std::to_string(j));
+    add_time(&Timings::check_s, since(t1));
     return p;
   }
-  void add_predict_time(double s) {
+  void add_time(double Timings::*what, double s) {
     std::lock_guard<std::mutex> l(time_m_);
-    timings_.predict_s += s;
+    timings_.*what += s;
   }
 
   graph::FeatureSet features_of(int frame, const ImagePrediction& p) const {
@@ -500,10 +504,11 @@ class System {
 
   /// Edges for a new keyframe (consecutive + retrieval candidates), then the global optimisation.
   void run_task(const Task& t) {
+    // The predictor's and the checks' time is counted apart (predict_s, check_s), not as backend time.
     double pred_before;
     {
       std::lock_guard<std::mutex> l(time_m_);
-      pred_before = timings_.predict_s;
+      pred_before = timings_.predict_s + timings_.check_s;
     }
     const auto t0 = clock::now();
     if (!t.optimize_only) add_keyframe_edges(t);
@@ -515,7 +520,7 @@ class System {
     double pred_after;
     {
       std::lock_guard<std::mutex> l(time_m_);
-      pred_after = timings_.predict_s;
+      pred_after = timings_.predict_s + timings_.check_s;
     }
     std::lock_guard<std::mutex> l(state_m_);
     backend_s_ += since(t0) - (pred_after - pred_before);
