@@ -2,10 +2,11 @@
 /// \file frontend.cuh
 /// slam::System's per-frame steps under exec::Cuda with their data kept on the device: the frame's pair prediction
 /// is uploaded once (or read where it is: device predictions, prediction.cuh), then matching (from the previous
-/// frame's matches), q = √(Q_f[idx]·Q_k), tracking and fusion into the current keyframe's map read it there; the keyframe's map stays resident between frames (keyed by
-/// Keyframe::uid and map_version) and only the fused map comes back, so the host copy that the backend, the map
-/// export and culling read stays current. The per-pixel arithmetic is the host path's (match_pixel,
-/// accumulate_pose_packed, Sim3::act then fuse_pixel, C/N), so both give the same frames.
+/// frame's matches), q = √(Q_f[idx]·Q_k), tracking and fusion into the current keyframe's map read it there. The
+/// keyframe's map stays resident between frames (keyed by Keyframe::uid and map_version) and only the fused map
+/// comes back, so the host copy that the backend, the map export and culling read stays current. The per-pixel
+/// arithmetic is the host path's (match_pixel, accumulate_pose_packed, Sim3::act then fuse_pixel, C/N), so both
+/// give the same frames.
 ///
 /// The interface is slam::HostFrontEnd's (slam/front_end.hpp); System finds this one through
 /// make_resident_front_end(policy) (argument-dependent lookup, slam::front_end_for).
