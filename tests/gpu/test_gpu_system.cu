@@ -141,8 +141,9 @@ TEST_CASE("check_prediction names a device prediction's first bad pixel as Image
     try {
       f();
     } catch (const Error& e) {
-      const std::string m = e.what();
-      return m.substr(m.find("pair:"));  // without the file and line
+      std::string m = e.what();  // "rayslam: <message> (file:line)"
+      m = m.substr(m.find("pair:"));
+      return m.substr(0, m.rfind(" ("));  // without the file and line, which differ
     }
     return std::string("no error");
   };
