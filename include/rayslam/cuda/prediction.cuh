@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rayslam/cuda/match.cuh"
@@ -189,50 +190,81 @@ class UploadingPredictor {
   double upload_s_ = 0;
 };
 
-/// keyframe.hpp's match_pair for a device pair prediction (argument-dependent lookup): matched and q formed on the
-/// device, the edge's arrays downloaded.
-inline slam::DirectedEdge match_pair(const Policy& policy, const slam::SystemConfig& cfg, const DevicePairPrediction& p,
-                                     int i, int j, match::MatchWorkspace&) {
-  const int W = p.ii.width(), H = p.ii.height(), N = W * H;
-  RAYSLAM_CHECK(p.ji.width() == W && p.ji.height() == H, "match_pair: the pair's images differ in size");
-  const std::size_t n_px = static_cast<std::size_t>(N);
-  slam::DirectedEdge d;
-  d.edge.uid = next_uid();
-  d.edge.i = i;
-  d.edge.j = j;
-  d.edge.idx.resize(n_px);
-  d.edge.valid.resize(n_px);
-  d.edge.q.resize(n_px);
-  std::vector<float> psub(2 * n_px);
+/// keyframe.hpp's match_pairs for device pair predictions (argument-dependent lookup): every pair matched in one
+/// batched launch per stage (match_batch_device), q formed on the device, the edges' arrays downloaded. pairs[k]
+/// gives the edge (ij[k].first ← ij[k].second).
+inline std::vector<slam::DirectedEdge> match_pairs(const Policy& policy, const slam::SystemConfig& cfg,
+                                                   const std::vector<const DevicePairPrediction*>& pairs,
+                                                   const std::vector<std::pair<int, int>>& ij,
+                                                   match::MatchWorkspace&) {
+  RAYSLAM_CHECK(pairs.size() == ij.size(), "match_pairs: " << pairs.size() << " pairs, " << ij.size() << " edges");
+  std::vector<slam::DirectedEdge> out(pairs.size());
+  if (pairs.empty()) return out;
+  const int W = pairs[0]->ii.width(), H = pairs[0]->ii.height(), N = W * H;
+  for (const auto* p : pairs)
+    RAYSLAM_CHECK(p && p->ii.width() == W && p->ii.height() == H && p->ji.width() == W && p->ji.height() == H,
+                  "match_pairs: the pairs' images are not all " << W << "x" << H);
+  const std::size_t n_px = static_cast<std::size_t>(N), K = pairs.size();
+  std::vector<float> psub(2 * n_px * K);
   Context& ctx = policy.context();
   {
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    MatchPair<float, float, slam::ImagePrediction::desc_dim> m;
-    m.X11 = p.ii.points();
-    m.X21 = p.ji.points();
-    if (cfg.matching.dilation_max > 0) {
-      m.D11 = p.ii.desc();
-      m.D21 = p.ji.desc();
+    auto* idx = ctx.scratch<std::int32_t>(Slot::match_idx, K * n_px);
+    auto* valid = ctx.scratch<std::uint8_t>(Slot::match_valid, K * n_px);
+    float* pd = ctx.scratch<float>(Slot::match_p, 2 * K * n_px);
+    float* q = ctx.scratch<float>(Slot::match_q, K * n_px);
+    std::vector<MatchPair<float, float, slam::ImagePrediction::desc_dim>> batch(K);
+    for (std::size_t k = 0; k < K; ++k) {
+      auto& m = batch[k];
+      m.X11 = pairs[k]->ii.points();
+      m.X21 = pairs[k]->ji.points();
+      if (cfg.matching.dilation_max > 0) {
+        m.D11 = pairs[k]->ii.desc();
+        m.D21 = pairs[k]->ji.desc();
+      }
+      m.idx_out = idx + k * n_px;
+      m.valid_out = valid + k * n_px;
+      m.p_out = pd + 2 * k * n_px;
     }
-    m.idx_out = ctx.scratch<std::int32_t>(Slot::match_idx, n_px);
-    m.valid_out = ctx.scratch<std::uint8_t>(Slot::match_valid, n_px);
-    m.p_out = ctx.scratch<float>(Slot::match_p, 2 * n_px);
-    float* q = ctx.scratch<float>(Slot::match_q, n_px);
-    match_device(ctx, cfg.matching, m);
-    kernels::match_confidence<><<<blocks_for(N), kThreads, 0, st>>>(m.idx_out, p.ii.Q(), p.ji.Q(), q, N);
-    RAYSLAM_CUDA_CHECK_LAUNCH("match_pair: match_confidence kernel");
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.idx.data(), m.idx_out, n_px * sizeof(std::int32_t), cudaMemcpyDeviceToHost, st));
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.valid.data(), m.valid_out, n_px, cudaMemcpyDeviceToHost, st));
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d.edge.q.data(), q, n_px * sizeof(float), cudaMemcpyDeviceToHost, st));
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(psub.data(), m.p_out, 2 * n_px * sizeof(float), cudaMemcpyDeviceToHost, st));
+    match_batch_device(ctx, cfg.matching, batch);
+    for (std::size_t k = 0; k < K; ++k) {
+      kernels::match_confidence<><<<blocks_for(N), kThreads, 0, st>>>(idx + k * n_px, pairs[k]->ii.Q(),
+                                                                      pairs[k]->ji.Q(), q + k * n_px, N);
+      RAYSLAM_CUDA_CHECK_LAUNCH("match_pairs: match_confidence kernel");
+    }
+    for (std::size_t k = 0; k < K; ++k) {
+      solve::DenseEdge& e = out[k].edge;
+      e.idx.resize(n_px);
+      e.valid.resize(n_px);
+      e.q.resize(n_px);
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(e.idx.data(), idx + k * n_px, n_px * sizeof(std::int32_t),
+                                         cudaMemcpyDeviceToHost, st));
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(e.valid.data(), valid + k * n_px, n_px, cudaMemcpyDeviceToHost, st));
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(e.q.data(), q + k * n_px, n_px * sizeof(float), cudaMemcpyDeviceToHost, st));
+    }
+    if (cfg.subpixel)
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(psub.data(), pd, psub.size() * sizeof(float), cudaMemcpyDeviceToHost, st));
     ctx.synchronize();
   }
-  int good = 0;
-  for (std::size_t n = 0; n < n_px; ++n) good += d.edge.valid[n] && d.edge.q[n] > cfg.backend.Q_conf;
-  if (cfg.subpixel) d.edge.p_sub = std::move(psub);
-  d.frac = N > 0 ? double(good) / N : 0.0;
-  return d;
+  for (std::size_t k = 0; k < K; ++k) {
+    slam::DirectedEdge& d = out[k];
+    d.edge.uid = next_uid();
+    d.edge.i = ij[k].first;
+    d.edge.j = ij[k].second;
+    int good = 0;
+    for (std::size_t n = 0; n < n_px; ++n) good += d.edge.valid[n] && d.edge.q[n] > cfg.backend.Q_conf;
+    if (cfg.subpixel) d.edge.p_sub.assign(psub.begin() + std::ptrdiff_t(2 * k * n_px),
+                                          psub.begin() + std::ptrdiff_t(2 * (k + 1) * n_px));
+    d.frac = N > 0 ? double(good) / N : 0.0;
+  }
+  return out;
+}
+
+/// keyframe.hpp's match_pair for one device pair prediction (argument-dependent lookup).
+inline slam::DirectedEdge match_pair(const Policy& policy, const slam::SystemConfig& cfg, const DevicePairPrediction& p,
+                                     int i, int j, match::MatchWorkspace& ws) {
+  return std::move(match_pairs(policy, cfg, {&p}, {{i, j}}, ws).front());
 }
 
 }  // namespace cuda

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <mutex>
 #include <numeric>
+#include <utility>
 #include <vector>
 
 #include "rayslam/core/uid.hpp"
@@ -112,6 +113,20 @@ DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const Pai
   if (cfg.subpixel) d.edge.p_sub = std::move(psub);
   d.frac = N > 0 ? double(good) / N : 0.0;
   return d;
+}
+
+/// Several directed edges: pairs[k] gives the edge (ij[k].first ← ij[k].second). Host predictions are matched one
+/// by one (match_pair); device pair predictions under exec::Cuda get an overload that matches them all in one
+/// batched launch (rayslam/cuda/prediction.cuh).
+template <class Policy, class Pair>
+std::vector<DirectedEdge> match_pairs(const Policy& policy, const SystemConfig& cfg, const std::vector<const Pair*>& pairs,
+                                      const std::vector<std::pair<int, int>>& ij, match::MatchWorkspace& ws) {
+  RAYSLAM_CHECK(pairs.size() == ij.size(), "match_pairs: " << pairs.size() << " pairs, " << ij.size() << " edges");
+  std::vector<DirectedEdge> out;
+  out.reserve(pairs.size());
+  for (std::size_t k = 0; k < pairs.size(); ++k)
+    out.push_back(match_pair(policy, cfg, *pairs[k], ij[k].first, ij[k].second, ws));
+  return out;
 }
 
 }  // namespace slam

@@ -538,19 +538,41 @@ class System {
     for (const auto& c : cands)
       if (c.id != t.kf && c.id != t.consecutive) partners.push_back({c.id, EdgeKind::loop});
     const std::shared_ptr<Keyframe> nk = kf_ptr(t.kf);
+    // Both directions of every partner's edge. Device predictions are matched all together (one batched launch);
+    // host ones a partner at a time (a pair prediction is 46 MB at 512×384).
+    constexpr bool together = !std::is_same<Pair, PairPrediction>::value;
+    std::vector<std::pair<int, EdgeKind>> batch;
+    std::vector<Pair> preds;
+    std::vector<std::pair<int, int>> ij;
+    auto match_batch = [&] {
+      std::vector<const Pair*> ptrs;
+      for (const Pair& p : preds) ptrs.push_back(&p);
+      std::vector<DirectedEdge> e = match_pairs(policy_, cfg_, ptrs, ij, backend_mws_);
+      for (std::size_t k = 0; k < batch.size(); ++k) {
+        DirectedEdge& a = e[2 * k];      // (partner ← new)
+        DirectedEdge& b = e[2 * k + 1];  // (new ← partner)
+        const auto& pk = batch[k];
+        const bool keep = pk.second == EdgeKind::consecutive || std::min(a.frac, b.frac) >= cfg_.edge_min_match_frac;
+        if (!keep) continue;
+        std::lock_guard<std::mutex> l(state_m_);
+        if (!g_.kfs[std::size_t(pk.first)]) continue;  // culled while this edge was built
+        g_.add_edge_pair({pk.first, t.kf, pk.second, a.frac, b.frac}, std::move(a.edge), std::move(b.edge));
+      }
+      batch.clear();
+      preds.clear();
+      ij.clear();
+    };
     for (const auto& pk : partners) {
       const std::shared_ptr<Keyframe> ok = kf_ptr(pk.first);
       if (!ok) continue;  // culled
-      const Pair p1 = predict_pair(ok->frame, nk->frame);  // (partner ← new)
-      const Pair p2 = predict_pair(nk->frame, ok->frame);  // (new ← partner)
-      DirectedEdge a = match_pair(policy_, cfg_, p1, pk.first, t.kf, backend_mws_);
-      DirectedEdge b = match_pair(policy_, cfg_, p2, t.kf, pk.first, backend_mws_);
-      const bool keep = pk.second == EdgeKind::consecutive || std::min(a.frac, b.frac) >= cfg_.edge_min_match_frac;
-      if (!keep) continue;
-      std::lock_guard<std::mutex> l(state_m_);
-      if (!g_.kfs[std::size_t(pk.first)]) continue;  // culled while this edge was built
-      g_.add_edge_pair({pk.first, t.kf, pk.second, a.frac, b.frac}, std::move(a.edge), std::move(b.edge));
+      preds.push_back(predict_pair(ok->frame, nk->frame));
+      ij.emplace_back(pk.first, t.kf);
+      preds.push_back(predict_pair(nk->frame, ok->frame));
+      ij.emplace_back(t.kf, pk.first);
+      batch.push_back(pk);
+      if (!together) match_batch();
     }
+    match_batch();
   }
 
   void optimize() {
