@@ -127,6 +127,57 @@ TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equ
   CHECK(worst < 1e-5);
 }
 
+TEST_CASE("match_pairs on device predictions (one batched launch) equals match_pair on host ones, edge by edge") {
+  const auto poses = sweep(6);
+  std::vector<Eigen::Vector3d> c;
+  for (const auto& p : poses) c.push_back(p.translation());
+  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
+                           synth::NoiseModel::standard(), 3);
+  synth::Network net(P, poses);
+  cuda::Context ctx;
+  slam::SystemConfig cfg;
+  cfg.width = W;
+  cfg.height = H;
+  std::vector<slam::PairPrediction> host;
+  std::vector<cuda::DevicePairPrediction> dev;
+  std::vector<std::pair<int, int>> ij;
+  for (int k = 1; k < 5; ++k)
+    for (int dir = 0; dir < 2; ++dir) {
+      const int i = dir ? k : 0, j = dir ? 0 : k;
+      host.push_back(net.pair(i, j));
+      dev.push_back({cuda::DeviceImagePrediction(ctx, host.back().ii), cuda::DeviceImagePrediction(ctx, host.back().ji)});
+      ij.emplace_back(i, j);
+    }
+  std::vector<const cuda::DevicePairPrediction*> ptrs;
+  for (const auto& d : dev) ptrs.push_back(&d);
+  match::MatchWorkspace ws;
+  const std::vector<slam::DirectedEdge> batched = match_pairs(exec::Cuda(ctx), cfg, ptrs, ij, ws);
+  REQUIRE(batched.size() == host.size());
+  for (std::size_t k = 0; k < host.size(); ++k) {
+    CAPTURE(k);
+    const slam::DirectedEdge one = slam::match_pair(exec::seq, cfg, host[k], ij[k].first, ij[k].second, ws);
+    const auto& a = one.edge;
+    const auto& b = batched[k].edge;
+    CHECK(b.i == a.i);
+    CHECK(b.j == a.j);
+    CHECK(b.uid != 0);
+    REQUIRE(b.idx.size() == a.idx.size());
+    REQUIRE(b.p_sub.size() == a.p_sub.size());
+    std::size_t same = 0;
+    double dq = 0;
+    for (std::size_t n = 0; n < a.idx.size(); ++n) {
+      same += a.idx[n] == b.idx[n] && a.valid[n] == b.valid[n];
+      if (a.idx[n] == b.idx[n]) dq = std::max(dq, double(std::abs(a.q[n] - b.q[n])));
+    }
+    const double frac_same = double(same) / double(a.idx.size());
+    MESSAGE("edge " << k << ": idx and valid equal on " << 100.0 * frac_same << " %, match fraction " << one.frac
+                    << " / " << batched[k].frac << ", largest q difference " << dq);
+    CHECK(frac_same >= 0.999);
+    CHECK(std::abs(one.frac - batched[k].frac) < 1e-3);
+    CHECK(dq == 0.0);
+  }
+}
+
 TEST_CASE("check_prediction names a device prediction's first bad pixel as ImagePrediction::check does") {
   const auto poses = sweep(2);
   const synth::Predictor P(synth::Scene::around({poses[0].translation()}, 3, 1.5),
