@@ -14,6 +14,7 @@
 #include "rayslam/cuda.cuh"
 #include "rayslam/slam/front_end.hpp"
 #include "rayslam/residual/models.hpp"
+#include "support/double_only_loss.hpp"
 #include "support/synth_pairs.hpp"
 
 using namespace rayslam;
@@ -343,11 +344,7 @@ void BM_backend_linearize_gpu(benchmark::State& st) {
   }
 }
 
-/// Huber without cast<float>(): the linearisation all in double, for comparison in the same run.
-struct HuberDoubleOnly : robust::Huber<double> {
-  template <class T>
-  void cast() const = delete;
-};
+using rayslam_test::HuberDoubleOnly;  // Huber without cast<float>(): the all-double linearisation
 
 void BM_backend_linearize_gpu_double(benchmark::State& st) {
   Fixture& f = fx();

@@ -12,6 +12,7 @@
 #include "rayslam/core/uid.hpp"
 #include "rayslam/cuda.cuh"
 #include "rayslam/residual/models.hpp"
+#include "support/double_only_loss.hpp"
 #include "support/synth_pairs.hpp"
 #include "support/track_case.hpp"
 
@@ -317,12 +318,7 @@ BackendSetup backend_setup(const synth::Predictor& P) {
   return b;
 }
 
-/// Huber without cast<float>(): the backend accumulates it all in double (the path for user losses without a cast).
-struct HuberDoubleOnly : robust::Huber<double> {
-  template <class T>
-  void cast() const = delete;
-};
-static_assert(!has_cast<HuberDoubleOnly, float>::value, "the wrapper hides the cast");
+using rayslam_test::HuberDoubleOnly;  // Huber without cast<float>(): the all-double linearisation
 static_assert(cuda::linearizes_in_float<robust::Huber<double>>, "");
 
 /// The float storage of the calibrated model's prepared points (z·K⁻¹[u, v, 1], rounded) may put a correspondence
