@@ -209,6 +209,10 @@ class ResidentStore {
 /// A device, a stream on it, and scratch memory reused across calls. Not copyable; policies hold a pointer.
 class Context {
  public:
+  /// slam::System on this context's policy runs cuda::ResidentFrontEnd (rayslam/cuda/frontend.cuh, included by
+  /// rayslam/cuda.cuh); slam::front_end_for refuses to compile the host front end for it instead.
+  static constexpr bool has_resident_front_end = true;
+
   explicit Context(int device = 0) : device_(device) {
     RAYSLAM_CHECK(device_available(), "cuda::Context: no CUDA device is available");
     RAYSLAM_CUDA_CHECK(cudaSetDevice(device_));

@@ -134,6 +134,7 @@ struct is_device_policy<P, std::void_t<decltype(P::is_device)>> : std::bool_cons
 template <class Context>
 struct DevicePolicy {
   static constexpr bool is_device = true;
+  using context_type = Context;
   Context* ctx = nullptr;
   DevicePolicy() = default;
   explicit DevicePolicy(Context& c) : ctx(&c) {}

@@ -96,9 +96,21 @@ struct has_resident_front_end<Policy, std::void_t<decltype(make_resident_front_e
     : std::true_type {};
 }  // namespace detail
 
+namespace detail {
+/// A device policy whose context says it has a resident front end (cuda::Context): one translation unit must not
+/// build System with the host front end while another builds it with the resident one.
+template <class Policy, class = void>
+struct context_has_resident_front_end : std::false_type {};
+template <class Policy>
+struct context_has_resident_front_end<Policy, std::void_t<decltype(Policy::context_type::has_resident_front_end)>>
+    : std::bool_constant<Policy::context_type::has_resident_front_end> {};
+}  // namespace detail
+
 /// The front end System runs under Policy.
 template <class Policy, bool Resident = detail::has_resident_front_end<Policy>::value>
 struct front_end_for {
+  static_assert(!detail::context_has_resident_front_end<Policy>::value,
+                "slam::System on exec::Cuda: include rayslam/cuda.cuh (its resident front end, cuda/frontend.cuh)");
   using type = HostFrontEnd<Policy>;
   static constexpr bool resident = false;
   static type make(const Policy& policy) { return type(policy); }
