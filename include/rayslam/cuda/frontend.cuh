@@ -82,7 +82,7 @@ class ResidentFrontEnd {
                   "front end: frame " << Xff.width() << "x" << Xff.height() << ", keyframe prediction " << Xkf.width()
                                       << "x" << Xkf.height());
     kf_pred_source_ = nullptr;
-    return track_views(cfg, model, loss, Views::of(Xff), Views::of(Xkf), kf, kf_conf, T0, use_init);
+    return track_views(cfg, model, loss, Xff.views(), Xkf.views(), kf, kf_conf, T0, use_init);
   }
 
   /// Fuses Xkf moved by T_kf into kf's map on the device (uploading kf's map first unless it is the resident one);
@@ -102,7 +102,7 @@ class ResidentFrontEnd {
             const lie::Sim3d& T_kf) {
     // The new confidences' score (a first fusion, best_score) reads the host copy: fetched here, outside the locks.
     if (kf.map.updates == 0 || cfg.fusion == track::FusionMode::best_score) (void)Xkf.host();
-    fuse_views(cfg, kf, Views::of(Xkf), T_kf,
+    fuse_views(cfg, kf, Xkf.views(), T_kf,
                [&] { return track::map_score(Xkf.host().conf(), track::FusionScore::median); });
   }
 
@@ -115,12 +115,9 @@ class ResidentFrontEnd {
   void drop_matches_init() { have_prev_ = false; }
 
  private:
-  /// One image's device arrays (X, C, D, Q) and size.
-  struct Views {
-    const float *X, *C, *D, *Q;
-    int width, height;
-    static Views of(const DeviceImagePrediction& p) { return {p.X(), p.C(), p.D(), p.Q(), p.width(), p.height()}; }
-  };
+  /// Whether map_X_/map_C_/conf_ hold kf's current map (its uid and version).
+  bool map_is_resident(const slam::Keyframe& kf) const { return map_uid_ == kf.uid && map_version_ == kf.map_version; }
+
   /// One image of a host pair prediction, uploaded.
   struct DeviceImage {
     DeviceBuffer<float> X, C, D, Q;
@@ -130,13 +127,13 @@ class ResidentFrontEnd {
       D.upload(p.D, st);
       Q.upload(p.Q, st);
     }
-    Views views(int w, int h) const { return {X.data(), C.data(), D.data(), Q.data(), w, h}; }
+    DeviceImageViews views(int w, int h) const { return {X.data(), C.data(), D.data(), Q.data(), w, h}; }
   };
 
   template <class Model, class Loss>
-  track::TrackResult track_views(const slam::SystemConfig& cfg, const Model& model, const Loss& loss, const Views& ff,
-                                 const Views& kp, const slam::Keyframe& kf, const std::vector<float>& kf_conf,
-                                 const lie::Sim3d& T0, bool use_init) {
+  track::TrackResult track_views(const slam::SystemConfig& cfg, const Model& model, const Loss& loss,
+                                 const DeviceImageViews& ff, const DeviceImageViews& kp, const slam::Keyframe& kf,
+                                 const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
     const int W = ff.width, H = ff.height, N = W * H;
     RAYSLAM_CHECK(kf.map.width == W && kf.map.height == H && kf_conf.size() == std::size_t(N),
                   "front end: frame " << W << "x" << H << ", keyframe map " << kf.map.width << "x" << kf.map.height
@@ -145,7 +142,7 @@ class ResidentFrontEnd {
     {
       const auto lock = ctx.acquire();
       const cudaStream_t st = ctx.stream();
-      if (!(map_uid_ == kf.uid && map_version_ == kf.map_version)) {
+      if (!map_is_resident(kf)) {
         map_X_.upload(kf.map.X, st);
         map_C_.upload(kf.map.C, st);
         conf_.upload(kf_conf, st);
@@ -156,13 +153,7 @@ class ResidentFrontEnd {
       valid_.reserve(std::size_t(N));
       q_.reserve(std::size_t(N));
       psub_.reserve(2 * std::size_t(N));
-      MatchPair<float, float, slam::ImagePrediction::desc_dim> p;
-      p.X11 = PointmapView<const float>(ff.X, W, H);
-      p.X21 = PointmapView<const float>(kp.X, W, H);
-      if (cfg.matching.dilation_max > 0) {
-        p.D11 = ImageView<const float, slam::ImagePrediction::desc_dim>(ff.D, W, H);
-        p.D21 = ImageView<const float, slam::ImagePrediction::desc_dim>(kp.D, W, H);
-      }
+      auto p = prediction_match_pair(cfg.matching, ff, kp);
       p.idx_init = use_init && have_prev_ ? prev_.data() : nullptr;
       p.idx_out = idx_.data();
       p.valid_out = valid_.data();
@@ -184,7 +175,7 @@ class ResidentFrontEnd {
   }
 
   template <class NewScore>
-  void fuse_views(const slam::SystemConfig& cfg, slam::Keyframe& kf, const Views& kp, const lie::Sim3d& T_kf,
+  void fuse_views(const slam::SystemConfig& cfg, slam::Keyframe& kf, const DeviceImageViews& kp, const lie::Sim3d& T_kf,
                   NewScore&& new_score) {
     const int W = kp.width, H = kp.height, N = W * H;
     RAYSLAM_CHECK(kf.map.updates == 0 || (kf.map.width == W && kf.map.height == H),
@@ -194,7 +185,7 @@ class ResidentFrontEnd {
     std::lock_guard<std::mutex> map_lock(kf.map_mutex);
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    if (!(map_uid_ == kf.uid && map_version_ == kf.map_version)) {
+    if (!map_is_resident(kf)) {  // C/N is recomputed below
       map_X_.upload(kf.map.X, st);
       map_C_.upload(kf.map.C, st);
     }

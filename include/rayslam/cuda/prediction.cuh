@@ -49,6 +49,28 @@ __global__ void match_confidence(const std::int32_t* idx, const float* Q_frame, 
 
 }  // namespace kernels
 
+/// One image's prediction arrays in device memory (slam::ImagePrediction's layout) and its size.
+struct DeviceImageViews {
+  const float *X = nullptr, *C = nullptr, *D = nullptr, *Q = nullptr;
+  int width = 0, height = 0;
+};
+
+/// The matcher's pair for image 1 = a (its own frame) and image 2 = b (in image 1's frame), both W×H: the points, and
+/// the descriptors when prm refines. The outputs are the caller's to set.
+inline MatchPair<float, float, slam::ImagePrediction::desc_dim> prediction_match_pair(const match::MatchParams& prm,
+                                                                                     const DeviceImageViews& a,
+                                                                                     const DeviceImageViews& b) {
+  constexpr int F = slam::ImagePrediction::desc_dim;
+  MatchPair<float, float, F> m;
+  m.X11 = PointmapView<const float>(a.X, a.width, a.height);
+  m.X21 = PointmapView<const float>(b.X, b.width, b.height);
+  if (prm.dilation_max > 0) {
+    m.D11 = ImageView<const float, F>(a.D, a.width, a.height);
+    m.D21 = ImageView<const float, F>(b.D, b.width, b.height);
+  }
+  return m;
+}
+
 /// One image's prediction in device memory (the context's pool), with a host copy made on first demand.
 class DeviceImagePrediction {
  public:
@@ -91,6 +113,7 @@ class DeviceImagePrediction {
   ImageView<const float, 1> conf() const { return {C_.data(), w_, h_}; }
   ImageView<const float, desc_dim> desc() const { return {D_.data(), w_, h_}; }
   ImageView<const float, 1> desc_conf() const { return {Q_.data(), w_, h_}; }
+  DeviceImageViews views() const { return {X_.data(), C_.data(), D_.data(), Q_.data(), w_, h_}; }
 
   Context& context() const {
     RAYSLAM_CHECK(ctx_, "DeviceImagePrediction: empty (made without a context)");
@@ -216,13 +239,7 @@ inline std::vector<slam::DirectedEdge> match_pairs(const Policy& policy, const s
     float* q = ctx.scratch<float>(Slot::match_q, K * n_px);
     std::vector<MatchPair<float, float, slam::ImagePrediction::desc_dim>> batch(K);
     for (std::size_t k = 0; k < K; ++k) {
-      auto& m = batch[k];
-      m.X11 = pairs[k]->ii.points();
-      m.X21 = pairs[k]->ji.points();
-      if (cfg.matching.dilation_max > 0) {
-        m.D11 = pairs[k]->ii.desc();
-        m.D21 = pairs[k]->ji.desc();
-      }
+      auto& m = batch[k] = prediction_match_pair(cfg.matching, pairs[k]->ii.views(), pairs[k]->ji.views());
       m.idx_out = idx + k * n_px;
       m.valid_out = valid + k * n_px;
       m.p_out = pd + 2 * k * n_px;
