@@ -30,6 +30,14 @@ std::vector<SE3d> sweep(int n) {
   return v;
 }
 
+/// The synthetic predictor the cases share: a room around the sweep's camera centres, pinhole W×H, default noise.
+synth::Predictor sweep_predictor(const std::vector<SE3d>& poses) {
+  std::vector<Eigen::Vector3d> c;
+  for (const auto& p : poses) c.push_back(p.translation());
+  return synth::Predictor(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
+                          synth::NoiseModel::standard(), 3);
+}
+
 struct Run {
   std::vector<lie::Sim3d> frames;
   int keyframes = 0, edges = 0;
@@ -92,10 +100,7 @@ using namespace system_parity;
 
 TEST_CASE("System on " GPU_POLICY_NAME " equals exec::seq: ray + distance, default noise") {
   const auto poses = sweep(24);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
-                           synth::NoiseModel::standard(), 3);
+  const synth::Predictor P = sweep_predictor(poses);
   compare(P, poses, residual::RayDistance<double>{}, false);
 }
 

@@ -32,10 +32,7 @@ double largest_difference(const std::vector<float>& a, const std::vector<float>&
 
 TEST_CASE("the resident front end equals System's host path frame by frame, and re-uploads a changed map") {
   const auto poses = sweep(8);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
-                           synth::NoiseModel::standard(), 3);
+  const synth::Predictor P = sweep_predictor(poses);
   synth::Network net(P, poses);
   slam::SystemConfig cfg;
   cfg.width = W;
@@ -90,10 +87,7 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
 
 TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equals exec::seq on host ones") {
   const auto poses = sweep(24);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
-                           synth::NoiseModel::standard(), 3);
+  const synth::Predictor P = sweep_predictor(poses);
   const residual::RayDistance<double> model;
   const Run a = run(P, poses, model, exec::seq, false);
 
@@ -129,10 +123,7 @@ TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equ
 
 TEST_CASE("match_pairs on device predictions (one batched launch) equals match_pair on host ones, edge by edge") {
   const auto poses = sweep(6);
-  std::vector<Eigen::Vector3d> c;
-  for (const auto& p : poses) c.push_back(p.translation());
-  const synth::Predictor P(synth::Scene::around(c, 3, 1.5), synth::ImagingModel::pinhole(W, H, 0.8 * W),
-                           synth::NoiseModel::standard(), 3);
+  const synth::Predictor P = sweep_predictor(poses);
   synth::Network net(P, poses);
   cuda::Context ctx;
   slam::SystemConfig cfg;
