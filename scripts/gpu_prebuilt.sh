@@ -2,7 +2,7 @@
 # Runs GPU binaries built on the development machine (scripts/make_device_carry.sh --prebuilt BUILD_DIR copies them,
 # with every shared library they load and the dynamic loader, into .device-carry), so a short device lease is spent
 # running rather than compiling. Steps in priority order; each step's logs reach ${OUT:-gpu-out}/logs.tgz as soon as it ends.
-#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize]...   (default: test bench demo sanitize)
+#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize|profile]...   (default: test bench demo sanitize)
 set -u
 cd "$(dirname "$0")/.."
 C=$PWD/.device-carry
@@ -43,6 +43,22 @@ for s in "${steps[@]}"; do
         compute-sanitizer --tool $tool --error-exitcode 9 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" \
           "$C/bin/test_gpu_parity" --test-case-exclude="CUDA runtime failures*" > "$OUT/sanitizer_$tool.log" 2>&1
         echo "compute-sanitizer $tool: exit $?"; grep -h "ERROR SUMMARY\|RACECHECK SUMMARY" "$OUT/sanitizer_$tool.log"
+      done
+      # The resident front end, batched device matching and the device prediction check (the System case is the
+      # longest and runs its kernels in the cases here too).
+      timeout 240 compute-sanitizer --tool memcheck --error-exitcode 9 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" \
+        "$C/bin/test_gpu_system" --test-case="the resident front end*,match_pairs*,check_prediction*" \
+        > "$OUT/sanitizer_memcheck_system.log" 2>&1
+      echo "compute-sanitizer memcheck test_gpu_system: exit $?"; grep -h "ERROR SUMMARY" "$OUT/sanitizer_memcheck_system.log" ;;
+    profile)
+      # The limiting factor of the kernels behind the targets (Speed Of Light, memory workload, occupancy).
+      for k in match_pixels edge_linearize track_linearize; do
+        ncu --clock-control none --section SpeedOfLight --section MemoryWorkloadAnalysis --section Occupancy \
+          -k "regex:$k" -c 1 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" "$C/bin/bench_gpu" \
+          --benchmark_filter="BM_match_gpu_float/1|BM_backend_linearize_gpu/1|BM_track_gpu$" \
+          --benchmark_min_time=0.01 > "$OUT/ncu_$k.txt" 2>&1
+        echo "ncu $k: exit $?"
+        grep -E "Throughput|Duration|Achieved Occupancy|Theoretical Occupancy|Registers|Bottleneck|bound" "$OUT/ncu_$k.txt" | head -20
       done ;;
   esac
   tar -czf "$DEST/logs.tgz" -C "$OUT" .
