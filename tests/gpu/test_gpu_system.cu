@@ -5,8 +5,13 @@
 
 #include <cmath>
 #include <cstdio>
+#include <initializer_list>
+#include <iterator>
 #include <limits>
+#include <memory>
+#include <mutex>
 #include <string>
+#include <utility>
 
 #include "rayslam/cuda.cuh"
 
@@ -52,6 +57,8 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     CAPTURE(f);
     if (f == 5) {  // the caller changes the map on the host (as a map edit would): both paths see the change
       for (slam::Keyframe* k : {&kh, &kd}) {
+        std::lock_guard<std::mutex> lk(k->map_mutex);
+        k->sync_host();  // the device map comes back first (Keyframe::map_version's rule for host edits)
         for (float& x : k->map.X) x *= 1.01f;
         ++k->map_version;
       }
@@ -62,6 +69,8 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     const track::TrackResult td = fe.track(cfg, model, loss, p.ii, p.ji, kd, kd.conf_avg, Td, true);
     host.fuse(cfg, kh, p.ji, th.T_kf);
     fe.fuse(cfg, kd, p.ji, td.T_kf);
+    CHECK(!kh.newer);
+    REQUIRE(kd.newer);  // the fused map stays on the device
     host.keep_matches_as_init();
     fe.keep_matches_as_init();
     Th = th.T_kf;
@@ -71,6 +80,8 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     CHECK(td.iterations == th.iterations);
     CHECK(std::abs(td.match_frac - th.match_frac) < 1e-3);
     const double dp = (th.T_kf.params() - td.T_kf.params()).cwiseAbs().maxCoeff();
+    kd.sync_host_locked();
+    CHECK(!kd.newer);
     const double dX = largest_difference(kh.map.X, kd.map.X), dC = largest_difference(kh.map.C, kd.map.C),
                  dq = largest_difference(kh.conf_avg, kd.conf_avg);
     MESSAGE("frame " << f << ": pose " << dp << ", map X " << dX << ", C " << dC << ", C/N " << dq);
@@ -83,6 +94,74 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
   }
   CHECK(kd.map_version == 1 + 7);  // one edit, seven fusions
   CHECK(kh.map_version == kd.map_version);
+}
+
+TEST_CASE("the resident front end switches keyframes without copying maps back: a lent map is adopted again") {
+  const auto poses = sweep(8);
+  const synth::Predictor P = sweep_predictor(poses);
+  synth::Network net(P, poses);
+  slam::SystemConfig cfg;
+  cfg.width = W;
+  cfg.height = H;
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  slam::Keyframe ah, ad, bh, bd;  // keyframes at frames 0 (a) and 4 (b); host path / resident front end
+  for (int which = 0; which < 2; ++which) {
+    const slam::ImagePrediction mono = net.mono(which ? 4 : 0);
+    for (slam::Keyframe* k : which ? std::initializer_list<slam::Keyframe*>{&bh, &bd}
+                                   : std::initializer_list<slam::Keyframe*>{&ah, &ad}) {
+      k->frame = which ? 4 : 0;
+      track::fuse(exec::seq, cfg.fusion, k->map, mono.points(), mono.conf());
+      k->refresh_conf();
+    }
+  }
+  cuda::Context ctx;
+  slam::HostFrontEnd<exec::Seq> host{exec::seq};
+  cuda::ResidentFrontEnd fe{exec::Cuda(ctx)};
+  lie::Sim3d Tah, Tad, Tbh, Tbd;
+  // (frame, keyframe): back and forth, so that a keyframe is tracked again while its fused map is lent to it.
+  const std::pair<int, int> steps[] = {{1, 0}, {2, 0}, {5, 1}, {3, 0}, {6, 1}, {7, 1}, {2, 0}, {3, 1}};
+  std::shared_ptr<slam::NewerMap> lent_a;
+  for (std::size_t s = 0; s < std::size(steps); ++s) {
+    const int f = steps[s].first;
+    const bool b = steps[s].second == 1;
+    CAPTURE(s);
+    slam::Keyframe& kh = b ? bh : ah;
+    slam::Keyframe& kd = b ? bd : ad;
+    lie::Sim3d& Th = b ? Tbh : Tah;
+    lie::Sim3d& Td = b ? Tbd : Tad;
+    if (s == 5) ad.sync_host_locked();  // as the backend would: a's next track uploads its host copy again
+    const slam::PairPrediction p = net.pair(f, kd.frame);
+    host.drop_matches_init();
+    fe.drop_matches_init();
+    const track::TrackResult th = host.track(cfg, model, loss, p.ii, p.ji, kh, kh.conf_avg, Th, false);
+    const track::TrackResult td = fe.track(cfg, model, loss, p.ii, p.ji, kd, kd.conf_avg, Td, false);
+    REQUIRE(th.status == Status::ok);
+    CHECK(td.status == th.status);
+    CHECK(td.iterations == th.iterations);
+    CHECK((th.T_kf.params() - td.T_kf.params()).cwiseAbs().maxCoeff() < 1e-5);
+    host.fuse(cfg, kh, p.ji, th.T_kf);
+    fe.fuse(cfg, kd, p.ji, td.T_kf);
+    Th = th.T_kf;
+    Td = td.T_kf;
+    REQUIRE(kd.newer);
+    if (s == 3) CHECK(kd.newer == lent_a);  // a's map from step 1, adopted back, not re-uploaded
+    if (s == 1) lent_a = ad.newer;
+    if (s == 2) CHECK(ad.newer == lent_a);  // b got a map of its own: a's stays lent to a
+  }
+  for (auto [kh, kd] : {std::pair<slam::Keyframe*, slam::Keyframe*>{&ah, &ad}, {&bh, &bd}}) {
+    kd->sync_host_locked();
+    CHECK(!kd->newer);
+    const double dX = largest_difference(kh->map.X, kd->map.X), dC = largest_difference(kh->map.C, kd->map.C),
+                 dq = largest_difference(kh->conf_avg, kd->conf_avg);
+    MESSAGE("keyframe at frame " << kd->frame << ": map X " << dX << ", C " << dC << ", C/N " << dq);
+    CHECK(dX < 1e-4);
+    CHECK(dC < 1e-3);
+    CHECK(dq < 1e-4);
+    CHECK(kd->map.count == kh->map.count);
+    CHECK(kd->map.updates == kh->map.updates);
+    CHECK(kd->map_version == kh->map_version);
+  }
 }
 
 TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equals exec::seq on host ones") {

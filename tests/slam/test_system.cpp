@@ -2,7 +2,9 @@
 // forced tracking loss, asynchronous mode, covariances, bad predictor output.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
@@ -463,4 +465,43 @@ TEST_CASE("KeyframeGraph::cull: prefers keyframes the window no longer reaches, 
   CHECK(info[4].frame == 40);
   CHECK_FALSE(info[6].culled);
   CHECK(g.view(4).X.width == 1);  // the stand-in
+}
+
+TEST_CASE("Keyframe::sync_host brings a newer map back once; a failed copy leaves it newer and the host copy as it was") {
+  struct Newer : slam::NewerMap {
+    int copies = 0;
+    bool fail = false;
+    void copy_to_host(slam::Keyframe& kf) override {
+      ++copies;
+      if (fail) throw Error("copy failed");
+      const std::size_t N = std::size_t(kf.map.width) * std::size_t(kf.map.height);
+      kf.map.X.assign(3 * N, 2.f);
+      kf.map.C.assign(N, 4.f);
+      kf.conf_avg.assign(N, 0.5f);
+    }
+  };
+  slam::Keyframe kf;
+  kf.map.width = 4;
+  kf.map.height = 3;
+  kf.map.X.assign(36, 1.f);
+  kf.map.C.assign(12, 1.f);
+  kf.conf_avg.assign(12, 1.f);
+  kf.sync_host();  // nothing newer: a no-op
+  CHECK(kf.map.X[0] == 1.f);
+  const auto newer = std::make_shared<Newer>();
+  newer->fail = true;
+  kf.newer = newer;
+  CHECK_THROWS_WITH_AS(kf.sync_host_locked(), doctest::Contains("copy failed"), Error);
+  CHECK(kf.newer == newer);  // still the newer copy: a later sync tries again
+  CHECK(std::all_of(kf.map.X.begin(), kf.map.X.end(), [](float x) { return x == 1.f; }));
+  newer->fail = false;
+  kf.sync_host_locked();
+  CHECK(!kf.newer);
+  CHECK(newer->copies == 2);
+  CHECK(std::all_of(kf.map.X.begin(), kf.map.X.end(), [](float x) { return x == 2.f; }));
+  CHECK(kf.map.C[11] == 4.f);
+  CHECK(kf.conf_avg[5] == 0.5f);
+  kf.sync_host();
+  CHECK(newer->copies == 2);  // current now: no second copy
+  CHECK(kf.view().C.data == kf.conf_avg.data());
 }

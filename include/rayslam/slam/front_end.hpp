@@ -10,9 +10,11 @@
 ///    the device between the steps.
 /// front_end_for<Policy> picks the resident one where it exists. The interface:
 ///   track(cfg, model, loss, Xff, Xkf, kf, kf_conf, T0, use_init) → TrackResult   (Xkf: the keyframe's prediction
-///        in the frame's coordinates; kf_conf: kf's C/N; use_init: start from the kept matches, if any)
+///        in the frame's coordinates; kf_conf: kf's C/N; use_init: start from the kept matches, if any; the
+///        resident one locks kf.map_mutex, so the caller must not hold it)
 ///   fuse(cfg, kf, Xkf, T_kf)      Xkf moved by T_kf into kf's map, C/N refreshed, map_version bumped (locks
-///                                 kf.map_mutex)
+///                                 kf.map_mutex; the resident one leaves kf's host map.X/map.C/conf_avg behind
+///                                 until kf.sync_host(), see Keyframe::newer)
 ///   keep_matches_as_init(), drop_matches_init()
 #include <cmath>
 #include <cstdint>

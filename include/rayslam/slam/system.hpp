@@ -123,6 +123,7 @@ class System {
     for (std::size_t k = 0; k < g_.kfs.size(); ++k) {
       if (!g_.kfs[k]) continue;  // culled
       std::lock_guard<std::mutex> lk(g_.kfs[k]->map_mutex);
+      g_.kfs[k]->sync_host();
       append_keyframe_points(m, int(k), g_.kfs[k]->map, g_.kfs[k]->conf_avg, g_.kfs[k]->rgb, g_.T_WC[k], conf_threshold);
     }
     return m;
@@ -145,7 +146,10 @@ class System {
     wait_backend();
     std::lock_guard<std::mutex> l(state_m_);
     std::vector<solve::DenseKeyframe> views;
-    for (int k = 0; k < g_.size(); ++k) views.push_back(g_.view(k));
+    for (int k = 0; k < g_.size(); ++k) {
+      if (const auto& kf = g_.kfs[std::size_t(k)]) kf->sync_host_locked();
+      views.push_back(g_.view(k));
+    }
     std::vector<const solve::DenseEdge*> edges;
     for (const auto& e : g_.edges)
       if (!e.idx.empty()) edges.push_back(&e);
@@ -245,7 +249,7 @@ class System {
 
   /// Matches the keyframe's pixels into the frame and tracks T_kf_f (front_end.hpp); use_init: from the matches
   /// of the previous frame, when kept.
-  track::TrackResult track_against(const Image& Xff, const Image& Xkf, const Keyframe& kf,
+  track::TrackResult track_against(const Image& Xff, const Image& Xkf, Keyframe& kf,
                                    const std::vector<float>& kf_conf, const lie::Sim3d& T0, bool use_init) {
     return fe_.track(cfg_, model_, loss_, Xff, Xkf, kf, kf_conf, T0, use_init);
   }
@@ -283,6 +287,7 @@ class System {
       std::vector<float> conf;
       {
         std::lock_guard<std::mutex> lk(ckf.map_mutex);
+        ckf.sync_host();
         conf = ckf.conf_avg;
       }
       const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, false);
@@ -427,9 +432,10 @@ class System {
           std::vector<float> conf;
           {
             std::lock_guard<std::mutex> lk(ckf.map_mutex);
+            ckf.sync_host();
             conf = ckf.conf_avg;
-            best_track = track_against(p2.ii, p2.ji, ckf, conf, lie::Sim3d(), false);
           }
+          best_track = track_against(p2.ii, p2.ji, ckf, conf, lie::Sim3d(), false);
         }
         accepted.push_back(std::move(a));
         accepted.push_back(std::move(b));

@@ -122,12 +122,14 @@ void System<Predictor, Model, Policy, Loss>::optimize() {
       views[k] = g_.culled_view();  // outside state_m_: g_.kfs may grow meanwhile, the snapshot is what counts
     } else if (int(k) == current) {
       std::lock_guard<std::mutex> lk(kfs[k]->map_mutex);
+      kfs[k]->sync_host();
       copy.map = kfs[k]->map;
       copy.conf_avg = kfs[k]->conf_avg;
       copy.uid = kfs[k]->uid;  // the same data: a device copy kept from the last run still serves
       copy.map_version = kfs[k]->map_version;
       views[k] = copy.view();
     } else {
+      kfs[k]->sync_host_locked();  // a device front end's map comes back once, here
       views[k] = kfs[k]->view();
     }
   }
