@@ -5,7 +5,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <initializer_list>
 #include <iterator>
 #include <limits>
 #include <memory>
@@ -33,16 +32,28 @@ double largest_difference(const std::vector<float>& a, const std::vector<float>&
   return worst;
 }
 
+/// The front-end cases' setup: an 8-frame sweep, its synthetic network and a W×H configuration.
+struct FrontEndSetup {
+  std::vector<SE3d> poses = sweep(8);
+  synth::Predictor P = sweep_predictor(poses);
+  synth::Network net{P, poses};
+  slam::SystemConfig cfg = [] {
+    slam::SystemConfig c;
+    c.width = W;
+    c.height = H;
+    return c;
+  }();
+  residual::RayDistance<double> model;
+};
+
 }  // namespace
 
 TEST_CASE("the resident front end equals System's host path frame by frame, and re-uploads a changed map") {
-  const auto poses = sweep(8);
-  const synth::Predictor P = sweep_predictor(poses);
-  synth::Network net(P, poses);
-  slam::SystemConfig cfg;
-  cfg.width = W;
-  cfg.height = H;
-  const residual::RayDistance<double> model;
+  FrontEndSetup setup;
+  const auto& poses = setup.poses;
+  synth::Network& net = setup.net;
+  const slam::SystemConfig& cfg = setup.cfg;
+  const auto& model = setup.model;
   slam::Keyframe kh, kd;  // host path / resident front end
   const slam::ImagePrediction mono = net.mono(0);
   for (slam::Keyframe* k : {&kh, &kd}) {
@@ -97,19 +108,16 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
 }
 
 TEST_CASE("the resident front end switches keyframes without copying maps back: a lent map is adopted again") {
-  const auto poses = sweep(8);
-  const synth::Predictor P = sweep_predictor(poses);
-  synth::Network net(P, poses);
-  slam::SystemConfig cfg;
-  cfg.width = W;
-  cfg.height = H;
-  const residual::RayDistance<double> model;
+  FrontEndSetup setup;
+  synth::Network& net = setup.net;
+  const slam::SystemConfig& cfg = setup.cfg;
+  const auto& model = setup.model;
   const robust::Huber<double> loss;
   slam::Keyframe ah, ad, bh, bd;  // keyframes at frames 0 (a) and 4 (b); host path / resident front end
   for (int which = 0; which < 2; ++which) {
     const slam::ImagePrediction mono = net.mono(which ? 4 : 0);
-    for (slam::Keyframe* k : which ? std::initializer_list<slam::Keyframe*>{&bh, &bd}
-                                   : std::initializer_list<slam::Keyframe*>{&ah, &ad}) {
+    slam::Keyframe* const host_and_device[2] = {which ? &bh : &ah, which ? &bd : &ad};
+    for (slam::Keyframe* k : host_and_device) {
       k->frame = which ? 4 : 0;
       track::fuse(exec::seq, cfg.fusion, k->map, mono.points(), mono.conf());
       k->refresh_conf();
