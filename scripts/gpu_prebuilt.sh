@@ -2,7 +2,9 @@
 # Runs GPU binaries built on the development machine (scripts/make_device_carry.sh --prebuilt BUILD_DIR copies them,
 # with every shared library they load and the dynamic loader, into .device-carry), so a short device lease is spent
 # running rather than compiling. Steps in priority order; each step's logs reach ${OUT:-gpu-out}/logs.tgz as soon as it ends.
-#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize|profile]...   (default: test bench demo sanitize)
+#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize|profile]...
+# The carry (≈ 67 MB with OpenBLAS) exceeds the device tool's 64 MiB: send it packed, `tar -czf .device-carry.tgz
+# .device-carry` (≈ 24 MB), carry .device-carry.tgz and unpack it first (`tar -xzf .device-carry.tgz && ...`).   (default: test bench demo sanitize)
 set -u
 cd "$(dirname "$0")/.."
 C=$PWD/.device-carry

@@ -4,10 +4,11 @@
 #                                                    Benchmark's library (≈ 11 MB, in prefix/), which the GPU machine
 #                                                    lacks; run scripts/gpu_check.sh there (it builds on the device)
 #   scripts/make_device_carry.sh --prebuilt BUILD    the GPU binaries of BUILD (a build made here with RAYSLAM_CUDA=ON
-#                                                    for sm_90), every shared library they load (reference BLAS in
-#                                                    place of OpenBLAS, to stay small) and the dynamic loader, in
-#                                                    bin/ and lib/ (≈ 30 MB); run scripts/gpu_prebuilt.sh there —
-#                                                    no device time goes to compiling
+#                                                    for sm_90), every shared library they load (OpenBLAS included:
+#                                                    the binaries link it) and the dynamic loader, in bin/ and lib/
+#                                                    (≈ 67 MB), packed as .device-carry.tgz (≈ 24 MB; carry that and
+#                                                    unpack it first); run scripts/gpu_prebuilt.sh there — no device
+#                                                    time goes to compiling
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=lib/x86_64-linux-gnu
@@ -24,9 +25,9 @@ if [ "${1:-}" = "--prebuilt" ]; then
   strip "$C/bin/"*
   for b in "$C/bin/"*; do ldd "$b"; done | awk '$3 ~ /^\// {print $3}' | sort -u | while read -r l; do
     case $(basename "$l") in
-      libblas.so.3) cp -L /usr/$A/blas/libblas.so.3 "$C/lib/" ;;
-      liblapack.so.3) cp -L /usr/$A/lapack/liblapack.so.3 "$C/lib/" ;;
-      libopenblas.so.0) ;;
+      # The binaries link OpenBLAS (CHOLMOD's BLAS here) directly: BLAS and LAPACK come from it too.
+      libblas.so.3) cp -L /usr/$A/openblas-pthread/libblas.so.3 "$C/lib/" ;;
+      liblapack.so.3) cp -L /usr/$A/openblas-pthread/liblapack.so.3 "$C/lib/" ;;
       *) cp -L "$l" "$C/lib/" ;;
     esac
   done
@@ -38,6 +39,8 @@ if [ "${1:-}" = "--prebuilt" ]; then
     fi
   done
   du -sh "$C/bin" "$C/lib"
+  tar -czf .device-carry.tgz .device-carry  # the tool carries at most 64 MiB: send this and unpack it there
+  du -sh .device-carry.tgz
   exit 0
 fi
 P=.device-carry/prefix
