@@ -34,8 +34,10 @@ if [ "${1:-}" = "--prebuilt" ]; then
   cp -L /lib64/ld-linux-x86-64.so.2 "$C/lib/"
   cp ../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt "$C/"  # the demo's trajectory
   for b in "$C/bin/"*; do  # everything resolves inside the carry (the driver's libcuda is loaded at run time)
-    if "$C/lib/ld-linux-x86-64.so.2" --library-path "$C/lib" --list "$b" | grep -q "not found"; then
-      echo "make_device_carry: $b has an unresolved library" >&2; exit 1
+    # (a library found outside the carry, e.g. in /lib, would come from the device's newer glibc world there)
+    if "$C/lib/ld-linux-x86-64.so.2" --library-path "$C/lib" --list "$b" | grep -v "$C/lib/\|linux-vdso" | grep -q .; then
+      echo "make_device_carry: $b loads a library from outside the carry:" >&2
+      "$C/lib/ld-linux-x86-64.so.2" --library-path "$C/lib" --list "$b" | grep -v "$C/lib/\|linux-vdso" >&2; exit 1
     fi
   done
   du -sh "$C/bin" "$C/lib"
