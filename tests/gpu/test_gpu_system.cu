@@ -50,7 +50,6 @@ struct FrontEndSetup {
 
 TEST_CASE("the resident front end equals System's host path frame by frame, and re-uploads a changed map") {
   FrontEndSetup setup;
-  const auto& poses = setup.poses;
   synth::Network& net = setup.net;
   const slam::SystemConfig& cfg = setup.cfg;
   const auto& model = setup.model;
@@ -64,9 +63,11 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
   slam::HostFrontEnd<exec::Seq> host{exec::seq};
   cuda::ResidentFrontEnd fe{exec::Cuda(ctx)};
   lie::Sim3d Th, Td;
-  for (int f = 1; f < int(poses.size()); ++f) {
+  // Frames 1–5 against keyframe 0 (the match fraction falls from 0.73 to 0.12 on the host path; from frame 6 on
+  // too few pixels overlap to track).
+  for (int f = 1; f <= 5; ++f) {
     CAPTURE(f);
-    if (f == 5) {  // the caller changes the map on the host (as a map edit would): both paths see the change
+    if (f == 3) {  // the caller changes the map on the host (as a map edit would): both paths see the change
       for (slam::Keyframe* k : {&kh, &kd}) {
         std::lock_guard<std::mutex> lk(k->map_mutex);
         k->sync_host();  // the device map comes back first (Keyframe::map_version's rule for host edits)
@@ -103,7 +104,7 @@ TEST_CASE("the resident front end equals System's host path frame by frame, and 
     CHECK(kd.map.count == kh.map.count);
     CHECK(kd.map.updates == kh.map.updates);
   }
-  CHECK(kd.map_version == 1 + 7);  // one edit, seven fusions
+  CHECK(kd.map_version == 1 + 5);  // one edit, five fusions
   CHECK(kh.map_version == kd.map_version);
 }
 
