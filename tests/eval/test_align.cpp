@@ -11,7 +11,7 @@ using namespace rayslam;
 using rayslam_test::check_property;
 using rayslam_test::Trial;
 
-TEST_CASE("align recovers a random Sim(3) exactly; SE(3) mode keeps scale 1") {
+TEST_CASE("align recovers a random Sim(3) exactly, SE(3) mode keeps scale 1") {
   check_property("umeyama", 200, [](auto& rng, int) {
     std::uniform_real_distribution<double> u(-5.0, 5.0);
     const lie::Sim3d T = lie::Sim3d::sample_uniform(rng, 3.0, 1.0);

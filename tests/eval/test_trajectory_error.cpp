@@ -54,7 +54,7 @@ TEST_CASE("associate: nearest stamps within max_dt, each used once, jitter and g
   CHECK_THROWS_AS(eval::associate(g2, e2, -1.0), Error);
 }
 
-TEST_CASE("ATE: a known Sim(3) applied to the trajectory gives 0 after Sim(3) alignment; SE(3) and none give the "
+TEST_CASE("ATE: a known Sim(3) applied to the trajectory gives 0 after Sim(3) alignment, SE(3) and none give the "
           "hand-computed error") {
   rayslam_test::check_property("ATE under a random Sim(3)", 50, [](std::mt19937_64& rng, int) {
     const auto gt = spiral(120, 0.01);
@@ -93,7 +93,7 @@ TEST_CASE("ATE: a known Sim(3) applied to the trajectory gives 0 after Sim(3) al
   CHECK_THROWS_AS(eval::alignment_from_string("affine"), Error);
 }
 
-TEST_CASE("RPE: zero for a globally transformed copy; a known per-step error otherwise") {
+TEST_CASE("RPE: zero for a globally transformed copy, a known per-step error otherwise") {
   const auto gt = spiral(100, 0.01);
   const lie::Sim3d S(lie::SO3d::exp(Eigen::Vector3d(0.3, -0.2, 0.1)), Eigen::Vector3d(1, 2, 3), 2.0);
   std::vector<io::StampedPose> est;

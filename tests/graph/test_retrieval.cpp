@@ -49,7 +49,7 @@ TEST_CASE("kmeans: deterministic for a seed, separates well-separated clusters, 
   CHECK_THROWS_AS(graph::kmeans(graph::FeatureSet{2, {}}, 3, 10, 1), Error);
 }
 
-TEST_CASE("ASMK: a view retrieves itself first; an overlapping view outranks an unrelated one") {
+TEST_CASE("ASMK: a view retrieves itself first, an overlapping view outranks an unrelated one") {
   const auto P = predictor();
   graph::AsmkRetrieval db;
   CHECK(db.query(view_features(P, look(0, -1), 1), 3, 5e-3).empty());  // empty database
@@ -94,7 +94,7 @@ TEST_CASE("ASMK: results do not depend on when the codebook was re-learned (all 
   }
 }
 
-TEST_CASE("ASMK with a given codebook; bad input is an error and leaves the database unchanged") {
+TEST_CASE("ASMK with a given codebook, bad input is an error and leaves the database unchanged") {
   std::vector<float> book;
   std::mt19937_64 rng(3);
   std::normal_distribution<float> g;
@@ -128,7 +128,7 @@ TEST_CASE("ASMK with a given codebook; bad input is an error and leaves the data
   CHECK(db.query(f, 5, 0.0).size() == 1);
 }
 
-TEST_CASE("ASMK: erase removes an image; the others score exactly as in a database that never held it") {
+TEST_CASE("ASMK: erase removes an image, the others score exactly as in a database that never held it") {
   const auto P = predictor();
   std::vector<graph::FeatureSet> f;
   for (int k = 0; k < 5; ++k) f.push_back(view_features(P, look(0.6 * k, -1 + 0.4 * k), 10 + k));

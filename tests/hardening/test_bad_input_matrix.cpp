@@ -377,7 +377,7 @@ TEST_CASE("bad input 26: an edge to a missing keyframe, a self edge, a pinned in
   CHECK_THROWS_AS(t.run({t.e}, T, prm), Error);
 }
 
-TEST_CASE("bad input 27: duplicate dense edges are summed; an edge with zero valid matches is a no-op") {
+TEST_CASE("bad input 27: duplicate dense edges are summed, an edge with zero valid matches is a no-op") {
   TwoKeyframes t;
   std::vector<Sim3d> T = {Sim3d(), Sim3d()};
   CHECK(t.run({t.e, t.e}, T).status == Status::ok);
@@ -443,7 +443,7 @@ TEST_CASE("bad input 34: huge numbers and ids in g2o → Error (overflow, ids be
   CHECK_THROWS_AS(parse_g2o("VERTEX_SE3:QUAT 1.5 0 0 0 0 0 0 1\n"), Error);
 }
 
-TEST_CASE("bad input 35: unordered g2o (edges before vertices, ids descending) reads; missing or duplicate ids → Error") {
+TEST_CASE("bad input 35: unordered g2o (edges before vertices, ids descending) reads, missing or duplicate ids → Error") {
   const auto f = parse_g2o(g2o_edge(7, 3) + g2o_vertex(7, 1) + g2o_vertex(3, 0));
   REQUIRE(f.edges.size() == 1);
   CHECK(f.ids[std::size_t(f.edges[0].a)] == 7);

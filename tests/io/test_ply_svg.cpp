@@ -66,7 +66,7 @@ TEST_CASE("write_ply: binary and ASCII carry the same points, colours and confid
   CHECK(slurp("/tmp/rayslam_test_empty.ply").find("element vertex 0") != std::string::npos);
 }
 
-TEST_CASE("write_trajectory_svg: a well-formed figure with both panels; mismatched series are an error") {
+TEST_CASE("write_trajectory_svg: a well-formed figure with both panels, mismatched series are an error") {
   io::TrajectoryPlot p;
   p.title = "test";
   for (int i = 0; i < 50; ++i) {

@@ -287,7 +287,7 @@ TEST_CASE("System keyframe reuse: going back over a sweep switches to the old ke
   CHECK(ate[1] < 0.025 * 0.8 * 5);  // within 2.5 % of the path (5 traversals of 0.8 m)
 }
 
-TEST_CASE("choose_redundant_keyframe: the candidate nearest in view to another live keyframe; scale-free") {
+TEST_CASE("choose_redundant_keyframe: the candidate nearest in view to another live keyframe, scale-free") {
   auto at = [](double x, double yaw, double s = 1.0) {
     return lie::Sim3d(lie::SO3d::exp(Eigen::Vector3d(0, yaw, 0)), Eigen::Vector3d(x, 0, 0), s);
   };
@@ -467,7 +467,7 @@ TEST_CASE("KeyframeGraph::cull: prefers keyframes the window no longer reaches, 
   CHECK(g.view(4).X.width == 1);  // the stand-in
 }
 
-TEST_CASE("Keyframe::sync_host brings a newer map back once; a failed copy leaves it newer and the host copy as it was") {
+TEST_CASE("Keyframe::sync_host brings a newer map back once, a failed copy leaves it newer and the host copy as it was") {
   struct Newer : slam::NewerMap {
     int copies = 0;
     bool fail = false;

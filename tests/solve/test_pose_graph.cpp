@@ -215,7 +215,7 @@ TEST_CASE("disconnected graphs and a single pose") {
   CHECK_THROWS_AS(solve::PoseGraphSolver<residual::G2oError>(one, bad), Error);
 }
 
-TEST_CASE("real graphs: smallGrid3D and tinyGrid3D converge; chordal reaches the same optimum from both starts") {
+TEST_CASE("real graphs: smallGrid3D and tinyGrid3D converge, chordal reaches the same optimum from both starts") {
   if (!exists(data("smallGrid3D.g2o"))) {
     MESSAGE("../shared/data not present: skipped");
     return;

@@ -87,7 +87,7 @@ TEST_CASE("indep_conf: per pixel, the more confident prediction wins") {
   CHECK(m.C[1] == 3.f);
 }
 
-TEST_CASE("fusion ignores NaN points and non-positive confidence; rejects size changes") {
+TEST_CASE("fusion ignores NaN points and non-positive confidence, rejects size changes") {
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (auto mode : {FusionMode::weighted_pointmap, FusionMode::weighted_spherical, FusionMode::recent,
                     FusionMode::indep_conf}) {
