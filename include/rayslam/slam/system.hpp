@@ -286,8 +286,9 @@ class System {
       t0 = clock::now();
       std::vector<float> conf;
       {
+        // No sync_host() here: a resident front end adopts ckf's lent device map (syncing would copy it back only
+        // to upload it again) and reads conf only when it uploads, when ckf's host copy is current.
         std::lock_guard<std::mutex> lk(ckf.map_mutex);
-        ckf.sync_host();
         conf = ckf.conf_avg;
       }
       const track::TrackResult tr = track_against(p.ii, p.ji, ckf, conf, T0, false);
@@ -431,8 +432,7 @@ class System {
         if (accepted_cands.empty() && cfg_.reloc_track_pose) {
           std::vector<float> conf;
           {
-            std::lock_guard<std::mutex> lk(ckf.map_mutex);
-            ckf.sync_host();
+            std::lock_guard<std::mutex> lk(ckf.map_mutex);  // no sync_host(): as in try_reuse_keyframe
             conf = ckf.conf_avg;
           }
           best_track = track_against(p2.ii, p2.ji, ckf, conf, lie::Sim3d(), false);
