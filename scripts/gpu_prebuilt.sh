@@ -33,7 +33,9 @@ for s in "${steps[@]}"; do
         --benchmark_out="$OUT/bench_gpu.json" --benchmark_out_format=json > "$OUT/bench_gpu.txt" 2>&1
       echo "bench_gpu: exit $?"; grep -v "_mean\|_stddev\|_cv" "$OUT/bench_gpu.txt" | tail -40 ;;
     demo)
-      for pol in cuda seq; do
+      # cuda, and par for the ratio on the same machine; the seq run (the ATE reference, ≈ 150 s at 512×384) is the
+      # same binary on any x86-64 host, so it may run off the device: DEMO_POLICIES="cuda par seq" to run it here too.
+      for pol in ${DEMO_POLICIES:-cuda par}; do
         mkdir -p "$OUT/demo_$pol"
         t0=$(date +%s%N)
         run "$C/bin/rayslam-demo" --trajectory "$C/fr1_xyz_groundtruth.txt" --policy $pol --frames 80 --width 512 \
