@@ -59,7 +59,7 @@ for s in "${steps[@]}"; do
       for k in match_pixels edge_linearize track_linearize; do
         ncu --clock-control none --section SpeedOfLight --section MemoryWorkloadAnalysis --section Occupancy \
           -k "regex:$k" -c 1 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" "$C/bin/bench_gpu" \
-          --benchmark_filter="BM_match_gpu_float/1|BM_backend_linearize_gpu/1|BM_track_gpu$" \
+          --benchmark_filter="BM_match_gpu_float/1|BM_backend_linearize_gpu/1|BM_track_gpu/real_time$" \
           --benchmark_min_time=0.01 > "$OUT/ncu_$k.txt" 2>&1
         echo "ncu $k: exit $?"
         grep -E "Throughput|Duration|Achieved Occupancy|Theoretical Occupancy|Registers|Bottleneck|bound" "$OUT/ncu_$k.txt" | head -20
