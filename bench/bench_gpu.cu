@@ -309,17 +309,19 @@ void backend_iterations(benchmark::State& st, const Linearizer& lin) {
   const auto kfs = f.host_keyframes();
   std::vector<const solve::DenseEdge*> ptrs;
   for (const auto& e : f.edges) ptrs.push_back(&e);
-  auto P = solve::detail::dense_problem(prm, kfs, ptrs, f.T_init.size());
+  const auto L = solve::detail::dense_layout(prm, kfs, ptrs, f.T_init.size());
+  solve::BlockSparseSystem<7> sys;
+  sys.set_structure(L.n, L.pairs, L.fixed);
   const residual::RayDistance<double> model;
   const robust::Huber<double> loss;
   solve::LinearSolver solver(prm.linear_solver);
-  solve::detail::assemble_dense(lin, model, loss, f.T_init, P, nullptr);
-  solver.analyze(P.sys.H());
+  solve::detail::assemble_dense(lin, model, loss, f.T_init, L.active, sys, nullptr);
+  solver.analyze(sys);
   for (auto _ : st) {
     int used = 0;
-    const double cost = solve::detail::assemble_dense(lin, model, loss, f.T_init, P, &used);
-    const bool ok = solver.factorize(P.sys.H());
-    const Eigen::VectorXd dx = -solver.solve(P.sys.g());
+    const double cost = solve::detail::assemble_dense(lin, model, loss, f.T_init, L.active, sys, &used);
+    const bool ok = solver.factorize(sys);
+    const Eigen::VectorXd dx = -solver.solve(sys, sys.g());
     benchmark::DoNotOptimize(cost);
     benchmark::DoNotOptimize(dx.data());
     if (!ok || used != int(f.edges.size())) st.SkipWithError("backend iteration failed");

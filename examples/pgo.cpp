@@ -1,9 +1,10 @@
 // rayslam-pgo — optimise a g2o SE(3) pose graph.
 // rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init file|chordal] [--solver cholmod|cholmod-simplicial|
-//             eigen|dense] [--method gn|lm] [--max-iters N] [--robust none|huber:K] [--out FILE.g2o]
+//             eigen|dense] [--method gn|lm] [--max-iters N] [--robust none|huber:K|cauchy:K] [--out FILE.g2o]
 // Progress on stderr; the last line of stdout is one JSON object with poses, edges, iterations, initial_sesync,
 // final_sesync, final_chi2, time_s, status.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -17,11 +18,26 @@ using namespace rayslam;
 
 namespace {
 
-template <class Model>
+template <class Model, class Loss>
 solve::PoseGraphResult<> run(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
-                           const solve::PoseGraphOptions& opt) {
-  solve::PoseGraphSolver<Model> s(g, opt);
+                           const solve::PoseGraphOptions& opt, const Loss& loss) {
+  solve::PoseGraphSolver<Model, Loss> s(g, opt, Model{}, loss);
   return s.solve(init);
+}
+
+/// The loss named by --robust: none, huber:K or cauchy:K (on each edge's whitened block).
+template <class Model>
+solve::PoseGraphResult<> run_with_loss(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
+                                     const solve::PoseGraphOptions& opt, const std::string& loss) {
+  auto scale = [&](std::size_t skip) {
+    const double k = std::stod(loss.substr(skip));
+    RAYSLAM_CHECK(k > 0 && std::isfinite(k), "--robust: the scale must be positive and finite, not " << k);
+    return k;
+  };
+  if (loss == "none") return run<Model>(g, init, opt, robust::NoLoss<double>{});
+  if (loss.rfind("huber:", 0) == 0) return run<Model>(g, init, opt, robust::Huber<double>{scale(6)});
+  if (loss.rfind("cauchy:", 0) == 0) return run<Model>(g, init, opt, robust::Cauchy<double>{scale(7)});
+  throw Error("--robust must be none, huber:K or cauchy:K");
 }
 
 }  // namespace
@@ -46,7 +62,7 @@ int main(int argc, char** argv) {
       else if (a == "--help" || a == "-h") {
         std::printf("rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init file|chordal] "
                     "[--solver cholmod|cholmod-simplicial|eigen|dense] [--method gn|lm] [--max-iters N] "
-                    "[--robust none|huber:K] [--out FILE.g2o]\n");
+                    "[--robust none|huber:K|cauchy:K] [--out FILE.g2o]\n");
         return 0;
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "' (try --help)");
@@ -65,8 +81,6 @@ int main(int argc, char** argv) {
     else if (solver == "eigen") opt.linear_solver = solve::LinearSolverKind::eigen_ldlt;
     else if (solver == "dense") opt.linear_solver = solve::LinearSolverKind::dense;
     else RAYSLAM_CHECK(solver == "default", "--solver must be cholmod, cholmod-simplicial, eigen or dense");
-    if (robust.rfind("huber:", 0) == 0) opt.huber_k = std::stod(robust.substr(6));
-    else RAYSLAM_CHECK(robust == "none", "--robust must be none or huber:K");
 
     const auto file_graph = io::read_g2o(file);
     const graph::PoseGraph g = graph::from_file(file_graph);
@@ -78,9 +92,9 @@ int main(int argc, char** argv) {
     else RAYSLAM_CHECK(init == "file", "--init must be file or chordal");
     const double initial_sesync = graph::sesync_objective(g, start);
     solve::PoseGraphResult<> r;
-    if (residual == "geodesic") r = run<residual::G2oError>(g, start, opt);
-    else if (residual == "log") r = run<residual::LogError>(g, start, opt);
-    else if (residual == "chordal") r = run<residual::Chordal>(g, start, opt);
+    if (residual == "geodesic") r = run_with_loss<residual::G2oError>(g, start, opt, robust);
+    else if (residual == "log") r = run_with_loss<residual::LogError>(g, start, opt, robust);
+    else if (residual == "chordal") r = run_with_loss<residual::Chordal>(g, start, opt, robust);
     else throw Error("--residual must be geodesic, log or chordal");
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (const auto& s : r.log)

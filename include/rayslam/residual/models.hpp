@@ -11,6 +11,9 @@
 /// A model provides: Scalar, Dim; prepare_measurement(X, u, v), prepare_source(X, u, v) (calibrated models put the
 /// points on the calibrated rays there, once per solve); and
 ///   bool evaluate(P, X_m, u_m, v_m, q, r*, J_r_P*, sqrt_info*) — false when the correspondence is unusable.
+#include <type_traits>
+#include <utility>
+
 #include <Eigen/Core>
 
 #include "rayslam/camera/central_ray.hpp"
@@ -109,6 +112,32 @@ struct PointError {
     return true;
   }
 };
+
+/// True when M is a dense residual model (the contract at the top of this file): Scalar, Dim, the two prepare_*
+/// functions and evaluate(P, X_m, u_m, v_m, q, r*, J_r_P*, sqrt_info*). The tracker, the backend and the System
+/// check it at their entry points.
+template <class M, class = void>
+struct is_dense_model : std::false_type {};
+template <class M>
+struct is_dense_model<
+    M, std::void_t<typename M::Scalar, decltype(M::Dim),
+                   decltype(std::declval<const M&>().prepare_measurement(
+                       std::declval<const Eigen::Matrix<typename M::Scalar, 3, 1>&>(), typename M::Scalar(),
+                       typename M::Scalar())),
+                   decltype(std::declval<const M&>().prepare_source(
+                       std::declval<const Eigen::Matrix<typename M::Scalar, 3, 1>&>(), typename M::Scalar(),
+                       typename M::Scalar())),
+                   decltype(bool(std::declval<const M&>().evaluate(
+                       std::declval<const Eigen::Matrix<typename M::Scalar, 3, 1>&>(),
+                       std::declval<const Eigen::Matrix<typename M::Scalar, 3, 1>&>(), typename M::Scalar(),
+                       typename M::Scalar(), typename M::Scalar(),
+                       std::declval<Eigen::Matrix<typename M::Scalar, M::Dim, 1>*>(),
+                       std::declval<Eigen::Matrix<typename M::Scalar, M::Dim, 3>*>(),
+                       std::declval<Eigen::Matrix<typename M::Scalar, M::Dim, 1>*>())))>> : std::true_type {};
+
+static_assert(is_dense_model<RayDistance<double>>::value && is_dense_model<PixelLogDepth<float>>::value &&
+                  is_dense_model<PointError<double>>::value,
+              "the built-in residual models satisfy the dense-model contract");
 
 }  // namespace residual
 }  // namespace rayslam

@@ -75,6 +75,11 @@ class BlockSparseSystem {
   int dim() const { return free_ * D; }
   /// Column block of variable i, or −1 when it is pinned.
   int column(int i) const { return col_of_[std::size_t(i)]; }
+  /// First row of variable i in the stacked step δ, or −1 when it is pinned.
+  int offset(int i) const {
+    const int c = column(i);
+    return c < 0 ? -1 : D * c;
+  }
 
   void clear() {
     std::fill(H_.valuePtr(), H_.valuePtr() + H_.nonZeros(), 0.0);
@@ -114,6 +119,9 @@ class BlockSparseSystem {
   void undo_damping(const Eigen::VectorXd& old) {
     for (int k = 0; k < dim(); ++k) H_.valuePtr()[diag_[std::size_t(k)]] = old[k];
   }
+
+  /// H·v with the full symmetric H (the driver's model decrease).
+  Eigen::VectorXd multiply(const Eigen::VectorXd& v) const { return H_.template selfadjointView<Eigen::Upper>() * v; }
 
   const Eigen::SparseMatrix<double>& H() const { return H_; }  ///< upper triangle
   const Eigen::VectorXd& g() const { return g_; }

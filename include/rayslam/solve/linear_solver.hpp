@@ -6,6 +6,7 @@
 /// once per sparsity pattern; factorize() reports failure as false (a status for the caller, never a silent zero step).
 #include <memory>
 #include <string>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/SparseCholesky>
@@ -113,6 +114,22 @@ class LinearSolver {
       default:
         return false;
     }
+  }
+
+  /// The same on a system that exposes its upper-triangular H() (block_sparse.hpp): the driver's interface
+  /// (problem.hpp).
+  template <class System>
+  auto analyze(const System& s) -> decltype(s.H(), void()) {
+    analyze(s.H());
+  }
+  template <class System>
+  auto factorize(const System& s) -> decltype(s.H(), bool()) {
+    return factorize(s.H());
+  }
+  template <class System>
+  auto solve(const System&, const Eigen::VectorXd& b) const -> decltype(std::declval<const System&>().H(),
+                                                                         Eigen::VectorXd()) {
+    return solve(b);
   }
 
   Eigen::VectorXd solve(const Eigen::VectorXd& b) const {

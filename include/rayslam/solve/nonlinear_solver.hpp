@@ -1,0 +1,207 @@
+#pragma once
+/// \file nonlinear_solver.hpp
+/// The one nonlinear least-squares driver: Gauss–Newton and Levenberg–Marquardt over any problem of problem.hpp
+/// (the pose graph, the dense keyframe backend, and later bundle adjustment and the inertial smoother), with one set
+/// of stop rules, Status values, an iteration log and marginal covariances.
+///
+/// Cost F = ½Σρ(‖r‖²). Each iteration solves (H + λ·D)δ = −g with the problem's linear solver (symbolic analysis done
+/// once) and retracts x ← x ⊞ δ.
+///  * Gauss–Newton (λ = 0). `monotone` (the default) rejects a step that raises F and stops there, keeping the
+///    linearisation at the returned state. Without it every step is taken, as in MASt3R-SLAM's backend, and the
+///    state is not re-linearised after the last step (final_cost is then the cost at the last linearisation point).
+///  * Levenberg–Marquardt, a trust-region method: D = max(diag H, 10⁻⁶), gain ratio ϱ = (F − F′)/(−gᵀδ − ½δᵀHδ),
+///    λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen 1999).
+/// Stop rules: the relative decrease (F_old − F)/F_old below `relative_decrease` (Ceres's function_tolerance), the
+/// step norm below `step_norm`, the iteration cap (Status::max_iterations), and for Gauss–Newton the decrease the
+/// next step would bring, ½gᵀH⁻¹g, below the relative tolerance. A failed factorisation is Status::singular for
+/// Gauss–Newton and more damping for Levenberg–Marquardt, never a silent zero step; a non-finite step is
+/// Status::diverged for Gauss–Newton.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/status.hpp"
+#include "rayslam/solve/problem.hpp"
+
+namespace rayslam {
+namespace solve {
+
+enum class Method { gauss_newton, levenberg_marquardt };
+
+inline const char* to_string(Method m) { return m == Method::gauss_newton ? "gauss_newton" : "levenberg_marquardt"; }
+
+struct SolverOptions {
+  Method method = Method::gauss_newton;
+  int max_iterations = 100;
+  double relative_decrease = 1e-6;  ///< stop when (F_old − F)/F_old falls below; 0 disables
+  double step_norm = 1e-10;         ///< stop when ‖δ‖ falls below
+  double lambda_init = 1e-5;        ///< Levenberg–Marquardt's initial damping (relative to diag H)
+  bool monotone = true;             ///< Gauss–Newton: reject a step that raises the cost (and stop)
+};
+
+struct IterationStats {
+  int iteration = 0;
+  double cost = 0, step = 0, lambda = 0;
+  bool accepted = true;
+  double linearize_s = 0, solve_s = 0;
+};
+
+struct SolveSummary {
+  Status status = Status::ok;
+  int iterations = 0;  ///< accepted steps
+  double initial_cost = 0, final_cost = 0;
+  std::vector<IterationStats> log;
+};
+
+/// Minimises the problem from `x` (updated in place). `sys` must hold the problem's structure (problem.structure(sys))
+/// and `solver` is analysed on the first linearisation; on return sys holds the linearisation at x, except after a
+/// non-monotone Gauss–Newton run (the last linearisation point) — marginal_covariance() reads it.
+template <class Problem, class LinearSolverT>
+SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Problem::System& sys,
+                      LinearSolverT& solver, const SolverOptions& opt) {
+  using System = typename Problem::System;
+  static_assert(is_problem<Problem>::value,
+                "solve::minimize: Problem needs State, System, structure(), linearize(), cost() and retract() "
+                "(solve/problem.hpp)");
+  static_assert(is_linear_system<System>::value,
+                "solve::minimize: Problem::System needs dim(), g(), damp(), undo_damping(), multiply() and offset() "
+                "(solve/problem.hpp)");
+  static_assert(is_linear_solver_for<LinearSolverT, System>::value,
+                "solve::minimize: the linear solver needs analyze(sys), factorize(sys) and solve(sys, b) for "
+                "Problem::System (solve/problem.hpp)");
+  RAYSLAM_CHECK(opt.max_iterations >= 0, "solve::minimize: max_iterations is " << opt.max_iterations);
+  RAYSLAM_CHECK(opt.lambda_init > 0 && std::isfinite(opt.lambda_init),
+                "solve::minimize: lambda_init must be positive and finite, not " << opt.lambda_init);
+  using clock = std::chrono::steady_clock;
+  auto seconds = [](clock::time_point a) { return std::chrono::duration<double>(clock::now() - a).count(); };
+  SolveSummary res;
+  if (sys.dim() == 0) {  // everything pinned: nothing to do
+    res.initial_cost = res.final_cost = problem.cost(x);
+    return res;
+  }
+  const bool lm = opt.method == Method::levenberg_marquardt;
+  double F = problem.linearize(x, sys);
+  solver.analyze(sys);
+  res.initial_cost = F;
+  double lambda = opt.lambda_init, nu = 2.0;
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    IterationStats st;
+    st.iteration = it + 1;
+    const auto t0 = clock::now();
+    Eigen::VectorXd old_diag;
+    if (lm) old_diag = sys.damp(lambda);
+    const bool ok = solver.factorize(sys);
+    Eigen::VectorXd dx;
+    if (ok) dx = -solver.solve(sys, sys.g());
+    if (lm) sys.undo_damping(old_diag);
+    st.solve_s = seconds(t0);
+    if (!ok || !dx.allFinite()) {
+      if (!lm) {
+        res.status = ok ? Status::diverged : Status::singular;
+        break;
+      }
+      lambda *= nu;
+      nu *= 2;
+      st.accepted = false;
+      st.lambda = lambda;
+      res.log.push_back(st);
+      continue;
+    }
+    st.step = dx.norm();
+    const auto t1 = clock::now();
+    if (!lm && !opt.monotone) {  // every step is taken; linearise again only when another iteration follows
+      problem.retract(x, dx, sys);
+      res.iterations = it + 1;
+      const bool last = st.step < opt.step_norm || it + 1 == opt.max_iterations;
+      const double Fold = F;
+      if (!last) F = problem.linearize(x, sys);
+      st.linearize_s = seconds(t1);
+      st.cost = F;
+      res.log.push_back(st);
+      if (st.step < opt.step_norm) break;
+      if (!last && opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) break;
+    } else {
+      typename Problem::State xn = x;
+      problem.retract(xn, dx, sys);
+      // Gauss–Newton keeps no use for the old H once factorised, so it linearises at the trial point directly.
+      const double Fn = lm ? problem.cost(xn) : problem.linearize(xn, sys);
+      bool accept = std::isfinite(Fn) && (lm || Fn <= F);  // GN: a step that raises the cost ends the run
+      if (!lm && !accept) problem.linearize(x, sys);        // keep H (covariances) at the returned state
+      if (lm) {
+        const double pred = -sys.g().dot(dx) - 0.5 * dx.dot(sys.multiply(dx));  // the quadratic model's decrease
+        const double gain = pred > 0 ? (F - Fn) / pred : -1.0;
+        accept = accept && gain > 0;
+        if (accept) {
+          lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * gain - 1.0, 3));
+          nu = 2.0;
+        } else {
+          lambda *= nu;
+          nu *= 2;
+        }
+      }
+      st.lambda = lambda;
+      st.accepted = accept;
+      if (accept) {
+        std::swap(x, xn);
+        const double Fold = F;
+        F = lm ? problem.linearize(x, sys) : Fn;
+        st.linearize_s = seconds(t1);
+        st.cost = F;
+        res.iterations = it + 1;
+        res.log.push_back(st);
+        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm)
+          break;
+        // Gauss–Newton: the decrease the next step would bring, ½gᵀH⁻¹g, estimated with the factorisation still
+        // held (of the previous H, close to the new one near convergence) — one solve instead of a factorisation.
+        if (!lm && 0.5 * sys.g().dot(solver.solve(sys, sys.g())) <= opt.relative_decrease * F) break;
+      } else {
+        st.cost = F;
+        res.log.push_back(st);
+        if (!lm) break;  // Gauss–Newton cannot decrease the cost further
+        if (st.step < opt.step_norm) break;
+      }
+    }
+    if (it + 1 == opt.max_iterations) res.status = Status::max_iterations;
+  }
+  res.final_cost = F;
+  return res;
+}
+
+/// The marginal covariances of the free variables `which` (blocks of H⁻¹ at the system's linearisation point, in
+/// the tangent order and perturbation side of the problem's retraction), by unit-vector solves with `solver`
+/// refactorised on H (no damping). A pinned variable gets zero; a singular H throws rayslam::Error.
+template <int D, class System, class LinearSolverT>
+std::vector<Eigen::Matrix<double, D, D>> marginal_covariances(const System& sys, LinearSolverT& solver,
+                                                               const std::vector<int>& which, const char* who) {
+  static_assert(is_linear_system<System>::value && is_linear_solver_for<LinearSolverT, System>::value,
+                "solve::marginal_covariances: needs a linear system and a solver for it (solve/problem.hpp)");
+  std::vector<Eigen::Matrix<double, D, D>> out;
+  out.reserve(which.size());
+  bool factorized = false;
+  for (int v : which) {
+    Eigen::Matrix<double, D, D> cov = Eigen::Matrix<double, D, D>::Zero();
+    const int o = sys.offset(v);
+    if (o >= 0) {
+      if (!factorized) {
+        RAYSLAM_CHECK(solver.factorize(sys), who << ": the information matrix is singular "
+                                                    "(a variable without usable measurements?)");
+        factorized = true;
+      }
+      for (int k = 0; k < D; ++k) {
+        Eigen::VectorXd e = Eigen::VectorXd::Zero(sys.dim());
+        e[o + k] = 1.0;
+        cov.col(k) = solver.solve(sys, e).template segment<D>(o);
+      }
+    }
+    out.push_back(0.5 * (cov + cov.transpose()));
+  }
+  return out;
+}
+
+}  // namespace solve
+}  // namespace rayslam
