@@ -39,7 +39,7 @@ double median(std::vector<double> v) {
 const graph::PoseGraph& load(const std::string& f) {
   static std::map<std::string, graph::PoseGraph> cache;
   auto it = cache.find(f);
-  if (it == cache.end()) it = cache.emplace(f, graph::from_file(io::read_g2o(data(f)))).first;
+  if (it == cache.end()) it = cache.emplace(f, io::to_pose_graph(io::read_g2o(data(f)))).first;
   return it->second;
 }
 

@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
     else RAYSLAM_CHECK(solver == "default", "--solver must be cholmod, cholmod-simplicial, eigen or dense");
 
     const auto file_graph = io::read_g2o(file);
-    const graph::PoseGraph g = graph::from_file(file_graph);
+    const graph::PoseGraph g = io::to_pose_graph(file_graph);
     std::fprintf(stderr, "rayslam-pgo: %d poses, %zu edges, %d information matrices repaired, solver %s\n",
                  g.num_poses(), g.edges.size(), g.num_repaired, solve::to_string(opt.linear_solver));
     const auto t0 = std::chrono::steady_clock::now();

@@ -13,7 +13,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));
   try {
     const auto file = rayslam::io::parse_g2o(in, "fuzz");
-    const auto g = rayslam::graph::from_file(file);
+    const auto g = rayslam::io::to_pose_graph(file);
     if (g.num_poses() > 0) (void)rayslam::graph::g2o_chi2(g, g.initial);
     std::ostringstream out;
     rayslam::io::write_g2o(out, file, file.poses);

@@ -392,7 +392,7 @@ TEST_CASE("bad input 27: duplicate dense edges are summed, an edge with zero val
 // ---------------------------------------------------------------- pose graphs, g2o ------------------------------
 
 TEST_CASE("bad input 28: duplicate pose-graph edges solve like one edge with twice the information") {
-  const auto g = graph::from_file(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1) + g2o_edge(0, 1)));
+  const auto g = io::to_pose_graph(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1) + g2o_edge(0, 1)));
   solve::PoseGraphSolver<residual::G2oError> s(g, {});
   const auto r = s.solve(g.initial);
   CHECK(r.status == Status::ok);
@@ -400,7 +400,7 @@ TEST_CASE("bad input 28: duplicate pose-graph edges solve like one edge with twi
 }
 
 TEST_CASE("bad input 29: a disconnected pose graph (an ungauged component) → singular status, no NaN poses") {
-  const auto g = graph::from_file(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_vertex(2, 3) + g2o_vertex(3, 4) +
+  const auto g = io::to_pose_graph(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_vertex(2, 3) + g2o_vertex(3, 4) +
                                             g2o_edge(0, 1) + g2o_edge(2, 3)));
   solve::PoseGraphSolver<residual::G2oError> s(g, {});
   const auto r = s.solve(g.initial);
@@ -410,7 +410,7 @@ TEST_CASE("bad input 29: a disconnected pose graph (an ungauged component) → s
 
 TEST_CASE("bad input 30: an indefinite information matrix is repaired (documented floor) and counted") {
   const std::string indefinite = "1 0 0 0 0 0 -1 0 0 0 0 1 0 0 0 1 0 0 1 0 1";  // a negative eigenvalue
-  const auto g = graph::from_file(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1, indefinite)));
+  const auto g = io::to_pose_graph(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1, indefinite)));
   CHECK(g.num_repaired == 1);
   solve::PoseGraphSolver<residual::G2oError> s(g, {});
   CHECK(s.solve(g.initial).status == Status::ok);
@@ -418,7 +418,7 @@ TEST_CASE("bad input 30: an indefinite information matrix is repaired (documente
 
 TEST_CASE("bad input 31: NaN in an information matrix → Error") {
   const std::string nan_info = "1 0 0 0 0 0 nan 0 0 0 0 1 0 0 0 1 0 0 1 0 1";
-  CHECK_THROWS_AS(graph::from_file(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1, nan_info))), Error);
+  CHECK_THROWS_AS(io::to_pose_graph(parse_g2o(g2o_vertex(0, 0) + g2o_vertex(1, 0.5) + g2o_edge(0, 1, nan_info))), Error);
 }
 
 TEST_CASE("bad input 32: a truncated g2o file → Error with file:line") {

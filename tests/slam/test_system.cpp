@@ -433,7 +433,7 @@ TEST_CASE("KeyframeGraph::cull: prefers keyframes the window no longer reaches, 
     e.q = {2.f};
     return e;
   };
-  slam::KeyframeGraph g{graph::AsmkParams{}};
+  slam::KeyframeGraph g{retrieval::AsmkParams{}};
   // 0 … 6 along x; 3/4 and 1/2 are near-duplicates; the window (2) is 5, 6; 3 anchors it through (5, 3).
   const std::vector<double> x = {0, 1.0, 1.03, 2.0, 2.01, 3.0, 4.0};
   for (int k = 0; k < 7; ++k) {

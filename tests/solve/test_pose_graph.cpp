@@ -221,7 +221,7 @@ TEST_CASE("real graphs: smallGrid3D and tinyGrid3D converge, chordal reaches the
     return;
   }
   for (const char* f : {"tinyGrid3D.g2o", "smallGrid3D.g2o"}) {
-    const graph::PoseGraph g = graph::from_file(io::read_g2o(data(f)));
+    const graph::PoseGraph g = io::to_pose_graph(io::read_g2o(data(f)));
     solve::PoseGraphOptions opt;
     const auto a = solve::PoseGraphSolver<residual::Chordal>(g, opt).solve(g.initial);
     const auto b = solve::PoseGraphSolver<residual::Chordal>(g, opt).solve(graph::chordal_initialization(g));

@@ -24,7 +24,7 @@
 #include "rayslam/cuda/track.cuh"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/keyframe.hpp"
-#include "rayslam/slam/prediction.hpp"
+#include "rayslam/data/prediction.hpp"
 #include "rayslam/track/fusion.hpp"
 
 namespace rayslam {

@@ -25,7 +25,7 @@
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/keyframe.hpp"
-#include "rayslam/slam/prediction.hpp"
+#include "rayslam/data/prediction.hpp"
 
 namespace rayslam {
 namespace cuda {

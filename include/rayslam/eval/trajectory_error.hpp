@@ -17,7 +17,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/eval/align.hpp"
-#include "rayslam/io/tum.hpp"
+#include "rayslam/data/stamped_pose.hpp"
 
 namespace rayslam {
 namespace eval {
@@ -31,8 +31,8 @@ inline Alignment alignment_from_string(const std::string& s) {
 }
 
 /// Index pairs (ground truth, estimate).
-inline std::vector<std::pair<int, int>> associate(const std::vector<io::StampedPose>& gt,
-                                                  const std::vector<io::StampedPose>& est, double max_dt = 0.02,
+inline std::vector<std::pair<int, int>> associate(const std::vector<rayslam::StampedPose>& gt,
+                                                  const std::vector<rayslam::StampedPose>& est, double max_dt = 0.02,
                                                   double offset = 0.0) {
   RAYSLAM_CHECK(max_dt >= 0 && std::isfinite(max_dt) && std::isfinite(offset), "associate: invalid max_dt or offset");
   struct Cand {
@@ -98,7 +98,7 @@ struct AteResult {
 };
 
 /// The ATE of est against gt; throws rayslam::Error when fewer than 3 pairs associate (alignment needs 3).
-inline AteResult trajectory_ate(const std::vector<io::StampedPose>& gt, const std::vector<io::StampedPose>& est,
+inline AteResult trajectory_ate(const std::vector<rayslam::StampedPose>& gt, const std::vector<rayslam::StampedPose>& est,
                                 Alignment mode = Alignment::sim3, double max_dt = 0.02) {
   AteResult r;
   r.association = associate(gt, est, max_dt);
@@ -125,7 +125,7 @@ struct RpeResult {
 };
 
 /// RPE over associated pairs delta apart (in associated poses); the scale from the ATE alignment in Sim(3) mode.
-inline RpeResult trajectory_rpe(const std::vector<io::StampedPose>& gt, const std::vector<io::StampedPose>& est,
+inline RpeResult trajectory_rpe(const std::vector<rayslam::StampedPose>& gt, const std::vector<rayslam::StampedPose>& est,
                                 int delta = 1, Alignment mode = Alignment::sim3, double max_dt = 0.02) {
   RAYSLAM_CHECK(delta >= 1, "RPE: delta must be at least 1, got " << delta);
   const auto assoc = associate(gt, est, max_dt);

@@ -1,7 +1,8 @@
 #pragma once
 /// \file pose_graph.hpp
 /// Classic SE(3) pose graphs (cuVSLAM / g2o): vertices T_W_i, edges with a measurement Z_ab of T_a⁻¹·T_b and an
-/// information matrix Ω (order [t, rotation], as in g2o). The residual models are in residual/relative_pose.hpp.
+/// information matrix Ω (order [t, rotation], as in g2o). The residual models are in residual/relative_pose.hpp; a
+/// g2o file becomes a graph through io/g2o.hpp's to_pose_graph.
 ///
 /// Information matrices are taken as given, with a checked Cholesky. Real files contain non-positive-definite ones
 /// (5021 of cubicle's 16869); the documented repair is: symmetrise, then raise every eigenvalue below
@@ -18,7 +19,6 @@
 #include <Eigen/Eigenvalues>
 
 #include "rayslam/core/error.hpp"
-#include "rayslam/io/g2o.hpp"
 #include "rayslam/lie/se3.hpp"
 #include "rayslam/lie/sim3.hpp"
 
@@ -78,27 +78,6 @@ inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* r
   }
   if (repaired_omega) *repaired_omega = om;
   return llt.matrixU();
-}
-
-inline PoseGraph from_file(const io::PoseGraphFile& f) {
-  PoseGraph g;
-  g.initial = f.poses;
-  for (const auto& e : f.edges) {
-    PoseEdge pe;
-    pe.a = e.a;
-    pe.b = e.b;
-    pe.Z = e.Z;
-    pe.information = e.information;
-    pe.sqrt_information = sqrt_information(e.information, nullptr, &pe.repaired);
-    g.num_repaired += pe.repaired;
-    const Eigen::Matrix3d Ott = 0.5 * (e.information.topLeftCorner<3, 3>() + e.information.topLeftCorner<3, 3>().transpose());
-    const Eigen::Matrix3d Orr =
-        0.5 * (e.information.bottomRightCorner<3, 3>() + e.information.bottomRightCorner<3, 3>().transpose());
-    pe.tau = 3.0 / Ott.inverse().trace();
-    pe.kappa = 3.0 / (2.0 * Orr.inverse().trace());
-    g.edges.push_back(pe);
-  }
-  return g;
 }
 
 /// D = Z⁻¹·A⁻¹·B.

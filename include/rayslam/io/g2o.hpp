@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
@@ -118,5 +119,35 @@ inline void write_g2o(std::ostream& out, const PoseGraphFile& g, const std::vect
   }
 }
 
+/// The pose graph of a parsed file: information matrices repaired where needed (graph::sqrt_information) and
+/// SE-Sync's isotropic weights computed.
+inline graph::PoseGraph to_pose_graph(const PoseGraphFile& f) {
+  graph::PoseGraph g;
+  g.initial = f.poses;
+  for (const auto& e : f.edges) {
+    graph::PoseEdge pe;
+    pe.a = e.a;
+    pe.b = e.b;
+    pe.Z = e.Z;
+    pe.information = e.information;
+    pe.sqrt_information = graph::sqrt_information(e.information, nullptr, &pe.repaired);
+    g.num_repaired += pe.repaired;
+    const Eigen::Matrix3d Ott = 0.5 * (e.information.topLeftCorner<3, 3>() + e.information.topLeftCorner<3, 3>().transpose());
+    const Eigen::Matrix3d Orr =
+        0.5 * (e.information.bottomRightCorner<3, 3>() + e.information.bottomRightCorner<3, 3>().transpose());
+    pe.tau = 3.0 / Ott.inverse().trace();
+    pe.kappa = 3.0 / (2.0 * Orr.inverse().trace());
+    g.edges.push_back(pe);
+  }
+  return g;
+}
+
 }  // namespace io
+
+namespace graph {
+/// Deprecated name of io::to_pose_graph.
+[[deprecated("use rayslam::io::to_pose_graph")]] inline PoseGraph from_file(const io::PoseGraphFile& f) {
+  return io::to_pose_graph(f);
+}
+}  // namespace graph
 }  // namespace rayslam

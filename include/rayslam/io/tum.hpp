@@ -11,16 +11,14 @@
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/data/stamped_pose.hpp"
 #include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
 namespace io {
 
-struct StampedPose {
-  double timestamp = 0.0;
-  lie::SE3d T_WC;
-};
+
 
 /// Parses TUM text from a stream; `name` is used in error messages.
 inline std::vector<StampedPose> parse_tum(std::istream& in, const std::string& name) {

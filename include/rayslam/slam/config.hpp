@@ -5,8 +5,8 @@
 #include <string>
 #include <vector>
 
-#include "rayslam/graph/kmeans.hpp"
-#include "rayslam/graph/retrieval.hpp"
+#include "rayslam/retrieval/kmeans.hpp"
+#include "rayslam/retrieval/retrieval.hpp"
 #include "rayslam/lie/sim3.hpp"
 #include "rayslam/match/projective.hpp"
 #include "rayslam/slam/prediction.hpp"
@@ -31,11 +31,11 @@ struct SystemConfig {
 
   int retrieval_k = 3;                ///< §6
   double retrieval_min_score = 5e-3;
-  graph::AsmkParams retrieval;
+  retrieval::AsmkParams retrieval;
   /// Retrieval features of a keyframe; default: its descriptors D at a `feature_stride` grid, the `max_features`
   /// with the highest Q (the analogue of the encoder tokens ASMK uses in the reference: 16×16 patches at 512×384).
   /// feature_stride 0 = automatic: width / 32 (16 at 512 wide), at least 1, so small images keep a 32-column grid.
-  std::function<graph::FeatureSet(int frame, const ImagePrediction&)> features;
+  std::function<retrieval::FeatureSet(int frame, const ImagePrediction&)> features;
   int feature_stride = 0, max_features = 300;
 
   double reloc_min_match_frac = 0.3;  ///< §6: relocalisation edge acceptance

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "rayslam/core/uid.hpp"
-#include "rayslam/graph/kmeans.hpp"
+#include "rayslam/retrieval/kmeans.hpp"
 #include "rayslam/match/match.hpp"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/prediction.hpp"
@@ -87,7 +87,7 @@ inline double median_point_distance(const ImagePrediction& p) {
 
 /// Default retrieval features: descriptors at the centre of every stride×stride cell, the `max_features` with the
 /// highest descriptor confidence Q (ties by pixel order), re-normalised.
-inline graph::FeatureSet descriptor_features(const ImagePrediction& p, int stride, int max_features) {
+inline retrieval::FeatureSet descriptor_features(const ImagePrediction& p, int stride, int max_features) {
   struct Cand {
     float q;
     int n;
@@ -100,7 +100,7 @@ inline graph::FeatureSet descriptor_features(const ImagePrediction& p, int strid
     }
   std::stable_sort(c.begin(), c.end(), [](const Cand& a, const Cand& b) { return a.q > b.q; });
   if (int(c.size()) > max_features) c.resize(std::size_t(max_features));
-  graph::FeatureSet f;
+  retrieval::FeatureSet f;
   f.dim = ImagePrediction::desc_dim;
   for (const Cand& k : c) {
     const float* d = p.D.data() + std::size_t(ImagePrediction::desc_dim) * std::size_t(k.n);

@@ -12,7 +12,7 @@
 #include <utility>
 #include <vector>
 
-#include "rayslam/graph/retrieval.hpp"
+#include "rayslam/retrieval/retrieval.hpp"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/keyframe_culling.hpp"
@@ -29,11 +29,11 @@ struct KeyframeGraph {
   std::vector<double> timestamp, depth;        ///< depth: Keyframe::median_depth (culling's unit)
   std::deque<solve::DenseEdge> edges;          ///< directed; a deque, so a solver's pointers survive appends
   std::vector<EdgeInfo> edge_info;
-  graph::AsmkRetrieval retrieval;
+  retrieval::AsmkRetrieval retrieval;
   std::vector<char> in_place;                  ///< during an optimisation: the keyframes it reads in place
   int culled = 0, released_edges = 0;
 
-  explicit KeyframeGraph(const graph::AsmkParams& p) : retrieval(p) {}
+  explicit KeyframeGraph(const retrieval::AsmkParams& p) : retrieval(p) {}
 
   int size() const { return int(kfs.size()); }
   int live() const { return size() - culled; }

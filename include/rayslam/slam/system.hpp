@@ -212,7 +212,7 @@ class System {
     timings_.*what += s;
   }
 
-  graph::FeatureSet features_of(int frame, const ImagePrediction& p) const {
+  retrieval::FeatureSet features_of(int frame, const ImagePrediction& p) const {
     return cfg_.features ? cfg_.features(frame, p) : descriptor_features(p, cfg_.feature_stride, cfg_.max_features);
   }
 
@@ -230,7 +230,7 @@ class System {
     const ImagePrediction mono = predict_mono(frame);
     const auto t0 = clock::now();
     auto kf = make_keyframe(frame, ts, mono);
-    const graph::FeatureSet feats = features_of(frame, mono);
+    const retrieval::FeatureSet feats = features_of(frame, mono);
     {
       std::lock_guard<std::mutex> l(state_m_);
       g_.push(std::move(kf), lie::Sim3d(), -1);
@@ -263,8 +263,8 @@ class System {
   bool try_reuse_keyframe(int frame, double ts, const Image& Xff, const lie::Sim3d& T_WF, FrameResult& r,
                           double& front) {
     auto t0 = clock::now();
-    const graph::FeatureSet feats = features_of(frame, host_of(Xff));
-    std::vector<graph::RetrievalCandidate> cands;
+    const retrieval::FeatureSet feats = features_of(frame, host_of(Xff));
+    std::vector<retrieval::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
       cands = g_.retrieval.query(feats, cfg_.retrieval_k + 1, cfg_.retrieval_min_score);
@@ -367,7 +367,7 @@ class System {
       }
       const ImagePrediction& ii = host_of(p.ii);  // a device prediction comes to the host once, here
       auto nk = make_keyframe(frame, ts, ii);
-      const graph::FeatureSet feats = features_of(frame, ii);
+      const retrieval::FeatureSet feats = features_of(frame, ii);
       int k;
       const int prev = cur_;
       {
@@ -399,8 +399,8 @@ class System {
     FrameResult r;
     const ImagePrediction mono = predict_mono(frame);
     auto t0 = clock::now();
-    const graph::FeatureSet feats = features_of(frame, mono);
-    std::vector<graph::RetrievalCandidate> cands;
+    const retrieval::FeatureSet feats = features_of(frame, mono);
+    std::vector<retrieval::RetrievalCandidate> cands;
     {
       std::lock_guard<std::mutex> l(state_m_);
       cands = g_.retrieval.query(feats, cfg_.retrieval_k, cfg_.retrieval_min_score);
@@ -493,7 +493,7 @@ class System {
   struct Task {
     int kf;                    ///< the new keyframe
     int consecutive;           ///< the keyframe it was created from (−1: relocalised, edges exist already)
-    graph::FeatureSet features;
+    retrieval::FeatureSet features;
     bool optimize_only;
   };
 

@@ -42,7 +42,7 @@ void System<Predictor, Model, Policy, Loss>::run_task(const Task& t) {
 
 template <class Predictor, class Model, class Policy, class Loss>
 void System<Predictor, Model, Policy, Loss>::add_keyframe_edges(const Task& t) {
-  std::vector<graph::RetrievalCandidate> cands;
+  std::vector<retrieval::RetrievalCandidate> cands;
   {
     std::lock_guard<std::mutex> l(state_m_);
     cands = g_.retrieval.query(t.features, cfg_.retrieval_k, cfg_.retrieval_min_score);

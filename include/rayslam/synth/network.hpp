@@ -11,7 +11,7 @@
 #include <utility>
 #include <vector>
 
-#include "rayslam/slam/prediction.hpp"
+#include "rayslam/data/prediction.hpp"
 #include "rayslam/synth/predictor.hpp"
 
 namespace rayslam {
@@ -21,8 +21,8 @@ class Network {
  public:
   Network(const Predictor& p, std::vector<lie::SE3d> poses) : p_(p), poses_(std::move(poses)) {}
 
-  slam::ImagePrediction mono(int f) { return p_.predict_mono(pose(f), std::uint64_t(f)); }
-  slam::PairPrediction pair(int i, int j) {
+  rayslam::ImagePrediction mono(int f) { return p_.predict_mono(pose(f), std::uint64_t(f)); }
+  rayslam::PairPrediction pair(int i, int j) {
     const auto ri = render(i), rj = render(j);
     return p_.predict_pair(pose(i), *ri, pose(j), *rj, std::uint64_t(i) * 7919u + std::uint64_t(j) + 1u);
   }

@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "rayslam/core/image.hpp"
-#include "rayslam/slam/prediction.hpp"
+#include "rayslam/data/prediction.hpp"
 #include "rayslam/synth/scene.hpp"
 
 namespace rayslam {
@@ -51,8 +51,8 @@ struct NoiseModel {
 };
 
 /// One image's prediction, H×W, row-major, float32 (the network's layout).
-using slam::ImagePrediction;
-using slam::PairPrediction;
+using rayslam::ImagePrediction;
+using rayslam::PairPrediction;
 
 class Predictor {
  public:

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "rayslam/graph/retrieval.hpp"
+#include "rayslam/retrieval/retrieval.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/synth/predictor.hpp"
 
@@ -14,7 +14,7 @@ using namespace rayslam;
 
 namespace {
 /// Features of a synthetic view: descriptor field samples of the scene seen from `T`.
-graph::FeatureSet view_features(const synth::Predictor& P, const lie::SE3d& T, std::uint64_t id) {
+retrieval::FeatureSet view_features(const synth::Predictor& P, const lie::SE3d& T, std::uint64_t id) {
   return slam::descriptor_features(P.predict_mono(T, id), 8, 300);
 }
 synth::Predictor predictor() {
@@ -26,7 +26,7 @@ lie::SE3d look(double yaw, double x) { return lie::SE3d(lie::SO3d::exp(Eigen::Ve
 }  // namespace
 
 TEST_CASE("kmeans: deterministic for a seed, separates well-separated clusters, k clipped to n") {
-  graph::FeatureSet f;
+  retrieval::FeatureSet f;
   f.dim = 2;
   std::mt19937_64 rng(1);
   std::normal_distribution<float> g(0.f, 0.05f);
@@ -35,23 +35,23 @@ TEST_CASE("kmeans: deterministic for a seed, separates well-separated clusters, 
     f.data.push_back(centres[i % 3][0] + g(rng));
     f.data.push_back(centres[i % 3][1] + g(rng));
   }
-  const auto a = graph::kmeans(f, 3, 50, 7), b = graph::kmeans(f, 3, 50, 7);
+  const auto a = retrieval::kmeans(f, 3, 50, 7), b = retrieval::kmeans(f, 3, 50, 7);
   CHECK(a == b);
   for (const auto& c : centres) {
     float d2;
-    graph::nearest_centre(c, a, 2, &d2);
+    retrieval::nearest_centre(c, a, 2, &d2);
     CHECK(d2 < 0.01f);
   }
-  graph::FeatureSet one;
+  retrieval::FeatureSet one;
   one.dim = 2;
   one.data = {1.f, 2.f};
-  CHECK(graph::kmeans(one, 8, 10, 1).size() == 2);
-  CHECK_THROWS_AS(graph::kmeans(graph::FeatureSet{2, {}}, 3, 10, 1), Error);
+  CHECK(retrieval::kmeans(one, 8, 10, 1).size() == 2);
+  CHECK_THROWS_AS(retrieval::kmeans(retrieval::FeatureSet{2, {}}, 3, 10, 1), Error);
 }
 
 TEST_CASE("ASMK: a view retrieves itself first, an overlapping view outranks an unrelated one") {
   const auto P = predictor();
-  graph::AsmkRetrieval db;
+  retrieval::AsmkRetrieval db;
   CHECK(db.query(view_features(P, look(0, -1), 1), 3, 5e-3).empty());  // empty database
   const std::vector<lie::SE3d> places = {look(0, -1), look(M_PI / 2, 0), look(M_PI, 1), look(-M_PI / 2, 0.5)};
   for (int k = 0; k < int(places.size()); ++k) db.insert(k, view_features(P, places[std::size_t(k)], 100 + k));
@@ -75,15 +75,15 @@ TEST_CASE("ASMK: a view retrieves itself first, an overlapping view outranks an 
 
 TEST_CASE("ASMK: results do not depend on when the codebook was re-learned (all images are re-indexed)") {
   const auto P = predictor();
-  graph::AsmkParams prm;
+  retrieval::AsmkParams prm;
   prm.max_training_features = 100000;
-  graph::AsmkRetrieval a(prm);
-  std::vector<graph::FeatureSet> f;
+  retrieval::AsmkRetrieval a(prm);
+  std::vector<retrieval::FeatureSet> f;
   for (int k = 0; k < 6; ++k) f.push_back(view_features(P, look(0.5 * k, -1 + 0.3 * k), 10 + k));
   for (int k = 0; k < 6; ++k) a.insert(k, f[std::size_t(k)]);
   CHECK(a.trained_on() >= f[0].size());
   // Re-insert everything in one go into a fresh database trained on the same total: same scores.
-  graph::AsmkRetrieval b(prm);
+  retrieval::AsmkRetrieval b(prm);
   for (int k = 0; k < 6; ++k) b.insert(k, f[std::size_t(k)]);
   const auto q = view_features(P, look(1.0, -0.4), 99);
   const auto ra = a.query(q, 6, 0.0), rb = b.query(q, 6, 0.0);
@@ -99,30 +99,30 @@ TEST_CASE("ASMK with a given codebook, bad input is an error and leaves the data
   std::mt19937_64 rng(3);
   std::normal_distribution<float> g;
   for (int i = 0; i < 16 * 4; ++i) book.push_back(g(rng));
-  graph::AsmkRetrieval db(book, 4);
+  retrieval::AsmkRetrieval db(book, 4);
   CHECK(db.words() == 16);
-  graph::FeatureSet f{4, {}};
+  retrieval::FeatureSet f{4, {}};
   for (int i = 0; i < 40; ++i) f.data.push_back(g(rng));
   db.insert(0, f);
   const auto r = db.query(f, 1, 0.0);
   REQUIRE(r.size() == 1);
   CHECK(r[0].score > 0.2);  // multiple assignment on the query side spreads it over more words
-  graph::AsmkParams single;
+  retrieval::AsmkParams single;
   single.query_assignments = 1;
-  graph::AsmkRetrieval db1(book, 4, single);
+  retrieval::AsmkRetrieval db1(book, 4, single);
   db1.insert(0, f);
   CHECK(db1.query(f, 1, 0.0)[0].score == doctest::Approx(1.0));  // S(X, X) = 1 with single assignment
   CHECK_THROWS_AS(db.insert(0, f), Error);  // duplicate id
-  graph::FeatureSet wrong{3, {1, 2, 3}};
+  retrieval::FeatureSet wrong{3, {1, 2, 3}};
   CHECK_THROWS_AS(db.insert(1, wrong), Error);
-  graph::FeatureSet nan{4, {1, 2, std::nanf(""), 4}};
+  retrieval::FeatureSet nan{4, {1, 2, std::nanf(""), 4}};
   CHECK_THROWS_AS(db.insert(2, nan), Error);
   CHECK_THROWS_AS(db.query(nan, 3, 0.0), Error);
-  graph::FeatureSet ragged{4, {1, 2, 3}};
+  retrieval::FeatureSet ragged{4, {1, 2, 3}};
   CHECK_THROWS_AS(db.insert(3, ragged), Error);
   CHECK(db.size() == 1);
-  CHECK_THROWS_AS(graph::AsmkRetrieval(std::vector<float>{1, 2, 3}, 2), Error);
-  graph::FeatureSet empty{4, {}};
+  CHECK_THROWS_AS(retrieval::AsmkRetrieval(std::vector<float>{1, 2, 3}, 2), Error);
+  retrieval::FeatureSet empty{4, {}};
   db.insert(5, empty);  // an image without features is stored and never retrieved
   CHECK(db.size() == 2);
   CHECK(db.query(f, 5, 0.0).size() == 1);
@@ -130,10 +130,10 @@ TEST_CASE("ASMK with a given codebook, bad input is an error and leaves the data
 
 TEST_CASE("ASMK: erase removes an image, the others score exactly as in a database that never held it") {
   const auto P = predictor();
-  std::vector<graph::FeatureSet> f;
+  std::vector<retrieval::FeatureSet> f;
   for (int k = 0; k < 5; ++k) f.push_back(view_features(P, look(0.6 * k, -1 + 0.4 * k), 10 + k));
-  const std::vector<float> book = graph::kmeans(f[0], 32, 25, 1);  // one fixed codebook for both databases
-  graph::AsmkRetrieval a(book, f[0].dim), b(book, f[0].dim);
+  const std::vector<float> book = retrieval::kmeans(f[0], 32, 25, 1);  // one fixed codebook for both databases
+  retrieval::AsmkRetrieval a(book, f[0].dim), b(book, f[0].dim);
   for (int k = 0; k < 5; ++k) a.insert(k, f[std::size_t(k)]);
   CHECK_FALSE(a.erase(7));  // not stored
   CHECK(a.erase(2));
