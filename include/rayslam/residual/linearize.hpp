@@ -47,24 +47,49 @@ RAYSLAM_HD inline bool residual_and_jacobian(const Model& model, const lie::Sim3
   return true;
 }
 
+/// One correspondence evaluated, whitened and robustly weighted at P: the model's residual r, √information s and
+/// ∂r/∂P (in the model's scalar), and in the accumulation scalar A the IRLS weights ρ′ of the whitened rows
+/// w = s∘r (per row, or the block's weight on every row) and the robust cost ½Σρ. Every accumulator below starts here.
+template <class Model, class A = typename Model::Scalar>
+struct WeightedResidual {
+  typename Model::Residual r, s;
+  typename Model::Jacobian J_r_P;
+  Eigen::Matrix<A, Model::Dim, 1> rho1;
+  A cost;
+};
+
+/// Fills `out` for the correspondence (P, X_m); false when the model rejects it or w or ∂r/∂P is not finite.
+template <class A, class Model, class Loss, class S>
+RAYSLAM_HD inline bool weigh_correspondence(const Model& model, const Loss& loss, robust::Weighting mode,
+                                            const Eigen::Matrix<S, 3, 1>& P, const Eigen::Matrix<S, 3, 1>& Xm, S um,
+                                            S vm, S q, WeightedResidual<Model, A>& out) {
+  if (!model.evaluate(P, Xm, um, vm, q, &out.r, &out.J_r_P, &out.s)) return false;
+  const typename Model::Residual w = out.s.cwiseProduct(out.r);
+  if (!sm::all_finite(w) || !sm::all_finite(out.J_r_P)) return false;
+  const Eigen::Matrix<A, Model::Dim, 1> wa = w.template cast<A>();
+  out.rho1 = robust::irls_weights(loss, wa, mode);
+  out.cost = robust::robust_cost(loss, wa, mode);
+  return true;
+}
+
 /// The correspondence's rows scaled by √(s²ρ′): Jw (Dim×7) and rw = √(s²ρ′)·r, and its robust cost ½Σρ, at P = T·X_s.
-/// False when the model rejects it or a value is non-finite. Shared by every accumulator below.
+/// False when the model rejects it or a value is non-finite (the direct form, which accumulate_pose uses).
 template <class Model, class Loss, class S>
 RAYSLAM_HD inline bool weighted_pose_rows(const Model& model, const Loss& loss, robust::Weighting mode,
                                           const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
                                           const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
                                           Eigen::Matrix<S, Model::Dim, 7>& Jw, typename Model::Residual& rws, S& cost) {
-  typename Model::Residual r, s;
-  Eigen::Matrix<S, Model::Dim, 7> J;
-  if (!residual_and_jacobian(model, T, Xs, Xm, um, vm, q, &r, &J, &s)) return false;
-  const typename Model::Residual w = s.cwiseProduct(r);
-  if (!sm::all_finite(w) || !sm::all_finite(J)) return false;
-  const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
-  cost = robust::robust_cost(loss, w, mode);
+  typename lie::Sim3<S>::ActJacobian J_P_T;
+  const Eigen::Matrix<S, 3, 1> P = T.act(Xs, &J_P_T);
+  WeightedResidual<Model, S> c;
+  if (!weigh_correspondence<S>(model, loss, mode, P, Xm, um, vm, q, c)) return false;
+  const Eigen::Matrix<S, Model::Dim, 7> J = c.J_r_P * J_P_T;
+  if (!sm::all_finite(J)) return false;
+  cost = c.cost;
   for (int k = 0; k < Model::Dim; ++k) {
-    const S a = s[k] * sm::sqrt(rw[k]);
+    const S a = c.s[k] * sm::sqrt(c.rho1[k]);
     Jw.row(k) = a * J.row(k);
-    rws[k] = a * r[k];
+    rws[k] = a * c.r[k];
   }
   return true;
 }
@@ -128,21 +153,16 @@ RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& lo
                                               PackedNormalEquations7<A>& acc) {
   typename lie::Sim3<S>::ActJacobian J_P_T;
   const Eigen::Matrix<S, 3, 1> P = T.act(Xs, &J_P_T);
-  typename Model::Residual r, s;
-  typename Model::Jacobian J_r_P;
-  if (!model.evaluate(P, Xm, um, vm, q, &r, &J_r_P, &s)) return false;
-  const typename Model::Residual w = s.cwiseProduct(r);
-  if (!sm::all_finite(w) || !sm::all_finite(J_r_P)) return false;
-  const Eigen::Matrix<A, Model::Dim, 1> wa = w.template cast<A>();
-  const Eigen::Matrix<A, Model::Dim, 1> rw = robust::irls_weights(loss, wa, mode);
-  acc.v[35] += robust::robust_cost(loss, wa, mode);
+  WeightedResidual<Model, A> c;
+  if (!weigh_correspondence<A>(model, loss, mode, P, Xm, um, vm, q, c)) return false;
+  acc.v[35] += c.cost;
   for (int d = 0; d < Model::Dim; ++d) {
     // ∂r_d/∂T in S: for the ray rows (I − ψψᵀ)/‖P‖ annihilates the scale column P exactly, which float would replace
     // by rounding noise in the weakly constrained scale direction.
-    const Eigen::Matrix<S, 1, 7> J_d = J_r_P.row(d) * J_P_T;
-    const A a = A(s[d]) * sm::sqrt(rw[d]);
+    const Eigen::Matrix<S, 1, 7> J_d = c.J_r_P.row(d) * J_P_T;
+    const A a = A(c.s[d]) * sm::sqrt(c.rho1[d]);
     const Eigen::Matrix<A, 1, 7> row = a * J_d.template cast<A>();
-    const A rr = a * A(r[d]);
+    const A rr = a * A(c.r[d]);
     int k = 0;
     for (int i = 0; i < 7; ++i)
       for (int c = i; c < 7; ++c) acc.v[k++] += row[i] * row[c];
@@ -249,16 +269,12 @@ RAYSLAM_HD inline bool accumulate_pose_moments(const Model& model, const Loss& l
                                                const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
                                                MomentNormalEquations7<S>& acc) {
   const Eigen::Matrix<S, 3, 1> P = T.act(Xs);
-  typename Model::Residual r, s;
-  typename Model::Jacobian J_r_P;
-  if (!model.evaluate(P, Xm, um, vm, q, &r, &J_r_P, &s)) return false;
-  const typename Model::Residual w = s.cwiseProduct(r);
-  if (!sm::all_finite(w) || !sm::all_finite(J_r_P)) return false;
-  const typename Model::Residual rw = robust::irls_weights(loss, w, mode);
-  acc.cost += robust::robust_cost(loss, w, mode);
-  const typename Model::Residual a = s.cwiseProduct(s).cwiseProduct(rw);
-  const Eigen::Matrix<S, 3, Model::Dim> JtW = J_r_P.transpose() * a.asDiagonal();
-  acc.add_point(JtW * J_r_P, JtW * r, P);
+  WeightedResidual<Model, S> c;
+  if (!weigh_correspondence<S>(model, loss, mode, P, Xm, um, vm, q, c)) return false;
+  acc.cost += c.cost;
+  const typename Model::Residual a = c.s.cwiseProduct(c.s).cwiseProduct(c.rho1);
+  const Eigen::Matrix<S, 3, Model::Dim> JtW = c.J_r_P.transpose() * a.asDiagonal();
+  acc.add_point(JtW * c.J_r_P, JtW * c.r, P);
   ++acc.rows;
   return true;
 }

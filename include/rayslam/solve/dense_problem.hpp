@@ -24,6 +24,7 @@
 #include "rayslam/core/status.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/sim3.hpp"
+#include "rayslam/residual/correspondence.hpp"
 #include "rayslam/residual/linearize.hpp"
 #include "rayslam/residual/models.hpp"
 #include "rayslam/robust/weighting.hpp"
@@ -52,6 +53,8 @@ struct DenseEdge {
   std::vector<std::uint8_t> valid;  ///< per pixel of j
   std::vector<float> q;             ///< per pixel of j
   std::vector<float> p_sub;         ///< optional: sub-pixel (u, v) in i per pixel of j
+
+  DenseMatchesView matches() const { return {idx.data(), valid.data(), q.data(), p_sub.empty() ? nullptr : p_sub.data()}; }
 };
 
 struct DenseBackendParams {
@@ -86,23 +89,11 @@ RAYSLAM_HD inline bool dense_edge_correspondence(const Model& model, float C_con
                                                  const std::int32_t* idx, const std::uint8_t* valid, const float* q,
                                                  const float* p_sub, int k, Eigen::Vector3d& xs_out,
                                                  Eigen::Vector3d& xm_out, double& um, double& vm) {
-  if (!valid[k] || !(q[k] > Q_conf)) return false;
-  const int m = idx[k], Ni = Xi.size(), Wi = Xi.width, W = Xj.width;
-  if (m < 0 || m >= Ni) return false;
-  if (!(Ci.at(m)[0] > C_conf) || !(Cj.at(k)[0] > C_conf)) return false;
-  um = m % Wi;
-  vm = m / Wi;
-  Eigen::Vector3d xm = point_at(Xi, m).template cast<double>();
-  if (p_sub) {
-    um = p_sub[2 * k];
-    vm = p_sub[2 * k + 1];
-    if (!bilinear_point(Xi, um, vm, &xm)) return false;
-  }
-  const Eigen::Vector3d xs = point_at(Xj, k).template cast<double>();
-  if (!sm::all_finite(xs) || !sm::all_finite(xm)) return false;
-  xs_out = model.prepare_source(xs, double(k % W), double(k / W));
-  xm_out = model.prepare_measurement(xm, um, vm);
-  return true;
+  if (!valid[k]) return false;
+  const int m = idx[k];
+  if (m < 0 || m >= Xi.size()) return false;
+  return residual::gate_correspondence(model, C_conf, Q_conf, DenseMatchesView{idx, valid, q, p_sub}, Xj, Cj, Xi, Ci, k, m,
+                                       residual::MatchedSide::measurement, xs_out, xm_out, um, vm);
 }
 
 /// Linearises one directed edge at the current poses into the 7×7 normal equations of T_ij.

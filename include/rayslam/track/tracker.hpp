@@ -21,6 +21,8 @@
 #include "rayslam/core/status.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/sim3.hpp"
+#include "rayslam/data/dense_matches.hpp"
+#include "rayslam/residual/correspondence.hpp"
 #include "rayslam/residual/linearize.hpp"
 #include "rayslam/robust/weighting.hpp"
 
@@ -70,6 +72,8 @@ struct TrackInput {
   /// taken at the integer pixel idx[n]; this removes the half-pixel quantisation of dense integer matches. Samples
   /// that straddle a depth edge are dropped.
   const float* p_sub = nullptr;
+
+  RAYSLAM_HD DenseMatchesView matches() const { return {idx, valid, q, p_sub}; }
 };
 
 /// The prepared correspondences: points put through the model's prepare_*, and the usable subset.
@@ -81,28 +85,13 @@ struct TrackWorkspace {
 
 /// Keyframe pixel n's correspondence if the tracker uses it: the prepared source / measurement points, the
 /// measurement pixel and q. `j` is its (already range-checked) frame pixel idx[n]. Device-callable, shared by every
-/// policy.
+/// policy (residual/correspondence.hpp's gate, the frame's match as the source).
 template <class Model>
 RAYSLAM_HD inline bool track_correspondence(const Model& model, const TrackParams& prm, const TrackInput& in, int n,
                                             int j, Eigen::Vector3d& xs_out, Eigen::Vector3d& xm_out, double& um,
                                             double& vm) {
-  const int W = in.X_kf.width;
-  if (!(in.q[n] > prm.Q_conf)) return false;
-  if (!(in.C_frame.at(j)[0] > prm.C_conf) || !(in.C_kf.at(n)[0] > prm.C_conf)) return false;
-  Eigen::Vector3d xs = point_at(in.X_frame, j).template cast<double>();
-  double us = j % W, vs = j / W;
-  if (in.p_sub) {
-    us = in.p_sub[2 * n];
-    vs = in.p_sub[2 * n + 1];
-    if (!bilinear_point(in.X_frame, us, vs, &xs)) return false;
-  }
-  const Eigen::Vector3d xm = point_at(in.X_kf, n).template cast<double>();
-  if (!sm::all_finite(xs) || !sm::all_finite(xm)) return false;
-  um = n % W;
-  vm = n / W;
-  xs_out = model.prepare_source(xs, us, vs);
-  xm_out = model.prepare_measurement(xm, um, vm);
-  return true;
+  return residual::gate_correspondence(model, prm.C_conf, prm.Q_conf, in.matches(), in.X_kf, in.C_kf, in.X_frame,
+                                       in.C_frame, n, j, residual::MatchedSide::source, xs_out, xm_out, um, vm);
 }
 
 namespace detail {

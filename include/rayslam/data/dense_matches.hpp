@@ -1,0 +1,20 @@
+#pragma once
+/// \file dense_matches.hpp
+/// The one view of a dense match between two images that the tracker, the backend and their device twins read:
+/// for every pixel n of the "anchor" image (a tracked frame's keyframe, an edge's source keyframe j), its matched
+/// pixel idx[n] in the other image, a match flag, a confidence q and optionally the sub-pixel match (u, v) in the other
+/// image (p_sub, two floats per pixel). Raw pointers into caller memory, so CPU and GPU share it.
+#include <cstdint>
+
+#include "rayslam/core/hd.hpp"
+
+namespace rayslam {
+
+struct DenseMatchesView {
+  const std::int32_t* idx = nullptr;
+  const std::uint8_t* valid = nullptr;
+  const float* q = nullptr;
+  const float* p_sub = nullptr;  ///< optional
+};
+
+}  // namespace rayslam
