@@ -7,6 +7,9 @@
 /// squares). ρ′(s) is the IRLS weight: minimising Σ½ρ(‖rᵢ‖²) by Gauss–Newton with weights ρ′ is IRLS.
 /// operator()(s) returns {ρ, ρ′, ρ″}; weight(s) returns ρ′ alone (what the hot loops need); cast<T>() the same kernel
 /// in scalar T.
+#include <type_traits>
+#include <utility>
+
 #include "rayslam/core/hd.hpp"
 #include "rayslam/core/scalar.hpp"
 
@@ -156,6 +159,15 @@ struct Scaled {
   }
   RAYSLAM_HD Scalar weight(const Scalar& s) const { return loss.weight(s / mu2); }
 };
+
+/// True when L is a loss kernel of this file's convention: Scalar, operator()(s) → LossValue, weight(s).
+template <class L, class = void>
+struct is_loss : std::false_type {};
+template <class L>
+struct is_loss<L, std::void_t<typename L::Scalar,
+                              decltype(std::declval<const L&>()(std::declval<const typename L::Scalar&>()).rho),
+                              decltype(std::declval<const L&>().weight(std::declval<const typename L::Scalar&>()))>>
+    : std::true_type {};
 
 }  // namespace robust
 }  // namespace rayslam

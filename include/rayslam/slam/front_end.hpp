@@ -24,6 +24,8 @@
 #include <vector>
 
 #include "rayslam/match/match.hpp"
+#include "rayslam/residual/models.hpp"
+#include "rayslam/robust/loss.hpp"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/prediction.hpp"
@@ -72,7 +74,7 @@ class HostFrontEnd {
       for (int c = 0; c < 3; ++c) moved_[3 * std::size_t(n) + std::size_t(c)] = float(x[c]);
     }
     std::lock_guard<std::mutex> lk(kf.map_mutex);
-    track::fuse(exec::seq, cfg.fusion, kf.map, PointmapView<const float>(moved_.data(), Xkf.width, Xkf.height),
+    track::fuse(policy_, cfg.fusion, kf.map, PointmapView<const float>(moved_.data(), Xkf.width, Xkf.height),
                 Xkf.conf());
     kf.refresh_conf();
     ++kf.map_version;
@@ -108,6 +110,28 @@ struct context_has_resident_front_end<Policy, std::void_t<decltype(Policy::conte
     : std::bool_constant<Policy::context_type::has_resident_front_end> {};
 }  // namespace detail
 
+namespace detail {
+template <class F, class = void>
+struct is_front_end : std::false_type {};
+template <class F>
+struct is_front_end<
+    F, std::void_t<decltype(std::declval<F&>().track(
+                       std::declval<const SystemConfig&>(), std::declval<const residual::RayDistance<double>&>(),
+                       std::declval<const robust::Huber<double>&>(), std::declval<const ImagePrediction&>(),
+                       std::declval<const ImagePrediction&>(), std::declval<Keyframe&>(),
+                       std::declval<const std::vector<float>&>(), std::declval<const lie::Sim3d&>(), true)),
+                   decltype(std::declval<F&>().fuse(std::declval<const SystemConfig&>(), std::declval<Keyframe&>(),
+                                                    std::declval<const ImagePrediction&>(),
+                                                    std::declval<const lie::Sim3d&>())),
+                   decltype(std::declval<F&>().keep_matches_as_init()),
+                   decltype(std::declval<F&>().drop_matches_init())>> : std::true_type {};
+}  // namespace detail
+
+/// True when F offers the front-end interface at the top of this file (checked with the reference model and loss;
+/// the members are templates over both).
+template <class F>
+struct is_front_end : detail::is_front_end<F> {};
+
 /// The front end System runs under Policy.
 template <class Policy, bool Resident = detail::has_resident_front_end<Policy>::value>
 struct front_end_for {
@@ -120,6 +144,9 @@ struct front_end_for {
 template <class Policy>
 struct front_end_for<Policy, true> {
   using type = decltype(make_resident_front_end(std::declval<const Policy&>()));
+  static_assert(is_front_end<type>::value,
+                "make_resident_front_end(policy) must return a front end: track, fuse, keep_matches_as_init and "
+                "drop_matches_init as at the top of slam/front_end.hpp");
   static constexpr bool resident = true;
   static type make(const Policy& policy) { return make_resident_front_end(policy); }
 };

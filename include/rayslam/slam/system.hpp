@@ -48,8 +48,29 @@ struct FramePose {
   lie::Sim3d T_WC;    ///< filled by System::frame_poses()
 };
 
+namespace detail {
+template <class P, class = void>
+struct is_predictor : std::false_type {};
+template <class P>
+struct is_predictor<P, std::void_t<decltype(ImagePrediction(std::declval<P&>().mono(0))),
+                                   decltype(std::declval<P&>().pair(0, 0).ii), decltype(std::declval<P&>().pair(0, 0).ji)>>
+    : std::true_type {};
+}  // namespace detail
+
+/// True when P is a predictor: mono(frame) → ImagePrediction and pair(i, j) → a pair with images ii and ji
+/// (PairPrediction, or a device pair such as cuda::DevicePairPrediction).
+template <class P>
+struct is_predictor : detail::is_predictor<P> {};
+
 template <class Predictor, class Model, class Policy = exec::Seq, class Loss = robust::Huber<double>>
 class System {
+  static_assert(is_predictor<Predictor>::value,
+                "slam::System: Predictor needs mono(frame) -> ImagePrediction and pair(i, j) -> {ii, ji} "
+                "(slam/prediction.hpp)");
+  static_assert(residual::is_dense_model<Model>::value,
+                "slam::System: Model must be a dense residual model (residual/models.hpp)");
+  static_assert(robust::is_loss<Loss>::value, "slam::System: Loss must be a robust loss (robust/loss.hpp)");
+
  public:
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
       : pred_(predictor), cfg_(std::move(cfg)), model_(model), policy_(policy), loss_(loss),
@@ -221,7 +242,9 @@ class System {
     k->frame = frame;
     k->timestamp = ts;
     k->median_depth = median_point_distance(p);
-    track::fuse(exec::seq, cfg_.fusion, k->map, p.points(), p.conf());
+    // A resident front end uploads the keyframe's map itself when it adopts it: a device round trip here buys nothing.
+    if constexpr (front_end_for<Policy>::resident) track::fuse(exec::seq, cfg_.fusion, k->map, p.points(), p.conf());
+    else track::fuse(policy_, cfg_.fusion, k->map, p.points(), p.conf());
     k->refresh_conf();
     return k;
   }

@@ -24,6 +24,8 @@
 #include "rayslam/data/dense_matches.hpp"
 #include "rayslam/residual/correspondence.hpp"
 #include "rayslam/residual/linearize.hpp"
+#include "rayslam/residual/models.hpp"
+#include "rayslam/robust/loss.hpp"
 #include "rayslam/robust/weighting.hpp"
 
 namespace rayslam {
@@ -168,6 +170,9 @@ void track_iterations(const TrackParams& prm, const lie::Sim3d& T_init, double m
 template <class Policy, class Model, class Loss>
 TrackResult track(const Policy& policy, const TrackParams& prm, const Model& model, const Loss& loss,
                   const TrackInput& in, const lie::Sim3d& T_init, TrackWorkspace* workspace = nullptr) {
+  static_assert(residual::is_dense_model<Model>::value,
+                "track::track: Model must be a dense residual model (residual/models.hpp)");
+  static_assert(robust::is_loss<Loss>::value, "track::track: Loss must be a robust loss (robust/loss.hpp)");
   static_assert(std::is_same<typename Model::Scalar, double>::value && std::is_same<typename Loss::Scalar, double>::value,
                 "the tracker evaluates models and losses in double");
   if constexpr (exec::is_device_policy<Policy>::value) {
