@@ -84,14 +84,8 @@ if(RAYSLAM_WITH_CUDA)
   target_compile_options(rayslam_cuda_flags INTERFACE
     $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -diag-suppress=20012 -Werror=all-warnings>)
 
-  # The CUDA policy compiled once, for host-only (g++/clang++) callers: rayslam/cuda_host.hpp + rayslam::cuda_host
-  # (a shared library with the CUDA runtime linked in statically, so the caller needs no CUDA toolkit to link).
-  add_library(rayslam_cuda_host SHARED src/cuda_host/context.cu src/cuda_host/ray_distance.cu
-                                       src/cuda_host/pixel_log_depth.cu src/cuda_host/point_error.cu)
-  add_library(rayslam::cuda_host ALIAS rayslam_cuda_host)
-  target_link_libraries(rayslam_cuda_host PUBLIC rayslam::rayslam PRIVATE rayslam_cuda_flags)
-  set_target_properties(rayslam_cuda_host PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
-                        POSITION_INDEPENDENT_CODE ON CUDA_RUNTIME_LIBRARY Static EXPORT_NAME cuda_host)
+  # The CUDA policy compiled once, for host-only callers: rayslam/cuda_host.hpp + rayslam::cuda_host (cuda/).
+  add_subdirectory(cuda)
 endif()
 
 if(RAYSLAM_SANITIZE)

@@ -29,24 +29,9 @@
 #include "rayslam/track/fusion.hpp"
 #include "rayslam/track/tracker.hpp"
 
-/// The (model, loss) pairs the library is compiled for, X(Model, Loss) for each, grouped by model.
-#define RAYSLAM_CUDA_HOST_RAY_DISTANCE_COMBOS(X)                                   \
-  X(::rayslam::residual::RayDistance<double>, ::rayslam::robust::Huber<double>)   \
-  X(::rayslam::residual::RayDistance<double>, ::rayslam::robust::Cauchy<double>)  \
-  X(::rayslam::residual::RayDistance<double>, ::rayslam::robust::Tukey<double>)   \
-  X(::rayslam::residual::RayDistance<double>, ::rayslam::robust::NoLoss<double>)
-#define RAYSLAM_CUDA_HOST_PIXEL_LOG_DEPTH_COMBOS(X)                                 \
-  X(::rayslam::residual::PixelLogDepth<double>, ::rayslam::robust::Huber<double>)  \
-  X(::rayslam::residual::PixelLogDepth<double>, ::rayslam::robust::Cauchy<double>) \
-  X(::rayslam::residual::PixelLogDepth<double>, ::rayslam::robust::Tukey<double>)  \
-  X(::rayslam::residual::PixelLogDepth<double>, ::rayslam::robust::NoLoss<double>)
-#define RAYSLAM_CUDA_HOST_POINT_ERROR_COMBOS(X)                                  \
-  X(::rayslam::residual::PointError<double>, ::rayslam::robust::Huber<double>)  \
-  X(::rayslam::residual::PointError<double>, ::rayslam::robust::NoLoss<double>)
-#define RAYSLAM_CUDA_HOST_COMBOS(X)         \
-  RAYSLAM_CUDA_HOST_RAY_DISTANCE_COMBOS(X)  \
-  RAYSLAM_CUDA_HOST_PIXEL_LOG_DEPTH_COMBOS(X) \
-  RAYSLAM_CUDA_HOST_POINT_ERROR_COMBOS(X)
+/// RAYSLAM_CUDA_HOST_COMBOS(X): X(Model, Loss) for each (model, loss) pair the library is compiled for, generated
+/// by the build from the one list in cuda/CMakeLists.txt (RAYSLAM_CUDA_HOST_MODELS).
+#include "rayslam/cuda_host_combos.hpp"
 
 namespace rayslam {
 namespace cuda_host {

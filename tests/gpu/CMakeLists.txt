@@ -3,7 +3,7 @@
 function(rayslam_add_gpu_test name source)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE rayslam::rayslam rayslam_cuda_flags ${ARGN})
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cuda ${PROJECT_SOURCE_DIR}/tests)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support ${PROJECT_SOURCE_DIR}/tests)
   set_target_properties(${name} PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON)
   string(REGEX REPLACE "^test_" "" short ${name})
   add_test(NAME ${short} COMMAND ${name})

@@ -1,4 +1,4 @@
-// Runs cuda/foundation_smoke.cuh on the GPU and compares every output with the same function on the CPU.
+// Runs support/foundation_smoke.cuh on the GPU and compares every output with the same function on the CPU.
 // Exit code 77 (reported by CTest as skipped) when there is no CUDA device.
 #include <cuda_runtime.h>
 

@@ -25,6 +25,7 @@
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/slam/keyframe.hpp"
+#include "rayslam/data/dense_matches.hpp"
 #include "rayslam/data/prediction.hpp"
 
 namespace rayslam {
@@ -44,7 +45,7 @@ __global__ void first_bad_pixel(const float* X, const float* C, const float* D, 
 template <int Unused = 0>
 __global__ void match_confidence(const std::int32_t* idx, const float* Q_frame, const float* Q_kf, float* q, int N) {
   const int n = blockIdx.x * blockDim.x + threadIdx.x;
-  if (n < N) q[n] = sqrtf(Q_frame[idx[n]] * Q_kf[n]);
+  if (n < N) q[n] = ::rayslam::match_confidence(Q_frame[idx[n]], Q_kf[n]);
 }
 
 }  // namespace kernels

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "rayslam/core/hd.hpp"
+#include "rayslam/core/scalar.hpp"
 
 namespace rayslam {
 
@@ -16,5 +17,9 @@ struct DenseMatchesView {
   const float* q = nullptr;
   const float* p_sub = nullptr;  ///< optional
 };
+
+/// The confidence of a match (reference §3): q = √(Q_matched·Q_anchor), the descriptor confidences of the matched
+/// pixel and of the anchor pixel. The one definition the front end, the edge builder and the device kernels use.
+RAYSLAM_HD inline float match_confidence(float Q_matched, float Q_anchor) { return sm::sqrt(Q_matched * Q_anchor); }
 
 }  // namespace rayslam

@@ -53,7 +53,7 @@ class HostFrontEnd {
     const bool init = use_init && prev_.size() == n_px;
     match::match_into(policy_, cfg.matching, Xff.points(), Xkf.points(), Xff.desc(), Xkf.desc(),
                       init ? prev_.data() : nullptr, idx_.data(), valid_.data(), psub_.data(), mws_);
-    for (std::size_t n = 0; n < n_px; ++n) q_[n] = std::sqrt(Xff.Q[std::size_t(idx_[n])] * Xkf.Q[n]);
+    for (std::size_t n = 0; n < n_px; ++n) q_[n] = match_confidence(Xff.Q[std::size_t(idx_[n])], Xkf.Q[n]);
     track::TrackInput in;
     in.X_frame = Xff.points();
     in.C_frame = Xff.conf();

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "rayslam/core/uid.hpp"
+#include "rayslam/data/dense_matches.hpp"
 #include "rayslam/retrieval/kmeans.hpp"
 #include "rayslam/match/match.hpp"
 #include "rayslam/slam/config.hpp"
@@ -136,7 +137,7 @@ DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const Pai
                     d.edge.idx.data(), d.edge.valid.data(), psub.data(), ws);
   int good = 0;
   for (int n = 0; n < N; ++n) {
-    d.edge.q[std::size_t(n)] = std::sqrt(p.ii.Q[std::size_t(d.edge.idx[std::size_t(n)])] * p.ji.Q[std::size_t(n)]);
+    d.edge.q[std::size_t(n)] = match_confidence(p.ii.Q[std::size_t(d.edge.idx[std::size_t(n)])], p.ji.Q[std::size_t(n)]);
     good += d.edge.valid[std::size_t(n)] && d.edge.q[std::size_t(n)] > cfg.backend.Q_conf;
   }
   if (cfg.subpixel) d.edge.p_sub = std::move(psub);

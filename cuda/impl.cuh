@@ -22,8 +22,8 @@ inline cuda::Policy device_policy(const Policy& p) { return cuda::Policy(p.conte
 }  // namespace cuda_host
 }  // namespace rayslam
 
-/// Defines device_track and DenseLinearizer::linearize for the combos of one model (each .cu file one model, so
-/// the library's translation units compile in parallel).
+/// Defines device_track and DenseLinearizer::linearize for one (model, loss) pair; the build generates one .cu file
+/// per model with its pairs (cuda/CMakeLists.txt), so the library's translation units compile in parallel.
 #define RAYSLAM_CUDA_HOST_DEFINE(M, L)                                                                            \
   track::TrackResult device_track(const Policy& policy, const track::TrackParams& prm, const M& model,           \
                                   const L& loss, const track::TrackInput& in, const lie::Sim3d& T_init) {        \
