@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "rayslam/solve/linear_solver.hpp"
+#include "rayslam/solve/nonlinear_solver.hpp"
 #include "support/rc_property.hpp"
 
 namespace rayslam_test {
@@ -84,6 +85,17 @@ double absolute_distance(const std::vector<G>& A, const std::vector<G>& B) {
   double d = 0;
   for (std::size_t i = 0; i < A.size(); ++i) d = std::max(d, (A[i] * B[i].inverse()).log().norm());
   return d;
+}
+
+/// Levenberg–Marquardt's accepted steps never raise the cost: each accepted entry of the driver's log costs at most
+/// the previous one, the first at most `start`.
+inline void assert_accepted_costs_non_increasing(const std::vector<rayslam::solve::IterationStats>& log, double start) {
+  double prev = start;
+  for (const auto& s : log) {
+    if (!s.accepted) continue;
+    RC_ASSERT(s.cost <= prev);
+    prev = s.cost;
+  }
 }
 
 /// A random permutation of 0..n−1 that keeps 0 in place (the pinned gauge vertex), from rng.

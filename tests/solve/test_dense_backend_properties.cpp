@@ -10,6 +10,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "rayslam/residual/models.hpp"
@@ -114,11 +115,10 @@ solve::DenseBackendParams tight(solve::Method m) {
 }
 
 template <class Model, class Loss = robust::NoLoss<double>>
-std::vector<Sim3d> solve_case(const DenseCase& c, const std::vector<solve::DenseKeyframe>& kfs,
+std::vector<Sim3d> solve_case(const std::vector<solve::DenseKeyframe>& kfs,
                               const std::vector<solve::DenseEdge>& edges, std::vector<Sim3d> T,
                               const solve::DenseBackendParams& prm, const Model& model, Status* status = nullptr,
                               std::vector<solve::IterationStats>* log = nullptr, const Loss& loss = {}) {
-  (void)c;
   const auto r = solve::optimize_dense(exec::seq, prm, model, loss, kfs, edges, T, log);
   if (status) *status = r.status;
   return T;
@@ -153,7 +153,7 @@ TEST_CASE("dense backend properties: noise-free keyframe graphs are solved exact
     for_a_model([&](const auto& model) {
       for (auto m : {solve::Method::gauss_newton, solve::Method::levenberg_marquardt}) {
         Status st;
-        const auto T = solve_case(c, c.kfs, c.edges, c.start, tight(m), model, &st);
+        const auto T = solve_case(c.kfs, c.edges, c.start, tight(m), model, &st);
         RC_ASSERT(st == Status::ok);
         RC_ASSERT(rayslam_test::absolute_distance(T, c.truth) < 2e-5);
       }
@@ -170,17 +170,11 @@ TEST_CASE("dense backend properties: a stationary point, and LM never raises the
       for (auto m : {solve::Method::gauss_newton, solve::Method::levenberg_marquardt}) {
         Status st;
         std::vector<solve::IterationStats> log;
-        const auto T = solve_case(c, c.kfs, c.edges, c.start, tight(m), model, &st, &log);
+        const auto T = solve_case(c.kfs, c.edges, c.start, tight(m), model, &st, &log);
         RC_ASSERT(st == Status::ok);
         RC_ASSERT(gradient_norm(c, T, model) <= 1e-5 * g0 + 1e-6);
-        if (m == solve::Method::levenberg_marquardt) {
-          double prev = std::numeric_limits<double>::infinity();
-          for (const auto& s : log) {
-            if (!s.accepted) continue;
-            RC_ASSERT(s.cost <= prev);
-            prev = s.cost;
-          }
-        }
+        if (m == solve::Method::levenberg_marquardt)
+          rayslam_test::assert_accepted_costs_non_increasing(log, std::numeric_limits<double>::infinity());
       }
     });
   });
@@ -192,15 +186,15 @@ TEST_CASE("dense backend properties: invariant to a global Sim(3) of the start, 
     const DenseCase c(top, 1e-3, 0.01);
     for_a_model([&](const auto& model) {
       const auto prm = tight(solve::Method::gauss_newton);
-      const auto base = solve_case(c, c.kfs, c.edges, c.start, prm, model);
+      const auto base = solve_case(c.kfs, c.edges, c.start, prm, model);
       std::mt19937_64 rng(top.seed + 3);
       const Sim3d G = Sim3d::sample_uniform(rng, 3.0, 0.5);
       std::vector<Sim3d> moved = c.start;
       for (auto& T : moved) T = G * T;
-      RC_ASSERT(rayslam_test::relative_distance(solve_case(c, c.kfs, c.edges, moved, prm, model), base) < 1e-7);
+      RC_ASSERT(rayslam_test::relative_distance(solve_case(c.kfs, c.edges, moved, prm, model), base) < 1e-7);
       auto shuffled = c.edges;
       std::shuffle(shuffled.begin(), shuffled.end(), rng);
-      RC_ASSERT(rayslam_test::absolute_distance(solve_case(c, c.kfs, shuffled, c.start, prm, model), base) < 1e-8);
+      RC_ASSERT(rayslam_test::absolute_distance(solve_case(c.kfs, shuffled, c.start, prm, model), base) < 1e-8);
       const std::vector<int> perm = rayslam_test::permutation_fixing_zero(top.n, rng);
       std::vector<solve::DenseKeyframe> kfs(c.kfs.size());
       std::vector<Sim3d> x0(c.start.size());
@@ -213,7 +207,7 @@ TEST_CASE("dense backend properties: invariant to a global Sim(3) of the start, 
         e.i = perm[std::size_t(e.i)];
         e.j = perm[std::size_t(e.j)];
       }
-      const auto rl = solve_case(c, kfs, relabelled, x0, prm, model);
+      const auto rl = solve_case(kfs, relabelled, x0, prm, model);
       std::vector<Sim3d> back(rl.size());
       for (std::size_t k = 0; k < rl.size(); ++k) back[k] = rl[std::size_t(perm[k])];
       RC_ASSERT(rayslam_test::absolute_distance(back, base) < 1e-8);
@@ -231,7 +225,7 @@ TEST_CASE("dense backend properties: every linear solver gives the same answer")
       for (auto kind : rayslam_test::linear_solver_kinds()) {
         auto prm = tight(method);
         prm.linear_solver = kind;
-        sols.push_back(solve_case(c, c.kfs, c.edges, c.start, prm, model));
+        sols.push_back(solve_case(c.kfs, c.edges, c.start, prm, model));
       }
       for (const auto& s : sols) RC_ASSERT(rayslam_test::absolute_distance(s, sols.front()) < 1e-8);
     });
@@ -250,8 +244,8 @@ TEST_CASE("dense backend properties: a redescending loss leaves the inlier solut
       auto bad = c.edges;
       for (const auto& e : top.edges()) bad.push_back(c.edge(e.second, e.first, offset));  // matches off by 3–4 px
       Status s1, s2;
-      const auto a = solve_case(c, c.kfs, c.edges, c.start, prm, model, &s1, nullptr, tukey);
-      const auto b = solve_case(c, c.kfs, bad, c.start, prm, model, &s2, nullptr, tukey);
+      const auto a = solve_case(c.kfs, c.edges, c.start, prm, model, &s1, nullptr, tukey);
+      const auto b = solve_case(c.kfs, bad, c.start, prm, model, &s2, nullptr, tukey);
       RC_ASSERT(s1 == Status::ok);
       RC_ASSERT(s2 == Status::ok);
       RC_ASSERT(rayslam_test::absolute_distance(a, b) < 1e-8);

@@ -146,14 +146,8 @@ TEST_CASE("pose-graph properties: the result is a stationary point and LM never 
         RC_ASSERT(r.status == Status::ok);
         RC_ASSERT(r.final_cost <= r.initial_cost);
         RC_ASSERT(gradient_norm<M>(c.g, r.poses) <= 1e-6 * g0 + 1e-9);
-        if (m == solve::Method::levenberg_marquardt) {
-          double prev = r.initial_cost;
-          for (const auto& s : r.log) {
-            if (!s.accepted) continue;
-            RC_ASSERT(s.cost <= prev);
-            prev = s.cost;
-          }
-        }
+        if (m == solve::Method::levenberg_marquardt)
+          rayslam_test::assert_accepted_costs_non_increasing(r.log, r.initial_cost);
       }
     });
   });
