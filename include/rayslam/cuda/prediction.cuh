@@ -24,7 +24,7 @@
 #include "rayslam/cuda/match.cuh"
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/slam/config.hpp"
-#include "rayslam/slam/keyframe.hpp"
+#include "rayslam/slam/edges.hpp"
 #include "rayslam/data/dense_matches.hpp"
 #include "rayslam/data/prediction.hpp"
 
@@ -224,6 +224,7 @@ inline std::vector<slam::DirectedEdge> match_pairs(const Policy& policy, const s
   RAYSLAM_CHECK(pairs.size() == ij.size(), "match_pairs: " << pairs.size() << " pairs, " << ij.size() << " edges");
   std::vector<slam::DirectedEdge> out(pairs.size());
   if (pairs.empty()) return out;
+  std::vector<solve::DenseEdge> edges(pairs.size());
   const int W = pairs[0]->ii.width(), H = pairs[0]->ii.height(), N = W * H;
   for (const auto* p : pairs)
     RAYSLAM_CHECK(p && p->ii.width() == W && p->ii.height() == H && p->ji.width() == W && p->ji.height() == H,
@@ -252,7 +253,7 @@ inline std::vector<slam::DirectedEdge> match_pairs(const Policy& policy, const s
       RAYSLAM_CUDA_CHECK_LAUNCH("match_pairs: match_confidence kernel");
     }
     for (std::size_t k = 0; k < K; ++k) {
-      solve::DenseEdge& e = out[k].edge;
+      solve::DenseEdge& e = edges[k];
       e.idx.resize(n_px);
       e.valid.resize(n_px);
       e.q.resize(n_px);
@@ -266,15 +267,9 @@ inline std::vector<slam::DirectedEdge> match_pairs(const Policy& policy, const s
     ctx.synchronize();
   }
   for (std::size_t k = 0; k < K; ++k) {
-    slam::DirectedEdge& d = out[k];
-    d.edge.uid = next_uid();
-    d.edge.i = ij[k].first;
-    d.edge.j = ij[k].second;
-    int good = 0;
-    for (std::size_t n = 0; n < n_px; ++n) good += d.edge.valid[n] && d.edge.q[n] > cfg.backend.Q_conf;
-    if (cfg.subpixel) d.edge.p_sub.assign(psub.begin() + std::ptrdiff_t(2 * k * n_px),
-                                          psub.begin() + std::ptrdiff_t(2 * (k + 1) * n_px));
-    d.frac = N > 0 ? double(good) / N : 0.0;
+    std::vector<float> pk;
+    if (cfg.subpixel) pk.assign(psub.begin() + std::ptrdiff_t(2 * k * n_px), psub.begin() + std::ptrdiff_t(2 * (k + 1) * n_px));
+    out[k] = slam::finish_edge(std::move(edges[k]), ij[k].first, ij[k].second, std::move(pk), cfg);
   }
   return out;
 }

@@ -116,6 +116,15 @@ struct EdgeInfo {
   double frac_ij = 0, frac_ji = 0;  ///< match fractions (j's pixels in i, i's pixels in j)
 };
 
+/// One processed frame; its pose is kept relative to its keyframe (T_WC = T_WC_kf · T_kf_f).
+struct FramePose {
+  int frame = 0;
+  double timestamp = 0;
+  int keyframe = -1;  ///< −1: lost
+  lie::Sim3d T_kf;    ///< T_kf_f
+  lie::Sim3d T_WC;    ///< filled by System::frame_poses()
+};
+
 struct KeyframeInfo {
   int frame = 0;
   double timestamp = 0;
@@ -139,6 +148,7 @@ struct SystemState {
   std::vector<KeyframeInfo> keyframes;  ///< every keyframe ever made, culled ones included (flagged)
   std::vector<EdgeInfo> edges;
   Timings timings;
+  solve::DenseBackendResult last_backend;  ///< the latest backend run's result (status, iterations, costs, log)
   int backend_pending = 0;  ///< asynchronous mode: keyframes queued for the backend
 };
 

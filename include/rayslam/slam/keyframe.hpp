@@ -1,22 +1,19 @@
 #pragma once
 /// \file keyframe.hpp
-/// Keyframes of the SLAM system (canonical pointmap, pose, retrieval features) and the directed dense edge built
-/// from one pair prediction.
-#include <algorithm>
-#include <cmath>
+/// Keyframes of the SLAM system: the canonical pointmap fused while the keyframe is the current one, its C/N, and
+/// the protocol for a map whose newest copy lives elsewhere (a device front end).
+/// Included for their users: edges.hpp (DirectedEdge, match_pair, match_pairs) and keyframe_culling.hpp
+/// (median_point_distance).
 #include <cstdint>
 #include <memory>
 #include <mutex>
-#include <numeric>
-#include <utility>
 #include <vector>
 
 #include "rayslam/core/uid.hpp"
-#include "rayslam/data/dense_matches.hpp"
-#include "rayslam/retrieval/kmeans.hpp"
-#include "rayslam/match/match.hpp"
+#include "rayslam/retrieval/descriptor_features.hpp"
 #include "rayslam/slam/config.hpp"
-#include "rayslam/slam/prediction.hpp"
+#include "rayslam/slam/edges.hpp"
+#include "rayslam/slam/keyframe_culling.hpp"
 #include "rayslam/solve/dense_backend.hpp"
 #include "rayslam/track/fusion.hpp"
 
@@ -74,90 +71,8 @@ struct Keyframe {
   }
 };
 
-/// Median of ‖X‖ over the pixels with C > 0 (0 when there are none).
-inline double median_point_distance(const ImagePrediction& p) {
-  std::vector<float> d;
-  d.reserve(std::size_t(p.size()));
-  for (int n = 0; n < p.size(); ++n)
-    if (p.C[std::size_t(n)] > 0) d.push_back(point_at(p.points(), n).norm());
-  if (d.empty()) return 0;
-  auto mid = d.begin() + std::ptrdiff_t(d.size() / 2);
-  std::nth_element(d.begin(), mid, d.end());
-  return *mid;
-}
-
-/// Default retrieval features: descriptors at the centre of every stride×stride cell, the `max_features` with the
-/// highest descriptor confidence Q (ties by pixel order), re-normalised.
-inline retrieval::FeatureSet descriptor_features(const ImagePrediction& p, int stride, int max_features) {
-  struct Cand {
-    float q;
-    int n;
-  };
-  std::vector<Cand> c;
-  for (int v = stride / 2; v < p.height; v += stride)
-    for (int u = stride / 2; u < p.width; u += stride) {
-      const int n = v * p.width + u;
-      if (p.Q[std::size_t(n)] > 0 && p.C[std::size_t(n)] > 0) c.push_back({p.Q[std::size_t(n)], n});
-    }
-  std::stable_sort(c.begin(), c.end(), [](const Cand& a, const Cand& b) { return a.q > b.q; });
-  if (int(c.size()) > max_features) c.resize(std::size_t(max_features));
-  retrieval::FeatureSet f;
-  f.dim = ImagePrediction::desc_dim;
-  for (const Cand& k : c) {
-    const float* d = p.D.data() + std::size_t(ImagePrediction::desc_dim) * std::size_t(k.n);
-    float s = 0;
-    for (int i = 0; i < f.dim; ++i) s += d[i] * d[i];
-    if (!(s > 0)) continue;
-    const float inv = 1.f / std::sqrt(s);
-    for (int i = 0; i < f.dim; ++i) f.data.push_back(d[i] * inv);
-  }
-  return f;
-}
-
-/// The directed edge (i ← j) from the pair prediction (i, j): for each pixel of j its match in i, q = √(Q_i[idx]·Q_j)
-/// and the match fraction mean(valid ∧ q > Q_conf) (§5, add_factors).
-struct DirectedEdge {
-  solve::DenseEdge edge;
-  double frac = 0;
-};
-
-template <class Policy>
-DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const PairPrediction& p, int i, int j,
-                        match::MatchWorkspace& ws) {
-  const int N = p.ii.size();
-  DirectedEdge d;
-  d.edge.uid = next_uid();
-  d.edge.i = i;
-  d.edge.j = j;
-  d.edge.idx.resize(std::size_t(N));
-  d.edge.valid.resize(std::size_t(N));
-  d.edge.q.resize(std::size_t(N));
-  std::vector<float> psub(2 * std::size_t(N));
-  match::match_into(policy, cfg.matching, p.ii.points(), p.ji.points(), p.ii.desc(), p.ji.desc(), nullptr,
-                    d.edge.idx.data(), d.edge.valid.data(), psub.data(), ws);
-  int good = 0;
-  for (int n = 0; n < N; ++n) {
-    d.edge.q[std::size_t(n)] = match_confidence(p.ii.Q[std::size_t(d.edge.idx[std::size_t(n)])], p.ji.Q[std::size_t(n)]);
-    good += d.edge.valid[std::size_t(n)] && d.edge.q[std::size_t(n)] > cfg.backend.Q_conf;
-  }
-  if (cfg.subpixel) d.edge.p_sub = std::move(psub);
-  d.frac = N > 0 ? double(good) / N : 0.0;
-  return d;
-}
-
-/// Several directed edges: pairs[k] gives the edge (ij[k].first ← ij[k].second). Host predictions are matched one
-/// by one (match_pair); device pair predictions under exec::Cuda get an overload that matches them all in one
-/// batched launch (rayslam/cuda/prediction.cuh).
-template <class Policy, class Pair>
-std::vector<DirectedEdge> match_pairs(const Policy& policy, const SystemConfig& cfg, const std::vector<const Pair*>& pairs,
-                                      const std::vector<std::pair<int, int>>& ij, match::MatchWorkspace& ws) {
-  RAYSLAM_CHECK(pairs.size() == ij.size(), "match_pairs: " << pairs.size() << " pairs, " << ij.size() << " edges");
-  std::vector<DirectedEdge> out;
-  out.reserve(pairs.size());
-  for (std::size_t k = 0; k < pairs.size(); ++k)
-    out.push_back(match_pair(policy, cfg, *pairs[k], ij[k].first, ij[k].second, ws));
-  return out;
-}
+/// The default retrieval features (retrieval/descriptor_features.hpp), under the name slam:: code knows.
+using retrieval::descriptor_features;
 
 }  // namespace slam
 }  // namespace rayslam

@@ -13,10 +13,23 @@
 #include <vector>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/data/prediction.hpp"
 #include "rayslam/lie/sim3.hpp"
 
 namespace rayslam {
 namespace slam {
+
+/// Median of ‖X‖ over the pixels with C > 0 (0 when there are none): a keyframe's depth_k, from its first prediction.
+inline double median_point_distance(const ImagePrediction& p) {
+  std::vector<float> d;
+  d.reserve(std::size_t(p.size()));
+  for (int n = 0; n < p.size(); ++n)
+    if (p.C[std::size_t(n)] > 0) d.push_back(point_at(p.points(), n).norm());
+  if (d.empty()) return 0;
+  auto mid = d.begin() + std::ptrdiff_t(d.size() / 2);
+  std::nth_element(d.begin(), mid, d.end());
+  return *mid;
+}
 
 /// d(k, j) above; depth_k ≤ 0 or non-finite falls back to 1 (the baseline in map units).
 inline double view_distance(const lie::Sim3d& T_k, double depth_k, const lie::Sim3d& T_j) {

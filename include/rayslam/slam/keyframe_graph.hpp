@@ -1,10 +1,10 @@
 #pragma once
 /// \file keyframe_graph.hpp
-/// The System's shared keyframe state: keyframes (held through shared_ptr, so that culling never frees a map a
+/// The keyframe graph's data: keyframes (held through shared_ptr, so that culling never frees a map a
 /// caller is still reading), their world poses and ids' bookkeeping, the directed dense edges, the retrieval
 /// database, edge release for the windowed backend and keyframe culling (SystemConfig::max_keyframes). Keyframe
 /// ids never change: a culled keyframe keeps its slot, pose, frame and timestamp and loses its map. Not thread-safe
-/// by itself: the System calls it under its state mutex.
+/// by itself: SharedKeyframeGraph (shared_keyframe_graph.hpp) holds it behind its lock.
 #include <algorithm>
 #include <cstdint>
 #include <deque>
