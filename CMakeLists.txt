@@ -65,7 +65,21 @@ if(NOT RAYSLAM_CUDA STREQUAL "OFF")
   check_language(CUDA)
   if(CMAKE_CUDA_COMPILER)
     if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
-      set(CMAKE_CUDA_ARCHITECTURES 90 75)  # Hopper (H100/H200) and a portable older one
+      # The build machine's GPUs when it has any, else Hopper (H100/H200), the cards the kernels are tuned for.
+      # Binaries for other machines: -DCMAKE_CUDA_ARCHITECTURES="90;75" (each architecture adds a device compile).
+      set(_rayslam_archs 90)
+      find_program(RAYSLAM_NVIDIA_SMI nvidia-smi)
+      if(RAYSLAM_NVIDIA_SMI)
+        execute_process(COMMAND "${RAYSLAM_NVIDIA_SMI}" --query-gpu=compute_cap --format=csv,noheader
+                        OUTPUT_VARIABLE _caps RESULT_VARIABLE _rc ERROR_QUIET OUTPUT_STRIP_TRAILING_WHITESPACE)
+        string(REPLACE "." "" _caps "${_caps}")
+        string(REGEX REPLACE "[ \t\r\n]+" ";" _caps "${_caps}")
+        if(_rc EQUAL 0 AND _caps MATCHES "^[0-9]+(;[0-9]+)*$")
+          list(REMOVE_DUPLICATES _caps)
+          set(_rayslam_archs ${_caps})
+        endif()
+      endif()
+      set(CMAKE_CUDA_ARCHITECTURES ${_rayslam_archs})
     endif()
     enable_language(CUDA)
     set(RAYSLAM_WITH_CUDA ON)

@@ -148,6 +148,12 @@ __global__ void edge_finalize(const double* partials, int nparts, const EdgePose
 
 }  // namespace kernels
 
+/// The linearizer's per-call device scratch (Context::workspace): the edges' poses, the blocks' partial sums and
+/// the finalised blocks.
+struct EdgeScratch {
+  Scratch poses, partials, out;
+};
+
 /// Linearises a fixed set of edges at any poses. Built over device views (edge_views) or, through
 /// device_dense_linearizer, over host keyframes and edges it uploads once and owns. The prepared correspondences
 /// take 37 bytes per pixel per edge of device memory in float (58 edges at 512×384: 0.42 GB), 73 in double.
@@ -210,10 +216,11 @@ class DenseLinearizer {
     Context& ctx = *ctx_;
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
-    auto* dposes = ctx.scratch<EdgePoses>(Slot::edge_poses, E);
+    EdgeScratch& ws = ctx.workspace<EdgeScratch>();
+    auto* dposes = ws.poses.get<EdgePoses>(E);
     RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dposes, poses.data(), E * sizeof(EdgePoses), cudaMemcpyHostToDevice, st));
-    double* partials = ctx.scratch<double>(Slot::edge_partials, E * std::size_t(bpe_) * 37);
-    double* dout = ctx.scratch<double>(Slot::edge_out, E * kEdgeOut);
+    double* partials = ws.partials.get<double>(E * std::size_t(bpe_) * 37);
+    double* dout = ws.out.get<double>(E * kEdgeOut);
     const dim3 grid{static_cast<unsigned>(bpe_), static_cast<unsigned>(E)};
     const std::size_t stride = std::size_t(maxN_);
     // The kernel instance for the register budget (min_blocks_), then one launch.
@@ -312,8 +319,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
   std::vector<DeviceEdgeView> views;
   views.reserve(active.size());
   enum Kind : int { kf_X, kf_C, edge_idx, edge_valid, edge_q, edge_p_sub };
-  {
-    const auto lock = ctx.acquire();
+  with_host_views(ctx, [&](Context& ctx) {
     const cudaStream_t st = ctx.stream();
     ResidentStore& store = ctx.resident();
     auto put = [&](int kind, std::uint64_t uid, const auto& v) -> const void* {
@@ -354,8 +360,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       views.push_back(v);
     }
     store.keep_only_used();
-    ctx.synchronize();
-  }  // the linearizer's constructor takes the lock itself
+  });  // the linearizer's constructor takes the lock itself
   DenseLinearizer lin(ctx, prm, std::move(views));
   lin.owned() = std::move(owned);
   return lin;

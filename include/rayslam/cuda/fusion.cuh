@@ -29,23 +29,27 @@ inline void fuse_pixels_device(Context& ctx, track::FusionOp op, float* X, float
   RAYSLAM_CUDA_CHECK_LAUNCH("fuse: fuse_pixels kernel");
 }
 
+/// The host-view fusion's device scratch (Context::workspace): the map and the new prediction.
+struct FusionScratch {
+  Scratch x, c, xn, cn;
+};
+
 /// exec::Cuda through track::fuse (host map and views): upload, update, download the map.
 inline void device_fuse_pixels(const Policy& policy, track::FusionOp op, float* X, float* C,
                                const PointmapView<const float>& X_new, const ImageView<const float, 1>& C_new) {
-  Context& ctx = policy.context();
-  const auto lock = ctx.acquire();
-  const std::size_t N = std::size_t(X_new.width) * X_new.height;
-  const cudaStream_t st = ctx.stream();
-  float* dX = ctx.scratch<float>(Slot::fuse_x, 3 * N);
-  float* dC = ctx.scratch<float>(Slot::fuse_c, N);
-  if (op != track::FusionOp::copy) {
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dX, X, 3 * N * sizeof(float), cudaMemcpyHostToDevice, st));
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dC, C, N * sizeof(float), cudaMemcpyHostToDevice, st));
-  }
-  fuse_pixels_device(ctx, op, dX, dC, ctx.upload(Slot::fuse_xn, X_new), ctx.upload(Slot::fuse_cn, C_new));
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(X, dX, 3 * N * sizeof(float), cudaMemcpyDeviceToHost, st));
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(C, dC, N * sizeof(float), cudaMemcpyDeviceToHost, st));
-  ctx.synchronize();
+  with_host_views(policy, [&](Context& ctx) {
+    const std::size_t N = std::size_t(X_new.width) * X_new.height;
+    FusionScratch& ws = ctx.workspace<FusionScratch>();
+    float* dX = ws.x.get<float>(3 * N);
+    float* dC = ws.c.get<float>(N);
+    if (op != track::FusionOp::copy) {  // copy reads nothing of the old map
+      ctx.upload(ws.x, X, 3 * N);
+      ctx.upload(ws.c, C, N);
+    }
+    fuse_pixels_device(ctx, op, dX, dC, ctx.upload(ws.xn, X_new), ctx.upload(ws.cn, C_new));
+    ctx.download(X, dX, 3 * N);
+    ctx.download(C, dC, N);
+  });
 }
 
 }  // namespace cuda

@@ -84,6 +84,12 @@ __global__ void match_pixels(const MatchPair<S, T, F>* pairs, const float* rays,
 
 }  // namespace kernels
 
+/// The matcher's device scratch (Context::workspace): the host-view entry point's uploads and outputs, the batch's
+/// pair descriptors, ray images and descriptor chunks, and the batched edge matching's confidences (slam/cuda/prediction.cuh).
+struct MatchScratch {
+  Scratch x11, x21, d11, d21, init, idx, valid, p, rays, pairs, chunks, q;
+};
+
 /// Matches `pairs` (host array of descriptors over device memory, all of one size) on ctx's stream. Asynchronous:
 /// outputs are ready after ctx.synchronize(). Throws rayslam::Error on inconsistent sizes or a CUDA failure.
 template <class S, class T, int F>
@@ -105,10 +111,11 @@ void match_batch_device(Context& ctx, const match::MatchParams& prm, const std::
     RAYSLAM_CHECK(!p.D11.data == !pairs[0].D11.data, "match: pair " << k << " differs from pair 0 in having descriptors");
   }
   const cudaStream_t st = ctx.stream();
-  auto* dpairs = ctx.scratch<MatchPair<S, T, F>>(Slot::match_pairs, pairs.size());
+  MatchScratch& ws = ctx.workspace<MatchScratch>();
+  auto* dpairs = ws.pairs.get<MatchPair<S, T, F>>(pairs.size());
   RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dpairs, pairs.data(), pairs.size() * sizeof(MatchPair<S, T, F>),
                                      cudaMemcpyHostToDevice, st));
-  float* rays = ctx.scratch<float>(Slot::match_rays, pairs.size() * std::size_t(N) * 9);
+  float* rays = ws.rays.get<float>(pairs.size() * std::size_t(N) * 9);
   const dim3 grid(blocks_for(N), unsigned(pairs.size()));
   kernels::ray_image_rays<S, T, F><<<grid, kThreads, 0, st>>>(dpairs, rays, N);
   RAYSLAM_CUDA_CHECK_LAUNCH("match: ray_image_rays kernel");
@@ -118,7 +125,7 @@ void match_batch_device(Context& ctx, const match::MatchParams& prm, const std::
     match::Chunk16* chunks = nullptr;
     if (prm.dilation_max > 0 && pairs[0].D11.data) {  // all pairs have descriptors or none (checked above)
       const std::size_t K = match::ChunkedDescriptors<T, F>::kChunks;
-      chunks = ctx.scratch<match::Chunk16>(Slot::match_chunks, pairs.size() * std::size_t(N) * K);
+      chunks = ws.chunks.get<match::Chunk16>(pairs.size() * std::size_t(N) * K);
       bool aligned = true;
       for (const auto& p : pairs) aligned = aligned && match::descriptors_aligned16(p.D11);
       if (aligned)
@@ -146,24 +153,23 @@ void device_match_into(const Policy& policy, const match::MatchParams& prm, cons
                        const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
                        const ImageView<const T, F>& D21, const std::int32_t* idx_init, std::int32_t* idx_out,
                        std::uint8_t* valid_out, float* p_out) {
-  Context& ctx = policy.context();
-  const auto lock = ctx.acquire();
-  const std::size_t N = std::size_t(X11.width) * X11.height;
-  MatchPair<S, T, F> p;
-  p.X11 = ctx.upload(Slot::match_x11, X11);
-  p.X21 = ctx.upload(Slot::match_x21, X21);
-  p.D11 = ctx.upload(Slot::match_d11, D11);
-  p.D21 = ctx.upload(Slot::match_d21, D21);
-  p.idx_init = ctx.upload(Slot::match_init, idx_init, N);
-  p.idx_out = ctx.scratch<std::int32_t>(Slot::match_idx, N);
-  p.valid_out = ctx.scratch<std::uint8_t>(Slot::match_valid, N);
-  p.p_out = p_out ? ctx.scratch<float>(Slot::match_p, 2 * N) : nullptr;
-  match_device(ctx, prm, p);
-  const cudaStream_t st = ctx.stream();
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(idx_out, p.idx_out, N * sizeof(std::int32_t), cudaMemcpyDeviceToHost, st));
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(valid_out, p.valid_out, N, cudaMemcpyDeviceToHost, st));
-  if (p_out) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(p_out, p.p_out, 2 * N * sizeof(float), cudaMemcpyDeviceToHost, st));
-  ctx.synchronize();
+  with_host_views(policy, [&](Context& ctx) {
+    const std::size_t N = std::size_t(X11.width) * X11.height;
+    MatchScratch& ws = ctx.workspace<MatchScratch>();
+    MatchPair<S, T, F> p;
+    p.X11 = ctx.upload(ws.x11, X11);
+    p.X21 = ctx.upload(ws.x21, X21);
+    p.D11 = ctx.upload(ws.d11, D11);
+    p.D21 = ctx.upload(ws.d21, D21);
+    p.idx_init = ctx.upload(ws.init, idx_init, N);
+    p.idx_out = ws.idx.get<std::int32_t>(N);
+    p.valid_out = ws.valid.get<std::uint8_t>(N);
+    p.p_out = p_out ? ws.p.get<float>(2 * N) : nullptr;
+    match_device(ctx, prm, p);
+    ctx.download(idx_out, p.idx_out, N);
+    ctx.download(valid_out, p.valid_out, N);
+    if (p_out) ctx.download(p_out, p.p_out, 2 * N);
+  });
 }
 
 }  // namespace cuda

@@ -21,6 +21,11 @@
 #include <mutex>
 #include <sstream>
 #include <string>
+#include <type_traits>
+#include <typeindex>
+#include <typeinfo>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "rayslam/core/error.hpp"
@@ -57,21 +62,53 @@ inline bool device_available() {
   return ok;
 }
 
-/// n elements of T in device memory; move-only. reserve() keeps the contents only when it does not grow.
-template <class T>
-class DeviceBuffer {
+/// Where a Buffer's memory comes from: device memory (cudaMalloc), page-locked host memory for the small results
+/// that come back every iteration (cudaMallocHost), or a context's stream-ordered pool, allocated and freed in
+/// order on its stream (cudaMallocFromPoolAsync / cudaFreeAsync: cheap per frame).
+struct DeviceMemory {
+  void* allocate(std::size_t bytes) const {
+    void* p = nullptr;
+    RAYSLAM_CUDA_CHECK(cudaMalloc(&p, bytes));
+    return p;
+  }
+  void free(void* p) const noexcept { (void)cudaFree(p); }
+};
+struct PinnedMemory {
+  void* allocate(std::size_t bytes) const {
+    void* p = nullptr;
+    RAYSLAM_CUDA_CHECK(cudaMallocHost(&p, bytes));
+    return p;
+  }
+  void free(void* p) const noexcept { (void)cudaFreeHost(p); }
+};
+struct PooledMemory {
+  cudaMemPool_t pool = nullptr;
+  cudaStream_t stream = nullptr;
+  void* allocate(std::size_t bytes) const {
+    void* p = nullptr;
+    RAYSLAM_CUDA_CHECK(cudaMallocFromPoolAsync(&p, bytes, pool, stream));
+    return p;
+  }
+  void free(void* p) const noexcept { (void)cudaFreeAsync(p, stream); }
+};
+
+/// The one owner of CUDA memory: n elements of T from Memory, freed by the destructor (which never throws);
+/// move-only. reserve() keeps the contents only when it does not grow. Copies run on the caller's stream.
+template <class T, class Memory = DeviceMemory>
+class Buffer {
  public:
-  DeviceBuffer() = default;
-  explicit DeviceBuffer(std::size_t n) { reserve(n); }
-  DeviceBuffer(const DeviceBuffer&) = delete;
-  DeviceBuffer& operator=(const DeviceBuffer&) = delete;
-  DeviceBuffer(DeviceBuffer&& o) noexcept : p_(o.p_), n_(o.n_) {
+  Buffer() = default;
+  explicit Buffer(std::size_t n, Memory m = {}) : m_(m) { reserve(n); }
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  Buffer(Buffer&& o) noexcept : m_(o.m_), p_(o.p_), n_(o.n_) {
     o.p_ = nullptr;
     o.n_ = 0;
   }
-  DeviceBuffer& operator=(DeviceBuffer&& o) noexcept {
+  Buffer& operator=(Buffer&& o) noexcept {
     if (this != &o) {
       release();
+      m_ = o.m_;
       p_ = o.p_;
       n_ = o.n_;
       o.p_ = nullptr;
@@ -79,81 +116,60 @@ class DeviceBuffer {
     }
     return *this;
   }
-  ~DeviceBuffer() { release(); }
+  ~Buffer() { release(); }
 
   /// Capacity for at least n elements (reallocates only when growing; the old contents are then lost).
   T* reserve(std::size_t n) {
     if (n > n_) {
       release();
-      void* p = nullptr;
-      RAYSLAM_CUDA_CHECK(cudaMalloc(&p, n * sizeof(T)));
-      p_ = static_cast<T*>(p);
+      p_ = static_cast<T*>(m_.allocate(n * sizeof(T)));
       n_ = n;
     }
     return p_;
   }
   T* data() const { return p_; }
   std::size_t capacity() const { return n_; }
+  std::size_t size() const { return n_; }
 
   void upload(const T* host, std::size_t n, cudaStream_t s) {
     reserve(n);
-    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(p_, host, n * sizeof(T), cudaMemcpyHostToDevice, s));
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(p_, host, n * sizeof(T), cudaMemcpyDefault, s));
   }
   void upload(const std::vector<T>& host, cudaStream_t s) { upload(host.data(), host.size(), s); }
   void download(T* host, std::size_t n, cudaStream_t s) const {
-    RAYSLAM_CHECK(n <= n_, "DeviceBuffer: download of " << n << " elements from " << n_);
-    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(host, p_, n * sizeof(T), cudaMemcpyDeviceToHost, s));
+    RAYSLAM_CHECK(n <= n_, "Buffer: download of " << n << " elements from " << n_);
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(host, p_, n * sizeof(T), cudaMemcpyDefault, s));
   }
 
  private:
   void release() noexcept {
-    if (p_) (void)cudaFree(p_);  // never throws from a destructor
+    if (p_) m_.free(p_);
     p_ = nullptr;
     n_ = 0;
   }
+  Memory m_{};
   T* p_ = nullptr;
   std::size_t n_ = 0;
 };
 
-/// Page-locked host memory for the small results that come back every iteration (reduced normal equations).
 template <class T>
-class PinnedBuffer {
+using DeviceBuffer = Buffer<T, DeviceMemory>;
+template <class T>
+using PinnedBuffer = Buffer<T, PinnedMemory>;
+
+/// Device scratch memory an algorithm keeps between calls, as typed views of one byte buffer (the contents are
+/// undefined after a grow). Each algorithm family declares its workspace, a struct of Scratch members, next to its
+/// kernels (MatchScratch in match.cuh, TrackScratch in track.cuh, …); a Context holds one of each (workspace<W>()).
+class Scratch {
  public:
-  PinnedBuffer() = default;
-  PinnedBuffer(const PinnedBuffer&) = delete;
-  PinnedBuffer& operator=(const PinnedBuffer&) = delete;
-  ~PinnedBuffer() {
-    if (p_) (void)cudaFreeHost(p_);
+  /// Room for n elements of T.
+  template <class T>
+  T* get(std::size_t n) {
+    return reinterpret_cast<T*>(b_.reserve(n * sizeof(T) + 1));
   }
-  T* reserve(std::size_t n) {
-    if (n > n_) {
-      if (p_) (void)cudaFreeHost(p_);
-      p_ = nullptr;
-      n_ = 0;
-      void* p = nullptr;
-      RAYSLAM_CUDA_CHECK(cudaMallocHost(&p, n * sizeof(T)));
-      p_ = static_cast<T*>(p);
-      n_ = n;
-    }
-    return p_;
-  }
-  T* data() const { return p_; }
 
  private:
-  T* p_ = nullptr;
-  std::size_t n_ = 0;
-};
-
-/// Scratch slots of a context, one per buffer an algorithm keeps between calls.
-enum class Slot : int {
-  match_x11, match_x21, match_d11, match_d21, match_init, match_idx, match_valid, match_p, match_rays, match_pairs,
-  match_chunks,
-  track_xf, track_xk, track_cf, track_ck, track_idx, track_valid, track_q, track_psub, track_seen, track_corr,
-  track_usable, track_counts, track_partials, track_result, track_rows,
-  fuse_x, fuse_c, fuse_xn, fuse_cn,
-  prediction_check, match_q,
-  edge_partials, edge_out, edge_poses, edge_views,
-  count
+  DeviceBuffer<unsigned char> b_;
 };
 
 /// Device copies of host data kept between calls, keyed by (kind, uid) with a version (core/uid.hpp: keyframes' maps
@@ -209,7 +225,7 @@ class ResidentStore {
 /// A device, a stream on it, and scratch memory reused across calls. Not copyable; policies hold a pointer.
 class Context {
  public:
-  /// slam::System on this context's policy runs cuda::ResidentFrontEnd (rayslam/cuda/frontend.cuh, included by
+  /// slam::System on this context's policy runs cuda::ResidentFrontEnd (rayslam/slam/cuda/front_end.cuh, included by
   /// rayslam/cuda.cuh); slam::front_end_for refuses to compile the host front end for it instead.
   static constexpr bool has_resident_front_end = true;
 
@@ -263,10 +279,12 @@ class Context {
     return pool_;
   }
 
-  /// The slot's buffer with room for n elements of T (its contents are undefined after a grow).
-  template <class T>
-  T* scratch(Slot s, std::size_t n) {
-    return reinterpret_cast<T*>(slots_[int(s)].reserve(n * sizeof(T) + 1));
+  /// The context's workspace of type W (a struct of Scratch members), made on first use. Use under acquire().
+  template <class W>
+  W& workspace() {
+    std::shared_ptr<void>& w = workspaces_[std::type_index(typeid(W))];
+    if (!w) w = std::make_shared<W>();
+    return *static_cast<W*>(w.get());
   }
   /// Device copies kept between calls (the dense backend's keyframes and edges). Use under acquire().
   ResidentStore& resident() { return resident_; }
@@ -276,23 +294,28 @@ class Context {
     return reinterpret_cast<T*>(pinned_.reserve(n * sizeof(T) + 1));
   }
 
-  /// Copies a host view (any row stride) into the slot, densely packed; returns the device view.
+  /// Copies a host view (any row stride) into the scratch, densely packed; returns the device view.
   template <class T, int C>
-  ImageView<const T, C> upload(Slot s, const ImageView<const T, C>& v) {
+  ImageView<const T, C> upload(Scratch& s, const ImageView<const T, C>& v) {
     if (!v.data) return ImageView<const T, C>();
     const std::size_t row = std::size_t(v.width) * C;
-    T* d = scratch<T>(s, row * std::size_t(v.height));
+    T* d = s.get<T>(row * std::size_t(v.height));
     RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(d, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
                                          row * sizeof(T), std::size_t(v.height), cudaMemcpyHostToDevice, stream_));
     return ImageView<const T, C>(d, v.width, v.height);
   }
-  /// Copies n host elements into the slot; nullptr stays nullptr.
+  /// Copies n host elements into the scratch; nullptr stays nullptr.
   template <class T>
-  const T* upload(Slot s, const T* host, std::size_t n) {
+  const T* upload(Scratch& s, const T* host, std::size_t n) {
     if (!host) return nullptr;
-    T* d = scratch<T>(s, n);
+    T* d = s.get<T>(n);
     if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, host, n * sizeof(T), cudaMemcpyHostToDevice, stream_));
     return d;
+  }
+  /// Queues the copy of n device elements to the host on the stream (complete after synchronize()).
+  template <class T>
+  void download(T* host, const T* device, std::size_t n) {
+    if (n) RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(host, device, n * sizeof(T), cudaMemcpyDeviceToHost, stream_));
   }
 
  private:
@@ -302,58 +325,43 @@ class Context {
   cudaStream_t stream_ = nullptr;
   cudaMemPool_t pool_ = nullptr;
   mutable std::mutex mutex_;
-  DeviceBuffer<unsigned char> slots_[int(Slot::count)];
+  std::unordered_map<std::type_index, std::shared_ptr<void>> workspaces_;  ///< workspace<W>(), one per W
   PinnedBuffer<unsigned char> pinned_;
   ResidentStore resident_;
 };
 
-/// n elements of T from the context's memory pool, allocated and freed in order on its stream (cudaMallocFromPoolAsync
-/// / cudaFreeAsync): cheap to make per frame. Work on other streams that touches it must be ordered with the
-/// context's stream by the caller. Must not outlive its context. Move-only.
+/// n elements of T from the context's stream-ordered pool (PooledMemory): cheap to make per frame. Work on other
+/// streams that touches it must be ordered with the context's stream by the caller. Must not outlive its context.
 template <class T>
-class PooledBuffer {
+class PooledBuffer : public Buffer<T, PooledMemory> {
  public:
   PooledBuffer() = default;
-  PooledBuffer(Context& ctx, std::size_t n) : stream_(ctx.stream()), n_(n) {
-    if (n == 0) return;
-    void* p = nullptr;
-    RAYSLAM_CUDA_CHECK(cudaMallocFromPoolAsync(&p, n * sizeof(T), ctx.pool(), stream_));
-    p_ = static_cast<T*>(p);
-  }
-  PooledBuffer(const PooledBuffer&) = delete;
-  PooledBuffer& operator=(const PooledBuffer&) = delete;
-  PooledBuffer(PooledBuffer&& o) noexcept : p_(o.p_), n_(o.n_), stream_(o.stream_) {
-    o.p_ = nullptr;
-    o.n_ = 0;
-  }
-  PooledBuffer& operator=(PooledBuffer&& o) noexcept {
-    if (this != &o) {
-      release();
-      p_ = o.p_;
-      n_ = o.n_;
-      stream_ = o.stream_;
-      o.p_ = nullptr;
-      o.n_ = 0;
-    }
-    return *this;
-  }
-  ~PooledBuffer() { release(); }
-  T* data() const { return p_; }
-  std::size_t size() const { return n_; }
-
- private:
-  void release() noexcept {
-    if (p_) (void)cudaFreeAsync(p_, stream_);
-    p_ = nullptr;
-    n_ = 0;
-  }
-  T* p_ = nullptr;
-  std::size_t n_ = 0;
-  cudaStream_t stream_ = nullptr;
+  PooledBuffer(Context& ctx, std::size_t n)
+      : Buffer<T, PooledMemory>(n, PooledMemory{n ? ctx.pool() : nullptr, ctx.stream()}) {}
 };
 
 /// The CUDA execution policy: a pointer to a context (exec::DevicePolicy).
 using Policy = exec::DevicePolicy<Context>;
+
+/// The shape of every exec::Cuda entry point over host memory: under the context's lock, run(ctx) uploads its
+/// inputs (Context::upload), launches its kernels and queues its downloads (Context::download) on the context's
+/// stream; then one synchronisation, after which the downloads are in place. Returns what run returns.
+template <class Run>
+auto with_host_views(Context& ctx, Run&& run) -> decltype(run(ctx)) {
+  const auto lock = ctx.acquire();
+  if constexpr (std::is_void<decltype(run(ctx))>::value) {
+    run(ctx);
+    ctx.synchronize();
+  } else {
+    auto r = run(ctx);
+    ctx.synchronize();
+    return r;
+  }
+}
+template <class Run>
+auto with_host_views(const Policy& policy, Run&& run) -> decltype(run(std::declval<Context&>())) {
+  return with_host_views(policy.context(), std::forward<Run>(run));
+}
 
 /// Launch geometry: one thread per element, 256 per block.
 constexpr int kThreads = 256;

@@ -112,18 +112,22 @@ __global__ void track_abs_rows(Model model, Sim3Params Tp, const TrackCorrespond
                                int N, double* rows) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   if (k >= N) return;
-  typename Model::Residual r, s;
-  Eigen::Matrix<double, Model::Dim, 7> J;
-  bool ok = usable[k] != 0;
-  if (ok) {
-    const TrackCorrespondence c = corr[k];
-    ok = residual::residual_and_jacobian(model, Tp.get(), Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
-                                         Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, &r, &J, &s);
-  }
-  for (int i = 0; i < Model::Dim; ++i) rows[std::size_t(k) * Model::Dim + i] = ok ? fabs(s[i] * r[i]) : CUDART_NAN;
+  double* out = rows + std::size_t(k) * Model::Dim;
+  const TrackCorrespondence& c = corr[k];
+  const bool ok = usable[k] && track::detail::abs_whitened_rows(model, Tp.get(), Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
+                                                                Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm,
+                                                                c.q, out);
+  if (!ok)
+    for (int i = 0; i < Model::Dim; ++i) out[i] = CUDART_NAN;
 }
 
 }  // namespace kernels
+
+/// The tracker's device scratch (Context::workspace): the host-view entry point's uploads, the prepared
+/// correspondences, their counts, the robust-scale rows and the reduction.
+struct TrackScratch {
+  Scratch xf, xk, cf, ck, idx, valid, q, psub, seen, corr, usable, counts, partials, result, rows;
+};
 
 namespace detail {
 
@@ -139,10 +143,11 @@ track::TrackResult track_on_device(Context& ctx, const track::TrackParams& prm, 
                                    const track::TrackInput& in, const lie::Sim3d& T_init) {
   const int W = in.X_kf.width, H = in.X_kf.height, N = W * H;
   const cudaStream_t st = ctx.stream();
-  unsigned* seen = ctx.scratch<unsigned>(Slot::track_seen, std::size_t(N));
-  auto* corr = ctx.scratch<TrackCorrespondence>(Slot::track_corr, std::size_t(N));
-  auto* usable = ctx.scratch<std::uint8_t>(Slot::track_usable, std::size_t(N));
-  int* counts = ctx.scratch<int>(Slot::track_counts, 4);
+  TrackScratch& ws = ctx.workspace<TrackScratch>();
+  unsigned* seen = ws.seen.get<unsigned>(std::size_t(N));
+  auto* corr = ws.corr.get<TrackCorrespondence>(std::size_t(N));
+  auto* usable = ws.usable.get<std::uint8_t>(std::size_t(N));
+  int* counts = ws.counts.get<int>(4);
   const int counts0[4] = {0, 0, 0, INT_MAX};
   RAYSLAM_CUDA_CHECK(cudaMemsetAsync(seen, 0, std::size_t(N) * sizeof(unsigned), st));
   RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(counts, counts0, sizeof(counts0), cudaMemcpyHostToDevice, st));
@@ -169,21 +174,18 @@ track::TrackResult track_on_device(Context& ctx, const track::TrackParams& prm, 
 
   double mu = 1.0;
   if (prm.anneal_robust_scale) {
-    double* rows = ctx.scratch<double>(Slot::track_rows, std::size_t(N) * Model::Dim);
+    double* rows = ws.rows.get<double>(std::size_t(N) * Model::Dim);
     kernels::track_abs_rows<Model><<<blocks_for(N), kThreads, 0, st>>>(model, Sim3Params::of(T_init), corr, usable, N, rows);
     RAYSLAM_CUDA_CHECK_LAUNCH("track: track_abs_rows kernel");
-    std::vector<double> all(std::size_t(N) * Model::Dim), a;
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(all.data(), rows, all.size() * sizeof(double), cudaMemcpyDeviceToHost, st));
+    std::vector<double> a(std::size_t(N) * Model::Dim);
+    ctx.download(a.data(), rows, a.size());
     ctx.synchronize();
-    a.reserve(all.size());
-    for (double x : all)
-      if (x == x) a.push_back(x);
     mu = track::detail::anneal_start(a);
   }
 
   const int nb = reduction_blocks(ctx, N);
-  double* partials = ctx.scratch<double>(Slot::track_partials, std::size_t(nb) * 37);
-  double* result = ctx.scratch<double>(Slot::track_result, 37);
+  double* partials = ws.partials.get<double>(std::size_t(nb) * 37);
+  double* result = ws.result.get<double>(37);
   double* hres = ctx.pinned<double>(37);
   using Scalar = typename Loss::Scalar;
   track::detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
@@ -218,19 +220,20 @@ template <class Model, class Loss>
 track::TrackResult device_track(const Policy& policy, const track::TrackParams& prm, const Model& model,
                                 const Loss& loss, const track::TrackInput& in, const lie::Sim3d& T_init) {
   track::detail::check_track_arguments(prm, in, T_init);
-  Context& ctx = policy.context();
-  const auto lock = ctx.acquire();
-  const std::size_t N = std::size_t(in.X_kf.width) * in.X_kf.height;
-  track::TrackInput d;
-  d.X_frame = ctx.upload(Slot::track_xf, in.X_frame);
-  d.X_kf = ctx.upload(Slot::track_xk, in.X_kf);
-  d.C_frame = ctx.upload(Slot::track_cf, in.C_frame);
-  d.C_kf = ctx.upload(Slot::track_ck, in.C_kf);
-  d.idx = ctx.upload(Slot::track_idx, in.idx, N);
-  d.valid = ctx.upload(Slot::track_valid, in.valid, N);
-  d.q = ctx.upload(Slot::track_q, in.q, N);
-  d.p_sub = ctx.upload(Slot::track_psub, in.p_sub, 2 * N);
-  return detail::track_on_device(ctx, prm, model, loss, d, T_init);
+  return with_host_views(policy, [&](Context& ctx) {
+    const std::size_t N = std::size_t(in.X_kf.width) * in.X_kf.height;
+    TrackScratch& ws = ctx.workspace<TrackScratch>();
+    track::TrackInput d;
+    d.X_frame = ctx.upload(ws.xf, in.X_frame);
+    d.X_kf = ctx.upload(ws.xk, in.X_kf);
+    d.C_frame = ctx.upload(ws.cf, in.C_frame);
+    d.C_kf = ctx.upload(ws.ck, in.C_kf);
+    d.idx = ctx.upload(ws.idx, in.idx, N);
+    d.valid = ctx.upload(ws.valid, in.valid, N);
+    d.q = ctx.upload(ws.q, in.q, N);
+    d.p_sub = ctx.upload(ws.psub, in.p_sub, 2 * N);
+    return detail::track_on_device(ctx, prm, model, loss, d, T_init);
+  });
 }
 
 }  // namespace cuda

@@ -74,7 +74,7 @@ struct ImagePrediction {
 };
 
 /// The host data of a prediction System keeps (a new keyframe's map, retrieval features): the prediction itself
-/// here; device predictions (rayslam/cuda/prediction.cuh) have an overload that downloads.
+/// here; device predictions (rayslam/slam/cuda/prediction.cuh) have an overload that downloads.
 inline const ImagePrediction& host_of(const ImagePrediction& p) { return p; }
 
 /// ImagePrediction::check under the name device predictions share (argument-dependent lookup).

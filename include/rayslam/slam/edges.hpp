@@ -63,7 +63,7 @@ DirectedEdge match_pair(const Policy& policy, const SystemConfig& cfg, const Pai
 
 /// Several directed edges: pairs[k] gives the edge (ij[k].first ← ij[k].second). Host predictions are matched one
 /// by one (match_pair); device pair predictions under exec::Cuda get an overload that matches them all in one
-/// batched launch (rayslam/cuda/prediction.cuh).
+/// batched launch (rayslam/slam/cuda/prediction.cuh).
 template <class Policy, class Pair>
 std::vector<DirectedEdge> match_pairs(const Policy& policy, const SystemConfig& cfg, const std::vector<const Pair*>& pairs,
                                       const std::vector<std::pair<int, int>>& ij, match::MatchWorkspace& ws) {

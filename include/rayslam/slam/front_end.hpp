@@ -6,7 +6,7 @@
 ///  * HostFrontEnd<Policy>: the algorithms through Policy on host memory (exec::seq, exec::Par, and device policies
 ///    that take host views, such as cuda_host::Policy);
 ///  * a policy's resident front end: a device policy whose namespace declares make_resident_front_end(policy)
-///    (exec::Cuda: rayslam/cuda/frontend.cuh) keeps the frame's predictions, the keyframe's map and the matches on
+///    (exec::Cuda: rayslam/slam/cuda/front_end.cuh) keeps the frame's predictions, the keyframe's map and the matches on
 ///    the device between the steps.
 /// front_end_for<Policy> picks the resident one where it exists. The interface:
 ///   track(cfg, model, loss, Xff, Xkf, kf, kf_conf, T0, use_init) → TrackResult   (Xkf: the keyframe's prediction
@@ -136,7 +136,7 @@ struct is_front_end : detail::is_front_end<F> {};
 template <class Policy, bool Resident = detail::has_resident_front_end<Policy>::value>
 struct front_end_for {
   static_assert(!detail::context_has_resident_front_end<Policy>::value,
-                "slam::System on exec::Cuda: include rayslam/cuda.cuh (its resident front end, cuda/frontend.cuh)");
+                "slam::System on exec::Cuda: include rayslam/cuda.cuh (its resident front end, slam/cuda/front_end.cuh)");
   using type = HostFrontEnd<Policy>;
   static constexpr bool resident = false;
   static type make(const Policy& policy) { return type(policy); }

@@ -9,7 +9,7 @@
 ///  * Predictor (the network, the caller's): `ImagePrediction mono(int frame)` (the image decoded against itself, in
 ///    its own frame) and `PairPrediction pair(int i, int j)` (frames i and j, both in frame i); under exec::Cuda,
 ///    pair() may return cuda::DevicePairPrediction instead (the network's outputs in device memory, read in place:
-///    rayslam/cuda/prediction.cuh). Every prediction is cfg.width × cfg.height and is checked
+///    rayslam/slam/cuda/prediction.cuh). Every prediction is cfg.width × cfg.height and is checked
 ///    (ImagePrediction::check, check_prediction) before use;
 ///  * Model: a residual model of residual/models.hpp (its camera model inside: RayDistance = generic central rays,
 ///    PixelLogDepth = calibrated pinhole); Policy: exec::Seq, exec::Par or a device policy (exec::Cuda,

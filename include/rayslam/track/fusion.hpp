@@ -133,7 +133,7 @@ void fuse_all(const Policy& policy, FusionOp op, CanonicalMap& map, const Pointm
 }  // namespace detail
 
 namespace detail {
-/// track::fuse's bookkeeping, shared with device-resident maps (rayslam/cuda/frontend.cuh): the first call sizes
+/// track::fuse's bookkeeping, shared with device-resident maps (rayslam/slam/cuda/front_end.cuh): the first call sizes
 /// the map and copies, then the mode decides the per-pixel operation (apply(op) runs it over every pixel), the
 /// counters and best_score's decision (new_score(): map_score of the new confidences, asked for only by the first
 /// call and best_score).

@@ -109,12 +109,26 @@ inline void check_track_arguments(const TrackParams& prm, const TrackInput& in, 
   RAYSLAM_CHECK(T_init.params().allFinite() && T_init.scale() > 0, "track: initial pose is not a valid Sim3");
 }
 
-/// μ₀ of the graduated robust scale from the |whitened residual rows| at T_init (TrackParams::anneal_robust_scale).
+/// μ₀ of the graduated robust scale from the |whitened residual rows| at T_init (TrackParams::anneal_robust_scale):
+/// their 90th percentile, at least 1. NaN rows (correspondences without a residual) are left out.
 inline double anneal_start(std::vector<double>& a) {
+  a.erase(std::remove_if(a.begin(), a.end(), [](double x) { return x != x; }), a.end());
   if (a.empty()) return 1.0;
   const std::size_t k = a.size() * 9 / 10;
   std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(k), a.end());
   return std::max(1.0, a[k]);
+}
+
+/// One correspondence's |whitened residual rows| |s_i·r_i| at T into out[0 … Dim), anneal_start's data; false (out
+/// untouched) when it gives no residual. Device-callable, shared by every policy.
+template <class Model>
+RAYSLAM_HD inline bool abs_whitened_rows(const Model& model, const lie::Sim3d& T, const Eigen::Vector3d& xs,
+                                         const Eigen::Vector3d& xm, double um, double vm, double q, double* out) {
+  typename Model::Residual r, s;
+  Eigen::Matrix<double, Model::Dim, 7> J;
+  if (!residual::residual_and_jacobian(model, T, xs, xm, um, vm, q, &r, &J, &s)) return false;
+  for (int i = 0; i < Model::Dim; ++i) out[i] = fabs(double(s[i] * r[i]));
+  return true;
 }
 
 /// The IRLS Gauss–Newton iterations from T_init, shared by every policy. `linearize(T, μ²)` returns the normal
@@ -222,14 +236,10 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     if (prm.anneal_robust_scale) {
       std::vector<double> a;
       a.reserve(std::size_t(M));
-      for (std::ptrdiff_t k = 0; k < M; ++k) {
-        typename Model::Residual r, s;
-        Eigen::Matrix<double, Model::Dim, 7> J;
-        if (!residual::residual_and_jacobian(model, T_init, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(),
-                                             ws.q[k], &r, &J, &s))
-          continue;
-        for (int i = 0; i < Model::Dim; ++i) a.push_back(std::abs(s[i] * r[i]));
-      }
+      double row[Model::Dim];
+      for (std::ptrdiff_t k = 0; k < M; ++k)
+        if (detail::abs_whitened_rows(model, T_init, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(), ws.uv_m[k].y(), ws.q[k], row))
+          a.insert(a.end(), row, row + Model::Dim);
       mu = detail::anneal_start(a);
     }
     detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
