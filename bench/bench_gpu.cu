@@ -187,13 +187,11 @@ struct Fixture {
       cuda::DeviceEdgeView e;
       e.i = edges[k].i;
       e.j = edges[k].j;
-      e.Xi = PointmapView<const float>(kX[e.i].data(), W, H);
-      e.Ci = ImageView<const float, 1>(kC[e.i].data(), W, H);
-      e.Xj = PointmapView<const float>(kX[e.j].data(), W, H);
-      e.Cj = ImageView<const float, 1>(kC[e.j].data(), W, H);
-      e.idx = eidx[k].data();
-      e.valid = evalid[k].data();
-      e.q = eq[k].data();
+      e.kf_i = {PointmapView<const float>(kX[e.i].data(), W, H), ImageView<const float, 1>(kC[e.i].data(), W, H)};
+      e.kf_j = {PointmapView<const float>(kX[e.j].data(), W, H), ImageView<const float, 1>(kC[e.j].data(), W, H)};
+      e.matches.idx = eidx[k].data();
+      e.matches.valid = evalid[k].data();
+      e.matches.q = eq[k].data();
       v.push_back(e);
     }
     return v;

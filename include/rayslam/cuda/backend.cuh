@@ -30,16 +30,12 @@
 namespace rayslam {
 namespace cuda {
 
-/// One directed edge (i ← j) over device memory: the keyframes' canonical maps and the edge's per-pixel arrays
-/// (one entry per pixel of j; p_sub may be null).
+/// One directed edge (i ← j) over device memory, in the data layer's views: the keyframes' canonical maps and C/N,
+/// and the edge's matches (one entry per pixel of j; p_sub may be null).
 struct DeviceEdgeView {
   int i = 0, j = 0;
-  PointmapView<const float> Xi, Xj;
-  ImageView<const float, 1> Ci, Cj;
-  const std::int32_t* idx = nullptr;
-  const std::uint8_t* valid = nullptr;
-  const float* q = nullptr;
-  const float* p_sub = nullptr;
+  KeyframeView kf_i, kf_j;
+  DenseMatchesView matches;
 };
 
 /// Per edge: T_ij and M = Adj(T_WC_i⁻¹) (row-major 7×7).
@@ -70,15 +66,14 @@ __global__ void edge_prepare(Model model, float C_conf, float Q_conf, const Devi
                              Corr* corr, std::uint8_t* usable) {
   const DeviceEdgeView e = edges[blockIdx.y];
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
-  const int N = e.Xj.width * e.Xj.height;
+  const int N = e.kf_j.X.width * e.kf_j.X.height;
   if (k >= N) return;
   Eigen::Vector3d xs, xm;
   double um, vm;
-  const bool use = solve::dense_edge_correspondence(model, C_conf, Q_conf, e.Xi, e.Ci, e.Xj, e.Cj, e.idx, e.valid, e.q,
-                                                    e.p_sub, k, xs, xm, um, vm);
+  const bool use = solve::dense_edge_correspondence(model, C_conf, Q_conf, e.kf_i, e.kf_j, e.matches, k, xs, xm, um, vm);
   const std::size_t o = std::size_t(blockIdx.y) * stride + std::size_t(k);
   usable[o] = use ? 1 : 0;
-  if (use) corr[o] = Corr::make(xs, xm, um, vm, double(e.q[k]));
+  if (use) corr[o] = Corr::make(xs, xm, um, vm, double(e.matches.q[k]));
 }
 
 /// Per iteration: edge blockIdx.y's prepared correspondences at its T_ij into one partial per block.
@@ -168,13 +163,14 @@ class DenseLinearizer {
     RAYSLAM_CHECK(min_blocks_ == 1 || min_blocks_ == 2, "cuda dense linearizer: min_blocks_per_sm must be 1 or 2");
     int maxN = 0;
     for (const auto& e : edges_) {
-      RAYSLAM_CHECK(e.Xi.data && e.Xj.data && e.Ci.data && e.Cj.data && e.idx && e.valid && e.q,
+      const KeyframeView &ki = e.kf_i, &kj = e.kf_j;
+      RAYSLAM_CHECK(ki.X.data && kj.X.data && ki.C.data && kj.C.data && e.matches.idx && e.matches.valid && e.matches.q,
                     "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") has a null buffer");
-      RAYSLAM_CHECK(e.Cj.width == e.Xj.width && e.Cj.height == e.Xj.height && e.Ci.width == e.Xi.width &&
-                        e.Ci.height == e.Xi.height,
+      RAYSLAM_CHECK(kj.C.width == kj.X.width && kj.C.height == kj.X.height && ki.C.width == ki.X.width &&
+                        ki.C.height == ki.X.height,
                     "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") confidences differ in size");
-      maxN = std::max(maxN, e.Xj.size());
-      sizes_.push_back(e.Xj.size());
+      maxN = std::max(maxN, kj.X.size());
+      sizes_.push_back(kj.X.size());
     }
     maxN_ = maxN;
     RAYSLAM_CHECK(edges_.size() <= 65535u, "cuda dense linearizer: at most 65535 edges, got " << edges_.size());
@@ -313,7 +309,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
                                                const std::vector<const solve::DenseEdge*>& active) {
   Context& ctx = policy.context();
   std::vector<ResidentStore::Buffer> owned;
-  std::vector<std::pair<PointmapView<const float>, ImageView<const float, 1>>> dk(kfs.size());
+  std::vector<KeyframeView> dk(kfs.size());
   std::vector<bool> need(kfs.size(), false);
   for (const auto* e : active) need[std::size_t(e->i)] = need[std::size_t(e->j)] = true;
   std::vector<DeviceEdgeView> views;
@@ -349,14 +345,12 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       DeviceEdgeView v;
       v.i = e->i;
       v.j = e->j;
-      v.Xi = dk[std::size_t(e->i)].first;
-      v.Ci = dk[std::size_t(e->i)].second;
-      v.Xj = dk[std::size_t(e->j)].first;
-      v.Cj = dk[std::size_t(e->j)].second;
-      v.idx = static_cast<const std::int32_t*>(put(edge_idx, e->uid, e->idx));
-      v.valid = static_cast<const std::uint8_t*>(put(edge_valid, e->uid, e->valid));
-      v.q = static_cast<const float*>(put(edge_q, e->uid, e->q));
-      v.p_sub = static_cast<const float*>(put(edge_p_sub, e->uid, e->p_sub));
+      v.kf_i = dk[std::size_t(e->i)];
+      v.kf_j = dk[std::size_t(e->j)];
+      v.matches.idx = static_cast<const std::int32_t*>(put(edge_idx, e->uid, e->idx));
+      v.matches.valid = static_cast<const std::uint8_t*>(put(edge_valid, e->uid, e->valid));
+      v.matches.q = static_cast<const float*>(put(edge_q, e->uid, e->q));
+      v.matches.p_sub = static_cast<const float*>(put(edge_p_sub, e->uid, e->p_sub));
       views.push_back(v);
     }
     store.keep_only_used();

@@ -1,15 +1,23 @@
 #pragma once
 /// \file dense_matches.hpp
-/// The one view of a dense match between two images that the tracker, the backend and their device twins read:
+/// The two views the tracker, the backend and their device twins read. KeyframeView: one image's pointmap with its
+/// per-pixel confidence (a keyframe's canonical map and C/N, or a frame's prediction). DenseMatchesView: a dense match
+/// between two images,
 /// for every pixel n of the "anchor" image (a tracked frame's keyframe, an edge's source keyframe j), its matched
 /// pixel idx[n] in the other image, a match flag, a confidence q and optionally the sub-pixel match (u, v) in the other
 /// image (p_sub, two floats per pixel). Raw pointers into caller memory, so CPU and GPU share it.
 #include <cstdint>
 
 #include "rayslam/core/hd.hpp"
+#include "rayslam/core/image.hpp"
 #include "rayslam/core/scalar.hpp"
 
 namespace rayslam {
+
+struct KeyframeView {
+  PointmapView<const float> X;
+  ImageView<const float, 1> C;
+};
 
 struct DenseMatchesView {
   const std::int32_t* idx = nullptr;

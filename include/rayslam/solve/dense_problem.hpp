@@ -38,9 +38,7 @@ namespace solve {
 
 /// A keyframe's canonical map and confidence (views). uid ≠ 0 (core/uid.hpp) with a version lets device policies
 /// keep their copy between optimisations: the same (uid, version) promises the same data.
-struct DenseKeyframe {
-  PointmapView<const float> X;
-  ImageView<const float, 1> C;
+struct DenseKeyframe : KeyframeView {
   std::uint64_t uid = 0, version = 0;
 };
 
@@ -80,19 +78,17 @@ struct DenseBackendResult {
 };
 
 /// Pixel k of source keyframe j in the edge (i ← j): the prepared source and measurement points and the
-/// measurement pixel, or false when the pixel gives no usable correspondence. Device-callable; the edge's arrays
-/// are raw pointers (p_sub may be null) so CPU and GPU share it.
+/// measurement pixel, or false when the pixel gives no usable correspondence. Device-callable over the data layer's
+/// views (raw pointers; the matches' p_sub may be null), so CPU and GPU share it.
 template <class Model>
-RAYSLAM_HD inline bool dense_edge_correspondence(const Model& model, float C_conf, float Q_conf,
-                                                 const PointmapView<const float>& Xi, const ImageView<const float, 1>& Ci,
-                                                 const PointmapView<const float>& Xj, const ImageView<const float, 1>& Cj,
-                                                 const std::int32_t* idx, const std::uint8_t* valid, const float* q,
-                                                 const float* p_sub, int k, Eigen::Vector3d& xs_out,
-                                                 Eigen::Vector3d& xm_out, double& um, double& vm) {
-  if (!valid[k]) return false;
-  const int m = idx[k];
-  if (m < 0 || m >= Xi.size()) return false;
-  return residual::gate_correspondence(model, C_conf, Q_conf, DenseMatchesView{idx, valid, q, p_sub}, Xj, Cj, Xi, Ci, k, m,
+RAYSLAM_HD inline bool dense_edge_correspondence(const Model& model, float C_conf, float Q_conf, const KeyframeView& Ki,
+                                                 const KeyframeView& Kj, const DenseMatchesView& matches, int k,
+                                                 Eigen::Vector3d& xs_out, Eigen::Vector3d& xm_out, double& um,
+                                                 double& vm) {
+  if (!matches.valid[k]) return false;
+  const int m = matches.idx[k];
+  if (m < 0 || m >= Ki.X.size()) return false;
+  return residual::gate_correspondence(model, C_conf, Q_conf, matches, Kj.X, Kj.C, Ki.X, Ki.C, k, m,
                                        residual::MatchedSide::measurement, xs_out, xm_out, um, vm);
 }
 
@@ -103,12 +99,11 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
                                                         const DenseKeyframe& Ki, const DenseKeyframe& Kj,
                                                         const DenseEdge& e, const lie::Sim3d& T_ij) {
   const int N = Kj.X.size();
-  const float* p_sub = e.p_sub.empty() ? nullptr : e.p_sub.data();
+  const DenseMatchesView matches = e.matches();
   return residual::reduce_normal_equations(policy, N, [&](std::ptrdiff_t k, auto& acc) {
     Eigen::Vector3d xs, xm;
     double um, vm;
-    if (!dense_edge_correspondence(model, prm.C_conf, prm.Q_conf, Ki.X, Ki.C, Kj.X, Kj.C, e.idx.data(), e.valid.data(),
-                                   e.q.data(), p_sub, int(k), xs, xm, um, vm))
+    if (!dense_edge_correspondence(model, prm.C_conf, prm.Q_conf, Ki, Kj, matches, int(k), xs, xm, um, vm))
       return;
     residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij, xs, xm, um, vm, double(e.q[std::size_t(k)]), acc);
   });

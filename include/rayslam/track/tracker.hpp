@@ -76,6 +76,8 @@ struct TrackInput {
   const float* p_sub = nullptr;
 
   RAYSLAM_HD DenseMatchesView matches() const { return {idx, valid, q, p_sub}; }
+  RAYSLAM_HD KeyframeView frame() const { return {X_frame, C_frame}; }
+  RAYSLAM_HD KeyframeView keyframe() const { return {X_kf, C_kf}; }
 };
 
 /// The prepared correspondences: points put through the model's prepare_*, and the usable subset.
