@@ -188,6 +188,8 @@ TEST_CASE("SharedKeyframeGraph: front-end steps, the in-place protocol and the b
   CHECK((T_WC.translation() - (step * step).translation()).norm() < 1e-12);
   g.record_lost(3, 0.3);
   CHECK_THROWS_AS(g.keyframe(7), Error);
+  CHECK_THROWS_AS(g.pose(-1), Error);
+  CHECK_THROWS_AS(g.switch_to(9, 4, 0.4, lie::Sim3d(), T_WC), Error);
 
   // While a snapshot lives every keyframe but the current one is read in place: the front end may not switch to it.
   {
@@ -220,4 +222,49 @@ TEST_CASE("SharedKeyframeGraph: front-end steps, the in-place protocol and the b
   CHECK(s.lost_frames == 1);
   CHECK(s.keyframes.size() == 3);
   CHECK(s.live_keyframes == 3);
+}
+
+TEST_CASE("SharedKeyframeGraph: relocalisation adds the keyframe, its retrieval entry and its partners' edges") {
+  slam::SharedKeyframeGraph g(retrieval::AsmkParams{});
+  g.start(keyframe(0), one_feature(1.f));
+  const lie::Sim3d step(lie::SO3d(), Eigen::Vector3d(1, 0, 0), 1.0);
+  lie::Sim3d T_WC;
+  g.add_tracked_keyframe(keyframe(1), step, T_WC);
+  g.record_lost(2, 0.2);
+
+  auto pair = [](int i, int j) {
+    slam::EdgePair e;
+    e.info = {i, j, slam::EdgeKind::reloc, 0.5, 0.5};
+    e.ij.i = i;
+    e.ij.j = j;
+    e.ij.idx = {0};
+    e.ji.i = j;
+    e.ji.j = i;
+    e.ji.idx = {0};
+    return e;
+  };
+  const int n_new = g.next_id();
+  CHECK(n_new == 2);
+  const lie::Sim3d T_rel(lie::SO3d(), Eigen::Vector3d(0, 0, 0.5), 1.0);
+  std::vector<slam::EdgePair> edges;
+  edges.push_back(pair(1, n_new));
+  edges.push_back(pair(0, n_new));
+  CHECK(g.add_relocalized_keyframe(keyframe(3), n_new, 1, &T_rel, one_feature(0.6f), std::move(edges), T_WC));
+  CHECK(g.current() == n_new);
+  CHECK((T_WC.translation() - (step * T_rel).translation()).norm() < 1e-12);
+  slam::SystemState s;
+  g.report(s);
+  CHECK(s.reloc_count == 1);
+  CHECK(s.edges.size() == 2);
+  CHECK(s.keyframes.size() == 3);
+  // The new keyframe's retrieval entry is in: a query with its features finds it first.
+  const auto c = g.query(one_feature(0.6f), 1, 0.0);
+  REQUIRE(c.size() == 1);
+  CHECK(c.front().id == n_new);
+
+  // An edge naming a keyframe that was never made is an error, not an out-of-range read.
+  CHECK_THROWS_AS(g.add_edge_pair(pair(0, 7)), Error);
+  CHECK(g.add_edge_pair(pair(0, 1)));
+  g.report(s);
+  CHECK(s.edges.size() == 3);
 }

@@ -36,12 +36,15 @@ class SharedKeyframeGraph {
   /// Keyframe k, held for the caller (nullptr when culled).
   std::shared_ptr<Keyframe> keyframe(int k) const {
     return locked([&](const KeyframeGraph& s) {
-      RAYSLAM_CHECK(k >= 0 && k < s.size(), "SharedKeyframeGraph: keyframe " << k << " of " << s.size());
+      check_id(s, k);
       return s.kfs[std::size_t(k)];
     });
   }
   lie::Sim3d pose(int k) const {
-    return locked([&](const KeyframeGraph& s) { return s.T_WC.at(std::size_t(k)); });
+    return locked([&](const KeyframeGraph& s) {
+      check_id(s, k);
+      return s.T_WC[std::size_t(k)];
+    });
   }
   /// The front end's current keyframe (−1 before the first).
   int current() const { return locked([&](const KeyframeGraph&) { return current_; }); }
@@ -140,6 +143,7 @@ class SharedKeyframeGraph {
   /// world pose to T_WC.
   bool switch_to(int k, int frame, double ts, const lie::Sim3d& T_kf, lie::Sim3d& T_WC) {
     return locked([&](KeyframeGraph& s) {
+      check_id(s, k);
       if (!s.kfs[std::size_t(k)] || s.read_in_place(k)) return false;
       current_ = k;
       records_.push_back({frame, ts, k, T_kf, {}});
@@ -171,6 +175,7 @@ class SharedKeyframeGraph {
   bool add_relocalized_keyframe(std::shared_ptr<Keyframe> kf, int expected, int anchor, const lie::Sim3d* T_rel,
                                 const retrieval::FeatureSet& f, std::vector<EdgePair> edges, lie::Sim3d& T_WC) {
     return locked([&](KeyframeGraph& s) {
+      check_id(s, anchor);
       if (!s.kfs[std::size_t(anchor)]) return false;
       const int frame = kf->frame;
       const double ts = kf->timestamp;
@@ -287,7 +292,12 @@ class SharedKeyframeGraph {
     std::lock_guard<std::mutex> l(m_);
     return f(s_);
   }
+  static void check_id(const KeyframeGraph& s, int k) {
+    RAYSLAM_CHECK(k >= 0 && k < s.size(), "SharedKeyframeGraph: keyframe " << k << " is not one of the " << s.size());
+  }
   static bool add_if_held(KeyframeGraph& s, EdgePair e) {
+    check_id(s, e.info.i);
+    check_id(s, e.info.j);
     if (!s.kfs[std::size_t(e.info.i)] || !s.kfs[std::size_t(e.info.j)]) return false;
     s.add_edge_pair(e.info, std::move(e.ij), std::move(e.ji));
     return true;
