@@ -48,7 +48,6 @@ class SharedKeyframeGraph {
   }
   /// The front end's current keyframe (−1 before the first).
   int current() const { return locked([&](const KeyframeGraph&) { return current_; }); }
-  int frames() const { return locked([&](const KeyframeGraph&) { return int(records_.size()); }); }
 
   /// Every processed frame with its current world pose (lost frames: keyframe −1, identity pose).
   std::vector<FramePose> frame_poses() const {
@@ -73,7 +72,6 @@ class SharedKeyframeGraph {
       st.loop_edges = 0;
       for (const auto& e : s.edge_info) st.loop_edges += e.kind == EdgeKind::loop;
       st.last_backend = last_backend_;
-      return 0;
     });
   }
 
@@ -83,7 +81,6 @@ class SharedKeyframeGraph {
     locked([&](const KeyframeGraph& s) {
       for (std::size_t k = 0; k < s.kfs.size(); ++k)
         if (s.kfs[k]) f(int(k), *s.kfs[k], s.T_WC[k]);
-      return 0;
     });
   }
 
@@ -134,7 +131,7 @@ class SharedKeyframeGraph {
   void record_lost(int frame, double ts) {
     locked([&](KeyframeGraph&) {
       records_.push_back({frame, ts, -1, lie::Sim3d(), {}});
-      return ++lost_;
+      ++lost_;
     });
   }
 
@@ -179,9 +176,10 @@ class SharedKeyframeGraph {
       if (!s.kfs[std::size_t(anchor)]) return false;
       const int frame = kf->frame;
       const double ts = kf->timestamp;
+      RAYSLAM_CHECK(s.size() == expected, "System: keyframes were added behind the front end");
       T_WC = s.T_WC[std::size_t(anchor)];
       if (T_rel) T_WC = T_WC * *T_rel;
-      RAYSLAM_CHECK(s.push(std::move(kf), T_WC, -1) == expected, "System: keyframes were added behind the front end");
+      s.push(std::move(kf), T_WC, -1);
       s.retrieval.insert(expected, f);
       for (EdgePair& e : edges) add_if_held(s, std::move(e));
       records_.push_back({frame, ts, expected, lie::Sim3d(), {}});
@@ -226,10 +224,7 @@ class SharedKeyframeGraph {
     Snapshot& operator=(const Snapshot&) = delete;
     Snapshot& operator=(Snapshot&&) = delete;
     ~Snapshot() {
-      if (g_) g_->locked([](KeyframeGraph& s) {
-        s.in_place.clear();
-        return 0;
-      });
+      if (g_) g_->locked([](KeyframeGraph& s) { s.in_place.clear(); });
     }
 
    private:
@@ -246,7 +241,6 @@ class SharedKeyframeGraph {
       r.current = current_;
       s.in_place.assign(s.kfs.size(), 1);
       if (current_ >= 0) s.in_place[std::size_t(current_)] = 0;
-      return 0;
     });
     return r;
   }
@@ -269,16 +263,12 @@ class SharedKeyframeGraph {
         if (p >= 0 && std::size_t(p) < n)
           s.T_WC[k] = T[std::size_t(p)] * T_before[std::size_t(p)].inverse() * s.T_WC[k];
       }
-      return 0;
     });
   }
 
   /// KeyframeGraph::cull with the current keyframe kept.
   void cull(int max_keyframes, const solve::DenseBackendParams& backend, int below) {
-    locked([&](KeyframeGraph& s) {
-      s.cull(max_keyframes, backend, below, current_);
-      return 0;
-    });
+    locked([&](KeyframeGraph& s) { s.cull(max_keyframes, backend, below, current_); });
   }
 
  private:

@@ -327,7 +327,7 @@ class System {
   Mode mode_ = Mode::initializing;
   lie::Sim3d T_kf_last_;
 
-  SharedKeyframeGraph g_;                 ///< shared with the backend, behind its own lock
+  SharedKeyframeGraph g_;            ///< shared with the backend, behind its own lock
   EdgeBuilder<Policy> reloc_edges_;  ///< relocalisation's edges (the front end's thread)
   Backend<Predictor, Model, Policy, Loss> backend_;
 };
