@@ -16,18 +16,28 @@
 //  --policy cuda hands System the predictions in device memory, as a GPU network would (cuda::UploadingPredictor:
 //  the upload counts as predictor time and is reported as upload_ms_per_frame); --host-predictions makes System
 //  take host predictions and upload them itself instead.)
-// Progress on stderr; the last line of stdout is one JSON object. `--trajectory synthetic:circuit` drives laps of a
-// 1 m circle instead of a file (long runs). With --out DIR it writes DIR/keyframes.tum,
-// DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg.
+// Progress on stderr; the last line of stdout is one JSON object, in every outcome (status "error" and the message
+// when the run could not be made). `--trajectory synthetic:circuit` drives laps of a 1 m circle instead of a file
+// (long runs), `synthetic:loop` a slow quarter turn; without --trajectory the TUM fr1_xyz ground truth of
+// ../shared/data is used, or synthetic:loop where that folder is absent. A --trajectory file that cannot be read is an
+// error, never replaced. With --out DIR (created if missing, checked writable before the run) it writes
+// DIR/keyframes.tum, DIR/frames.tum, DIR/map.ply, DIR/report.json and DIR/trajectory.svg, each atomically.
+// Exit codes: 0 every frame tracked or relocalised; 1 bad arguments or input, or an output that could not be
+// written; 2 the run ended lost (status "lost": the outputs are written, the ATE is null when fewer than 3 frames
+// were tracked).
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include "rayslam/eval/trajectory_error.hpp"
+#include "rayslam/io/command_line.hpp"
+#include "rayslam/io/json.hpp"
 #include "rayslam/io/ply.hpp"
 #include "rayslam/io/svg_plot.hpp"
 #include "rayslam/io/trajectory.hpp"
@@ -45,8 +55,7 @@ using lie::Sim3d;
 namespace {
 
 struct Options {
-  std::string trajectory =
-      std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
+  std::string trajectory;  ///< empty: the default (fr1_xyz, or synthetic:loop without ../shared/data)
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
   int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
   int max_keyframes = 0;
@@ -55,73 +64,64 @@ struct Options {
 };
 
 const char* kUsage =
-    "rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] "
-    "[--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S] "
-    "[--width W --height H] [--window K] [--backend-iters N] [--memory-every N] [--async] [--reuse-keyframes] "
-    "[--max-keyframes N] [--host-predictions] [--out DIR]\n";
+    "rayslam-demo [--trajectory FILE|synthetic:circuit|synthetic:loop] [--format auto|tum|euroc|kitti|index] "
+    "[--frames N] [--stride K] [--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] "
+    "[--policy seq|par|cuda] [--seed S] [--width W --height H] [--window K] [--backend-iters N] [--memory-every N] "
+    "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--out DIR]\n";
 
-Options parse(int argc, char** argv) {
-  Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      RAYSLAM_CHECK(i + 1 < argc, a << " needs a value");
-      return argv[++i];
-    };
-    auto integer = [&]() {
-      const std::string v = value();
-      std::size_t used = 0;
-      int x = 0;
-      try {
-        x = std::stoi(v, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      RAYSLAM_CHECK(used == v.size() && !v.empty(), a << " needs an integer, got '" << v << "'");
-      return x;
-    };
-    if (a == "--trajectory") o.trajectory = value();
-    else if (a == "--format") o.format = value();
-    else if (a == "--frames") o.frames = integer();
-    else if (a == "--stride") o.stride = integer();
-    else if (a == "--noise") o.noise = value();
-    else if (a == "--camera") o.camera = value();
-    else if (a == "--policy") o.policy = value();
-    else if (a == "--seed") o.seed = unsigned(integer());
-    else if (a == "--width") o.width = integer();
-    else if (a == "--height") o.height = integer();
-    else if (a == "--window") o.window = integer();
-    else if (a == "--backend-iters") o.backend_iters = integer();
-    else if (a == "--memory-every") o.memory_every = integer();
-    else if (a == "--max-keyframes") o.max_keyframes = integer();
-    else if (a == "--out") o.out = value();
-    else if (a == "--calibrated") o.calibrated = true;
-    else if (a == "--async") o.async = true;
-    else if (a == "--reuse-keyframes") o.reuse = true;
-    else if (a == "--host-predictions") o.host_predictions = true;
-    else if (a == "--help" || a == "-h") {
-      std::printf("%s", kUsage);
-      std::exit(0);
-    } else {
-      throw Error("unknown argument '" + a + "' (try --help)");
-    }
-  }
-  RAYSLAM_CHECK(o.frames >= 2 && o.stride >= 1, "need --frames >= 2 and --stride >= 1");
-  RAYSLAM_CHECK(o.width >= 16 && o.height >= 16, "--width and --height must be at least 16");
-  RAYSLAM_CHECK(o.window >= 0, "--window must be >= 0 (0: all keyframes)");
-  RAYSLAM_CHECK(o.backend_iters >= 0, "--backend-iters must be >= 0");
-  RAYSLAM_CHECK(o.max_keyframes >= 0, "--max-keyframes must be >= 0 (0: no cap)");
+/// The most trajectory poses a run may read through (frames × stride).
+constexpr long long kMaxFramesTimesStride = 100000000;
+
+/// Parses the options; false when --help printed the usage.
+bool parse(int argc, char** argv, Options& o) {
+  io::CommandLine cl("rayslam-demo", kUsage);
+  cl.text("--trajectory", &o.trajectory)
+      .choice("--format", &o.format, {"auto", "tum", "euroc", "kitti", "index"})
+      .integer("--frames", &o.frames, 2, 10000000)
+      .integer("--stride", &o.stride, 1, 1000000)
+      .choice("--noise", &o.noise, {"none", "default", "heavy"})
+      .choice("--camera", &o.camera, {"pinhole", "fisheye"})
+      .choice("--policy", &o.policy, {"seq", "par", "cuda"})
+      .integer("--seed", &o.seed, 0, 4294967295LL)
+      .integer("--width", &o.width, 16, 16384)
+      .integer("--height", &o.height, 16, 16384)
+      .integer("--window", &o.window, 0, 1000000)
+      .integer("--backend-iters", &o.backend_iters, 0, 1000000)
+      .integer("--memory-every", &o.memory_every, 0, 1000000000)
+      .integer("--max-keyframes", &o.max_keyframes, 0, 1000000)
+      .text("--out", &o.out)
+      .flag("--calibrated", &o.calibrated)
+      .flag("--async", &o.async)
+      .flag("--reuse-keyframes", &o.reuse)
+      .flag("--host-predictions", &o.host_predictions);
+  if (!cl.parse(argc, argv)) return false;
+  check_image_size(o.width, o.height, "--width x --height");
+  RAYSLAM_CHECK((long long)o.frames * o.stride <= kMaxFramesTimesStride,
+                "--frames x --stride is " << (long long)o.frames * o.stride << ", above the limit of "
+                                          << kMaxFramesTimesStride << " poses");
   RAYSLAM_CHECK(o.max_keyframes == 0 || o.window > 0, "--max-keyframes needs --window K (the windowed backend)");
-  RAYSLAM_CHECK(o.camera == "pinhole" || o.camera == "fisheye", "--camera must be pinhole or fisheye");
-  RAYSLAM_CHECK(o.noise == "none" || o.noise == "default" || o.noise == "heavy",
-                "--noise must be none, default or heavy");
-  RAYSLAM_CHECK(o.policy == "seq" || o.policy == "par" || o.policy == "cuda", "--policy must be seq, par or cuda");
 #ifndef RAYSLAM_DEMO_CUDA
   RAYSLAM_CHECK(o.policy != "cuda", "--policy cuda: this build has no CUDA (configure with nvcc on the PATH); use seq "
                                     "or par");
 #endif
   RAYSLAM_CHECK(!(o.calibrated && o.camera == "fisheye"), "--calibrated needs --camera pinhole");
-  return o;
+  return true;
+}
+
+/// Creates --out (as mkdir -p does) and proves it writable before the run, so no finished run is lost to it.
+void prepare_out(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  RAYSLAM_CHECK(std::filesystem::is_directory(dir), "--out " << io::quoted(dir) << ": cannot create the folder"
+                                                            << (ec ? ": " + ec.message() : std::string()));
+  const std::string probe = dir + "/.rayslam-demo-write-test";
+  {
+    std::ofstream f(probe);
+    f << "probe\n";
+    f.flush();
+    RAYSLAM_CHECK(f.good(), "--out " << io::quoted(dir) << ": the folder is not writable");
+  }
+  std::remove(probe.c_str());
 }
 
 /// Laps of a 1 m circle (one per 400 frames), the camera looking along the path and slightly inward: a bounded,
@@ -171,6 +171,19 @@ struct Summary {
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
 };
 
+/// The counts that open both the JSON line and report.json.
+io::JsonObject counts_json(const std::string& source, const Summary& s) {
+  io::JsonObject j;
+  j.add("trajectory", source)
+        .add("frames", s.frames)
+        .add("keyframes", s.keyframes)
+        .add("culled_keyframes", s.culled)
+        .add("lost_frames", s.lost)
+        .add("reloc_count", s.reloc)
+        .add("loop_edges", s.loops);
+  return j;
+}
+
 template <class Predictor, class Model, class Policy>
 Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
             const std::string& source) {
@@ -218,12 +231,18 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
   s.loops = st.loop_edges;
   s.backend_runs = st.timings.backend_runs;
   for (std::size_t f = 1; f < gt.size(); ++f) s.path += (gt[f].T_WC.translation() - gt[f - 1].T_WC.translation()).norm();
-  const auto ate_all = eval::trajectory_ate(gt, est_all, eval::Alignment::sim3);
-  s.ate_all = ate_all.error.rmse;
-  s.ate_kf = est_kf.size() >= 3 ? eval::trajectory_ate(gt, est_kf, eval::Alignment::sim3).error.rmse : 0.0;
-  const auto rpe = eval::trajectory_rpe(gt, est_all, 1, eval::Alignment::sim3);
-  s.rpe_t = rpe.translation.rmse;
-  s.rpe_r = rpe.rotation.rmse;
+  // A run lost early has fewer than 3 tracked frames: no alignment, so the errors are null (NaN → JSON null).
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  s.ate_all = s.ate_kf = s.rpe_t = s.rpe_r = nan;
+  eval::AteResult ate_all;
+  if (est_all.size() >= 3) {
+    ate_all = eval::trajectory_ate(gt, est_all, eval::Alignment::sim3);
+    s.ate_all = ate_all.error.rmse;
+    const auto rpe = eval::trajectory_rpe(gt, est_all, 1, eval::Alignment::sim3);
+    s.rpe_t = rpe.translation.rmse;
+    s.rpe_r = rpe.rotation.rmse;
+  }
+  if (est_kf.size() >= 3) s.ate_kf = eval::trajectory_ate(gt, est_kf, eval::Alignment::sim3).error.rmse;
   s.frontend_ms = 1e3 * st.timings.frontend_s / double(std::max(1, st.timings.frames));
   s.backend_ms = st.timings.backend_runs ? 1e3 * st.timings.backend_s / st.timings.backend_runs : 0.0;
   s.predict_ms = 1e3 * st.timings.predict_s / double(std::max(1, st.timings.frames));
@@ -233,17 +252,8 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
   s.status = sys.mode() == slam::Mode::relocalizing ? "lost" : (s.lost > 0 ? "relocalized" : "ok");
 
   if (!opt.out.empty()) {
-    auto open = [&](const std::string& name) {
-      std::ofstream f(opt.out + "/" + name);
-      RAYSLAM_CHECK(f.good(), "cannot write '" << opt.out << "/" << name << "' (does --out exist?)");
-      return f;
-    };
-    {
-      auto a = open("frames.tum");
-      io::write_tum(a, est_all);
-      auto b = open("keyframes.tum");
-      io::write_tum(b, est_kf);
-    }
+    io::write_tum(opt.out + "/frames.tum", est_all);
+    io::write_tum(opt.out + "/keyframes.tum", est_kf);
     const auto map = sys.dense_map();
     io::write_ply(opt.out + "/map.ply", map.points, map.rgb, map.conf, io::PlyFormat::binary);
     io::TrajectoryPlot plot;
@@ -255,22 +265,36 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
       plot.time.push_back(gt[std::size_t(pr.first)].timestamp - gt.front().timestamp);
       plot.error.push_back(ate_all.errors[k]);
     }
+    if (ate_all.association.empty()) {  // too few tracked frames to align: the ground truth alone
+      plot.title += " - lost, no estimate to align";
+      for (const auto& p : gt) plot.gt.push_back(p.T_WC.translation()), plot.est.push_back(p.T_WC.translation());
+    }
     for (const auto& k : est_kf) plot.keyframes.push_back(ate_all.alignment.act(k.T_WC.translation()));
     io::write_trajectory_svg(opt.out + "/trajectory.svg", plot);
-    auto rep = open("report.json");
-    rep << "{\n  \"trajectory\": \"" << source << "\",\n  \"frames\": " << s.frames << ",\n  \"keyframes\": "
-        << s.keyframes << ",\n  \"culled_keyframes\": " << s.culled << ",\n  \"lost_frames\": " << s.lost << ",\n  \"reloc_count\": " << s.reloc
-        << ",\n  \"loop_edges\": " << s.loops << ",\n  \"ate_kf_m\": " << (s.keyframes >= 3 ? std::to_string(s.ate_kf) : "null") << ",\n  \"ate_all_m\": "
-        << s.ate_all << ",\n  \"rpe_trans_m\": " << s.rpe_t << ",\n  \"rpe_rot_rad\": " << s.rpe_r
-        << ",\n  \"path_length_m\": " << s.path << ",\n  \"map_points\": " << map.size() << ",\n  \"edges\": [";
+    std::string edges = "[", memory = "[";
     for (std::size_t e = 0; e < st.edges.size(); ++e)
-      rep << (e ? ", " : "") << "{\"i\": " << st.edges[e].i << ", \"j\": " << st.edges[e].j << ", \"kind\": \""
-          << slam::to_string(st.edges[e].kind) << "\", \"frac_ij\": " << st.edges[e].frac_ij
-          << ", \"frac_ji\": " << st.edges[e].frac_ji << "}";
-    rep << "],\n  \"memory_curve\": [";
+      edges += (e ? ", " : "") + io::JsonObject()
+                                     .add("i", st.edges[e].i)
+                                     .add("j", st.edges[e].j)
+                                     .add("kind", slam::to_string(st.edges[e].kind))
+                                     .add("frac_ij", st.edges[e].frac_ij, 6)
+                                     .add("frac_ji", st.edges[e].frac_ji, 6)
+                                     .str();
     for (std::size_t k = 0; k < s.memory.size(); ++k)
-      rep << (k ? ", " : "") << "[" << s.memory[k][0] << ", " << s.memory[k][1] << ", " << s.memory[k][2] << "]";
-    rep << "],\n  \"status\": \"" << s.status << "\"\n}\n";
+      memory += std::string(k ? ", " : "") + "[" + io::json_number(s.memory[k][0]) + ", " +
+                io::json_number(s.memory[k][1]) + ", " + io::json_number(s.memory[k][2], 6) + "]";
+    io::JsonObject rep = counts_json(source, s);
+    rep
+        .add("ate_kf_m", s.ate_kf, 6)
+        .add("ate_all_m", s.ate_all, 6)
+        .add("rpe_trans_m", s.rpe_t, 6)
+        .add("rpe_rot_rad", s.rpe_r, 6)
+        .add("path_length_m", s.path, 6)
+        .add("map_points", map.size())
+        .raw("edges", edges + "]")
+        .raw("memory_curve", memory + "]")
+        .add("status", s.status);
+    io::write_file_atomically(opt.out + "/report.json", [&](std::ostream& f) { f << rep.pretty(); });
   }
   return s;
 }
@@ -279,24 +303,40 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
 
 int main(int argc, char** argv) {
   try {
-    const Options opt = parse(argc, argv);
+    Options opt;
+    if (!parse(argc, argv, opt)) return 0;
+    if (!opt.out.empty()) prepare_out(opt.out);
+    std::string trajectory = opt.trajectory;
+    if (trajectory.empty()) {  // the default: the shared data's fr1_xyz, or a synthetic loop where it is absent
+      trajectory = std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
+      if (!std::ifstream(trajectory).good()) {
+        std::fprintf(stderr, "rayslam-demo: %s is absent: using synthetic:loop\n", trajectory.c_str());
+        trajectory = "synthetic:loop";
+      }
+    }
+    const int n_poses = opt.frames * opt.stride;  // ≤ kMaxFramesTimesStride, checked in parse()
     std::vector<io::StampedPose> traj;
-    std::string source = opt.trajectory;
-    if (opt.trajectory == "synthetic:circuit") {
-      traj = synthetic_circuit(opt.frames * opt.stride);
+    std::string source = trajectory;
+    if (trajectory == "synthetic:circuit") {
+      traj = synthetic_circuit(n_poses);
       source = "synthetic circuit";
-    } else if (std::ifstream(opt.trajectory).good()) {
-      int dropped = 0;
-      traj = io::read_trajectory(opt.trajectory, io::trajectory_format_from_string(opt.format), io::TimestampOrder::sort_and_dedupe, &dropped);
-      if (dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", dropped);
-    } else {
-      std::fprintf(stderr, "rayslam-demo: '%s' not found, using a synthetic trajectory\n", opt.trajectory.c_str());
-      traj = synthetic_loop(opt.frames * opt.stride);
+    } else if (trajectory == "synthetic:loop") {
+      traj = synthetic_loop(n_poses);
       source = "synthetic";
+    } else {  // a file the user named: read it or fail, never replace it
+      io::TrajectoryReadOptions ro;
+      ro.format = io::trajectory_format_from_string(opt.format);
+      ro.order = io::TimestampOrder::sort_and_dedupe;
+      io::TrajectoryReadInfo info;
+      traj = io::read_trajectory(trajectory, ro, &info);
+      std::fprintf(stderr, "rayslam-demo: %s: %zu poses, format %s%s\n", trajectory.c_str(), traj.size(),
+                   io::to_string(info.format), ro.format == io::TrajectoryFormat::automatic ? " (detected)" : "");
+      if (info.dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", info.dropped);
     }
     std::vector<io::StampedPose> gt;
     for (size_t i = 0; i < traj.size() && int(gt.size()) < opt.frames; i += size_t(opt.stride)) gt.push_back(traj[i]);
-    RAYSLAM_CHECK(gt.size() >= 3, "trajectory has fewer than 3 frames at stride " << opt.stride);
+    RAYSLAM_CHECK(gt.size() >= 3, "the trajectory has " << gt.size() << " frames at stride " << opt.stride
+                                                         << " (at least 3 are needed)");
 
     std::vector<Eigen::Vector3d> centres;
     std::vector<SE3d> poses;
@@ -338,26 +378,32 @@ int main(int argc, char** argv) {
       else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
     }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    // The keyframe ATE needs 3 keyframes (Sim(3) alignment): null below that.
-    char ate_kf[32];
-    if (s.keyframes >= 3) std::snprintf(ate_kf, sizeof ate_kf, "%.6f", s.ate_kf);
-    else std::snprintf(ate_kf, sizeof ate_kf, "null");
-    std::printf("{\"trajectory\": \"%s\", \"frames\": %d, \"keyframes\": %d, \"culled_keyframes\": %d, "
-                "\"lost_frames\": %d, \"reloc_count\": %d, "
-                "\"loop_edges\": %d, \"noise\": \"%s\", \"camera\": \"%s\", \"mode\": \"%s\", \"policy\": \"%s\", "
-                "\"resolution\": \"%dx%d\", \"async\": %s, \"ate_kf_m\": %s, \"ate_all_m\": %.6f, "
-                "\"rpe_trans_m\": %.6f, \"path_length_m\": %.4f, \"frontend_ms_per_frame\": %.2f, "
-                "\"backend_ms_per_keyframe\": %.2f, \"check_ms_per_frame\": %.2f, "
-                "\"non_network_ms_per_frame\": %.2f, \"predict_ms_per_frame\": %.2f, \"upload_ms_per_frame\": %.2f, "
-                "\"wall_s\": %.2f, "
-                "\"status\": \"%s\"}\n",
-                source.c_str(), s.frames, s.keyframes, s.culled, s.lost, s.reloc, s.loops, opt.noise.c_str(), opt.camera.c_str(),
-                opt.calibrated ? "calibrated" : "ray", opt.policy.c_str(), opt.width, opt.height,
-                opt.async ? "true" : "false", ate_kf, s.ate_all, s.rpe_t, s.path, s.frontend_ms, s.backend_ms,
-                s.check_ms, s.non_network_ms, s.predict_ms, s.upload_ms, wall, s.status.c_str());
+    // Errors that could not be computed (fewer than 3 tracked frames or keyframes) are null.
+    io::JsonObject j = counts_json(source, s);
+    j
+        .add("noise", opt.noise)
+        .add("camera", opt.camera)
+        .add("mode", opt.calibrated ? "calibrated" : "ray")
+        .add("policy", opt.policy)
+        .add("resolution", std::to_string(opt.width) + "x" + std::to_string(opt.height))
+        .add("async", opt.async)
+        .fixed("ate_kf_m", s.ate_kf, 6)
+        .fixed("ate_all_m", s.ate_all, 6)
+        .fixed("rpe_trans_m", s.rpe_t, 6)
+        .fixed("path_length_m", s.path, 4)
+        .fixed("frontend_ms_per_frame", s.frontend_ms, 2)
+        .fixed("backend_ms_per_keyframe", s.backend_ms, 2)
+        .fixed("check_ms_per_frame", s.check_ms, 2)
+        .fixed("non_network_ms_per_frame", s.non_network_ms, 2)
+        .fixed("predict_ms_per_frame", s.predict_ms, 2)
+        .fixed("upload_ms_per_frame", s.upload_ms, 2)
+        .fixed("wall_s", wall, 2)
+        .add("status", s.status);
+    std::printf("%s\n", j.str().c_str());
     return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "rayslam-demo: %s\n", e.what());
+    std::printf("%s\n", io::JsonObject().add("status", "error").add("error", e.what()).str().c_str());
     return 1;
   }
 }

@@ -15,6 +15,19 @@
 
 namespace rayslam {
 
+/// The most pixels an image may have: 2²⁸ (16384 × 16384). Pixel indices are int and a pointmap has 3 floats a pixel
+/// (3·2²⁸ < 2³¹), so every index and byte count below stays exact.
+constexpr long long kMaxImagePixels = 1LL << 28;
+
+/// Checks a width × height (multiplied in 64 bits, so no product wraps) and returns the pixel count.
+inline std::size_t check_image_size(long long width, long long height, const char* what) {
+  RAYSLAM_CHECK(width > 0 && height > 0, what << ": image size must be positive, got " << width << "x" << height);
+  RAYSLAM_CHECK(width <= kMaxImagePixels && height <= kMaxImagePixels && width * height <= kMaxImagePixels,
+                what << ": image size " << width << "x" << height << " is above the limit of " << kMaxImagePixels
+                     << " pixels");
+  return std::size_t(width * height);
+}
+
 template <class T, int C>
 struct ImageView {
   using Element = T;
@@ -37,9 +50,10 @@ struct ImageView {
   RAYSLAM_HD T* at(int n) const { return at(n % width, n / width); }
   RAYSLAM_HD bool contains(int u, int v) const { return u >= 0 && v >= 0 && u < width && v < height; }
 
-  /// Throws rayslam::Error when the view is unusable: null data, non-positive size, a stride shorter than a row.
+  /// Throws rayslam::Error when the view is unusable: null data, a size that is not positive or above
+  /// kMaxImagePixels, a stride shorter than a row.
   void check(const char* name) const {
-    RAYSLAM_CHECK(width > 0 && height > 0, name << ": image size must be positive, got " << width << "x" << height);
+    check_image_size(width, height, name);
     RAYSLAM_CHECK(data != nullptr, name << ": null data");
     RAYSLAM_CHECK(row_stride >= std::ptrdiff_t(width) * C,
                   name << ": row stride " << row_stride << " is shorter than a row (" << width * C << " elements)");

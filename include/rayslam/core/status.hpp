@@ -10,6 +10,7 @@ enum class Status : int {
   diverged,
   max_iterations,
   invalid_input,
+  stalled,  ///< a step the local model predicted to lower the cost raised it: stopped short of a minimum
 };
 
 inline const char* to_string(Status s) {
@@ -20,6 +21,7 @@ inline const char* to_string(Status s) {
     case Status::diverged: return "diverged";
     case Status::max_iterations: return "max_iterations";
     case Status::invalid_input: return "invalid_input";
+    case Status::stalled: return "stalled";
   }
   return "unknown";
 }

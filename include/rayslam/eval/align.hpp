@@ -30,14 +30,21 @@ inline lie::Sim3d align(const std::vector<Eigen::Vector3d>& est, const std::vect
   me /= n;
   mg /= n;
   Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-  double var_e = 0;
+  double var_e = 0, var_g = 0;
   for (size_t k = 0; k < est.size(); ++k) {
     S += (gt[k] - mg) * (est[k] - me).transpose();
     var_e += (est[k] - me).squaredNorm();
+    var_g += (gt[k] - mg).squaredNorm();
   }
   S /= n;
   var_e /= n;
-  RAYSLAM_CHECK(var_e > 0, "align: the estimated positions are all equal");
+  var_g /= n;
+  // Positions that all agree to rounding (spread below 1e-10 of their magnitude) define no rotation or scale.
+  auto spread = [](double var, const Eigen::Vector3d& mean) { return var > 1e-20 * (1.0 + mean.squaredNorm()); };
+  RAYSLAM_CHECK(spread(var_e, me), "align: the estimated positions are all equal");
+  RAYSLAM_CHECK(!with_scale || spread(var_g, mg),
+                "align: the reference positions are all equal (a stationary ground truth): the Sim(3) scale is "
+                "undefined (align in SE(3) or not at all)");
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(S, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
   if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;

@@ -125,6 +125,7 @@ struct RpeResult {
 };
 
 /// RPE over associated pairs delta apart (in associated poses); the scale from the ATE alignment in Sim(3) mode.
+/// No pair delta apart is an Error (an empty RPE is not a perfect one).
 inline RpeResult trajectory_rpe(const std::vector<rayslam::StampedPose>& gt, const std::vector<rayslam::StampedPose>& est,
                                 int delta = 1, Alignment mode = Alignment::sim3, double max_dt = 0.02) {
   RAYSLAM_CHECK(delta >= 1, "RPE: delta must be at least 1, got " << delta);
@@ -142,6 +143,8 @@ inline RpeResult trajectory_rpe(const std::vector<rayslam::StampedPose>& gt, con
     et.push_back(D.translation().norm());
     er.push_back(D.so3().log().norm());
   }
+  RAYSLAM_CHECK(!et.empty(), "RPE: no pose pair " << delta << " apart among the " << assoc.size()
+                                                  << " associated poses (lower the delta)");
   RpeResult r;
   r.pairs = int(et.size());
   r.translation = error_stats(et);

@@ -20,6 +20,27 @@ inline std::vector<lie::SE3d> chordal_initialization(const PoseGraph& g, int anc
   RAYSLAM_CHECK(anchor >= 0 && anchor < n, "chordal_initialization: anchor " << anchor << " outside " << n << " poses");
   auto col = [&](int i) { return i < anchor ? i : i - 1; };  // unknown index, −1 for the anchor
   const int m = n - 1;
+  {  // every pose must be reached from the anchor, else the linear systems are singular
+    std::vector<int> parent(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) parent[std::size_t(i)] = i;
+    auto root = [&](int i) {
+      while (parent[std::size_t(i)] != i) i = parent[std::size_t(i)] = parent[std::size_t(parent[std::size_t(i)])];
+      return i;
+    };
+    for (const auto& e : g.edges) {
+      RAYSLAM_CHECK(e.a >= 0 && e.a < n && e.b >= 0 && e.b < n,
+                    "chordal_initialization: edge " << e.a << "-" << e.b << " outside " << n << " poses");
+      parent[std::size_t(root(e.a))] = root(e.b);
+    }
+    int components = 0, first_unreached = -1;
+    for (int i = 0; i < n; ++i) {
+      components += root(i) == i;
+      if (first_unreached < 0 && root(i) != root(anchor)) first_unreached = i;
+    }
+    RAYSLAM_CHECK(first_unreached < 0, "chordal_initialization: the graph is disconnected (" << components
+                                           << " components): pose " << first_unreached
+                                           << " is not connected to the anchor pose " << anchor);
+  }
   std::vector<lie::SE3d> out = g.initial;
   if (m == 0) return out;
   const Eigen::Matrix3d R0 = g.initial[std::size_t(anchor)].rotation_matrix();
@@ -30,10 +51,7 @@ inline std::vector<lie::SE3d> chordal_initialization(const PoseGraph& g, int anc
   {
     std::vector<Eigen::Triplet<double>> trip;
     Eigen::VectorXd rhs = Eigen::VectorXd::Zero(9 * m);
-    std::vector<int> degree(std::size_t(n), 0);
     for (const auto& e : g.edges) {
-      ++degree[std::size_t(e.a)];
-      ++degree[std::size_t(e.b)];
       const Eigen::Matrix3d Rz = e.Z.rotation_matrix();
       Eigen::Matrix<double, 9, 9> K = Eigen::Matrix<double, 9, 9>::Zero();
       for (int c = 0; c < 3; ++c)
@@ -55,9 +73,6 @@ inline std::vector<lie::SE3d> chordal_initialization(const PoseGraph& g, int anc
       if (fa && !fb) rhs.segment<9>(9 * col(e.b)) += k * K * x0;
       if (fb && !fa) rhs.segment<9>(9 * col(e.a)) += k * K.transpose() * x0;
     }
-    for (int i = 0; i < n; ++i)
-      RAYSLAM_CHECK(degree[std::size_t(i)] > 0 || i == anchor,
-                    "chordal_initialization: pose " << i << " has no edge (disconnected graph)");
     Eigen::SparseMatrix<double> H(9 * m, 9 * m);
     H.setFromTriplets(trip.begin(), trip.end());
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);

@@ -31,7 +31,7 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 struct PoseEdge {
   int a = 0, b = 0;
   lie::SE3d Z;
-  Mat6 information = Mat6::Identity();
+  Mat6 information = Mat6::Identity();        ///< Ω optimised (repaired where the file's was not positive definite)
   Mat6 sqrt_information = Mat6::Identity();  ///< S with SᵀS = Ω (S = Lᵀ of Ω = LLᵀ)
   double kappa = 1.0, tau = 1.0;             ///< SE-Sync's isotropic weights
   bool repaired = false;
@@ -76,8 +76,21 @@ inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* r
     llt.compute(om);
     *repaired = true;
   }
+  const Mat6 S = llt.matrixU();
+  RAYSLAM_CHECK(llt.info() == Eigen::Success && S.allFinite() && om.allFinite(),
+                "pose graph: information matrix too large to factorise (entries up to " << omega.cwiseAbs().maxCoeff()
+                                                                                       << ")");
   if (repaired_omega) *repaired_omega = om;
-  return llt.matrixU();
+  return S;
+}
+
+/// SE-Sync's isotropic weights τ = 3/tr(Ω_tt⁻¹), κ = 3/(2·tr(Ω_RR⁻¹)) of the edge's (repaired, positive-definite)
+/// information.
+inline void set_isotropic_weights(PoseEdge& e) {
+  const Eigen::Matrix3d Ott = e.information.topLeftCorner<3, 3>();
+  const Eigen::Matrix3d Orr = e.information.bottomRightCorner<3, 3>();
+  e.tau = 3.0 / Ott.llt().solve(Eigen::Matrix3d::Identity()).trace();
+  e.kappa = 3.0 / (2.0 * Orr.llt().solve(Eigen::Matrix3d::Identity()).trace());
 }
 
 /// D = Z⁻¹·A⁻¹·B.

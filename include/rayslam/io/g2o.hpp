@@ -4,8 +4,10 @@
 /// `EDGE_SE3:QUAT a b x y z qx qy qz qw I11 I12 … I66` (the 21 upper-triangular entries of the 6×6 information
 /// matrix, order x y z then rotation). Other tags, wrong field counts, non-numbers, non-finite values, duplicate or
 /// missing vertices throw rayslam::Error naming file:line. Quaternions are normalised; information matrices are
-/// taken as given (their factorisation is checked where they are used).
+/// kept as given in the file (PoseGraphFile) and repaired where needed in the graph (to_pose_graph).
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iomanip>
 #include <map>
@@ -15,6 +17,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/graph/pose_graph.hpp"
+#include "rayslam/io/atomic_file.hpp"
 #include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
@@ -42,7 +45,9 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
   };
   std::vector<RawEdge> raw;
   std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
+  detail::LineReader lines(in, name);
+  while (lines.next(line)) {
+    const int lineno = lines.line_number();
     if (detail::blank_or_comment(line)) continue;
     std::istringstream ls(line);
     std::string tag;
@@ -57,27 +62,26 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
       RAYSLAM_CHECK(v.size() == 8, name << ":" << lineno << ": VERTEX_SE3:QUAT needs 8 fields, got " << v.size());
       const long id = integer(v[0], "vertex id");
       RAYSLAM_CHECK(!index.count(id), name << ":" << lineno << ": duplicate vertex id " << id);
-      const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
-      RAYSLAM_CHECK(q.norm() > 1e-12, name << ":" << lineno << ": zero quaternion");
+      const std::string where = lines.where();
       index[id] = int(g.poses.size());
       g.ids.push_back(int(id));
-      g.poses.emplace_back(q, Eigen::Vector3d(v[1], v[2], v[3]));
+      g.poses.emplace_back(detail::unit_quaternion(v[7], v[4], v[5], v[6], where),
+                           detail::position(v[1], v[2], v[3], where));
     } else if (tag == "EDGE_SE3:QUAT") {
       RAYSLAM_CHECK(v.size() == 30, name << ":" << lineno << ": EDGE_SE3:QUAT needs 30 fields, got " << v.size());
       RawEdge r;
       r.a = integer(v[0], "vertex id");
       r.b = integer(v[1], "vertex id");
       r.line = lineno;
-      const Eigen::Quaterniond q(v[8], v[5], v[6], v[7]);
-      RAYSLAM_CHECK(q.norm() > 1e-12, name << ":" << lineno << ": zero quaternion");
-      r.e.Z = lie::SE3d(q, Eigen::Vector3d(v[2], v[3], v[4]));
+      const std::string where = lines.where();
+      r.e.Z = lie::SE3d(detail::unit_quaternion(v[8], v[5], v[6], v[7], where), detail::position(v[2], v[3], v[4], where));
       int k = 9;
       for (int i = 0; i < 6; ++i)
         for (int j = i; j < 6; ++j) r.e.information(i, j) = r.e.information(j, i) = v[k++];
       raw.push_back(r);
     } else {
-      RAYSLAM_CHECK(false, name << ":" << lineno << ": unsupported tag '" << tag
-                                << "' (VERTEX_SE3:QUAT and EDGE_SE3:QUAT are read)");
+      RAYSLAM_CHECK(false, name << ":" << lineno << ": unsupported tag " << quoted(tag, 40)
+                                << " (VERTEX_SE3:QUAT and EDGE_SE3:QUAT are read)");
     }
   }
   for (auto& r : raw) {
@@ -93,14 +97,18 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
 }
 
 inline PoseGraphFile read_g2o(const std::string& path) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open g2o file '" << path << "'");
+  std::ifstream f(path, std::ios::binary);
+  RAYSLAM_CHECK(f.good(), "cannot open g2o file " << quoted(path) << ": " << std::strerror(errno));
   return parse_g2o(f, path);
 }
 
+/// Writes the file's graph with `poses` for its vertices (each must be finite: what is written can be read back).
 inline void write_g2o(std::ostream& out, const PoseGraphFile& g, const std::vector<lie::SE3d>& poses) {
   RAYSLAM_CHECK(poses.size() == g.poses.size(), "write_g2o: " << poses.size() << " poses for " << g.poses.size()
                                                              << " vertices");
+  for (std::size_t i = 0; i < poses.size(); ++i)
+    RAYSLAM_CHECK(poses[i].translation().allFinite() && poses[i].quaternion().coeffs().allFinite(),
+                  "write_g2o: pose of vertex " << g.ids[i] << " is not finite");
   out << std::setprecision(17);
   for (size_t i = 0; i < poses.size(); ++i) {
     const auto t = poses[i].translation();
@@ -119,6 +127,11 @@ inline void write_g2o(std::ostream& out, const PoseGraphFile& g, const std::vect
   }
 }
 
+/// Writes a g2o file atomically (complete or untouched; write errors are an Error naming the file).
+inline void write_g2o(const std::string& path, const PoseGraphFile& g, const std::vector<lie::SE3d>& poses) {
+  write_file_atomically(path, [&](std::ostream& out) { write_g2o(out, g, poses); });
+}
+
 /// The pose graph of a parsed file: information matrices repaired where needed (graph::sqrt_information) and
 /// SE-Sync's isotropic weights computed.
 inline graph::PoseGraph to_pose_graph(const PoseGraphFile& f) {
@@ -129,14 +142,10 @@ inline graph::PoseGraph to_pose_graph(const PoseGraphFile& f) {
     pe.a = e.a;
     pe.b = e.b;
     pe.Z = e.Z;
-    pe.information = e.information;
-    pe.sqrt_information = graph::sqrt_information(e.information, nullptr, &pe.repaired);
+    // The costs reported (χ², SE-Sync) use the information the solver optimises: the repaired one.
+    pe.sqrt_information = graph::sqrt_information(e.information, &pe.information, &pe.repaired);
     g.num_repaired += pe.repaired;
-    const Eigen::Matrix3d Ott = 0.5 * (e.information.topLeftCorner<3, 3>() + e.information.topLeftCorner<3, 3>().transpose());
-    const Eigen::Matrix3d Orr =
-        0.5 * (e.information.bottomRightCorner<3, 3>() + e.information.bottomRightCorner<3, 3>().transpose());
-    pe.tau = 3.0 / Ott.inverse().trace();
-    pe.kappa = 3.0 / (2.0 * Orr.inverse().trace());
+    graph::set_isotropic_weights(pe);
     g.edges.push_back(pe);
   }
   return g;

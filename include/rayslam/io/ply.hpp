@@ -8,13 +8,13 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <fstream>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/io/atomic_file.hpp"
 
 namespace rayslam {
 namespace io {
@@ -55,8 +55,8 @@ inline void write_ply(const std::string& path, const std::vector<Eigen::Vector3f
   RAYSLAM_CHECK(conf.empty() || conf.size() == points.size(),
                 "write_ply: " << conf.size() << " confidences for " << points.size() << " points");
   const std::vector<Eigen::Vector3f> colours = !rgb.empty() ? rgb : confidence_colours(conf);
-  std::ofstream f(path, std::ios::binary);
-  RAYSLAM_CHECK(f.good(), "write_ply: cannot open '" << path << "' for writing");
+  AtomicFile file(path, std::ios::binary);
+  std::ostream& f = file.stream();
   f << "ply\nformat " << (format == PlyFormat::binary ? "binary_little_endian" : "ascii") << " 1.0\n"
     << "comment written by rayslam\nelement vertex " << points.size() << "\n"
     << "property float x\nproperty float y\nproperty float z\n"
@@ -85,7 +85,7 @@ inline void write_ply(const std::string& path, const std::vector<Eigen::Vector3f
       if (!conf.empty()) f.write(reinterpret_cast<const char*>(&conf[k]), sizeof(float));
     }
   }
-  RAYSLAM_CHECK(f.good(), "write_ply: writing '" << path << "' failed");
+  file.commit();
 }
 
 }  // namespace io

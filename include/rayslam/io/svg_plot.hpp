@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/io/atomic_file.hpp"
 
 namespace rayslam {
 namespace io {
@@ -23,11 +24,27 @@ struct TrajectoryPlot {
   std::vector<Eigen::Vector3d> keyframes; ///< aligned keyframe positions (optional)
 };
 
+/// `s` with XML's five special characters escaped (titles carry file names).
+inline std::string xml_escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '&': out += "&amp;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&apos;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
 inline void write_trajectory_svg(const std::string& path, const TrajectoryPlot& p) {
   RAYSLAM_CHECK(p.gt.size() == p.est.size() && p.time.size() == p.error.size(),
                 "write_trajectory_svg: mismatched series");
-  std::ofstream f(path);
-  RAYSLAM_CHECK(f.good(), "write_trajectory_svg: cannot open '" << path << "' for writing");
+  AtomicFile file(path);
+  std::ostream& f = file.stream();
   const double W = 720, Htop = 520, Hbot = 220, M = 50;
   // Axes of largest ground-truth extent.
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e300), hi = Eigen::Vector3d::Constant(-1e300);
@@ -52,7 +69,7 @@ inline void write_trajectory_svg(const std::string& path, const TrajectoryPlot& 
   char buf[256];
   f << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << Htop + Hbot
     << "\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  f << "<text x=\"" << M << "\" y=\"24\" font-size=\"15\">" << p.title << "</text>\n";
+  f << "<text x=\"" << M << "\" y=\"24\" font-size=\"15\">" << xml_escape(p.title) << "</text>\n";
   std::snprintf(buf, sizeof buf, "<text x=\"%g\" y=\"%g\">top view: %c (right) / %c (up), %.3g m across</text>\n", M,
                 Htop - 14, axis[a], axis[b], span);
   f << buf;
@@ -87,7 +104,7 @@ inline void write_trajectory_svg(const std::string& path, const TrajectoryPlot& 
   std::snprintf(buf, sizeof buf, "<text x=\"%g\" y=\"%g\">position error over time (max %.3g m, %.3g s)</text>\n", M,
                 y1 - 4, emax, tmax - tmin);
   f << buf << "</svg>\n";
-  RAYSLAM_CHECK(f.good(), "write_trajectory_svg: writing '" << path << "' failed");
+  file.commit();
 }
 
 }  // namespace io

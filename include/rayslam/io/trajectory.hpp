@@ -11,8 +11,11 @@
 /// Malformed lines throw rayslam::Error with file:line; rotations are normalised / projected, never rejected for
 /// being slightly off.
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <fstream>
+#include <iomanip>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -35,6 +38,33 @@ inline TrajectoryFormat trajectory_format_from_string(const std::string& f) {
   throw Error("trajectory format must be auto, tum, euroc, kitti or index, got '" + f + "'");
 }
 
+/// How read_trajectory / parse_trajectory read: the format (automatic: detected from the first data line and the
+/// header comment above it), the timestamp order, KITTI's optional times file, and the most poses accepted (more
+/// is an Error before memory runs out: ≈ 64 bytes a pose).
+struct TrajectoryReadOptions {
+  TrajectoryFormat format = TrajectoryFormat::automatic;
+  TimestampOrder order = TimestampOrder::strict;
+  std::string kitti_times;            ///< KITTI: a file of one timestamp per pose (empty: the index)
+  std::size_t max_poses = 20000000;
+};
+
+/// What a read found: the format used (the detected one under automatic) and the duplicates dropped.
+struct TrajectoryReadInfo {
+  TrajectoryFormat format = TrajectoryFormat::tum;
+  int dropped = 0;
+};
+
+inline const char* to_string(TrajectoryFormat f) {
+  switch (f) {
+    case TrajectoryFormat::automatic: return "auto";
+    case TrajectoryFormat::tum: return "tum";
+    case TrajectoryFormat::euroc: return "euroc";
+    case TrajectoryFormat::kitti: return "kitti";
+    case TrajectoryFormat::index: return "index";
+  }
+  return "unknown";
+}
+
 namespace detail {
 /// Numbers of one line, commas treated as spaces (EuRoC's csv).
 inline std::vector<double> numbers(std::string line, const std::string& where) {
@@ -43,89 +73,141 @@ inline std::vector<double> numbers(std::string line, const std::string& where) {
   return parse_numbers(line, where);
 }
 inline bool skip(const std::string& line) { return blank_or_comment(line, "#%"); }
-/// fn(numbers, "name:line") for every data line of a text stream (comments and blank lines skipped).
-template <class Fn>
-void for_each_data_line(std::istream& in, const std::string& name, Fn&& fn) {
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
-    if (skip(line)) continue;
-    const std::string where = name + ":" + std::to_string(lineno);
-    fn(numbers(line, where), where);
-  }
+
+inline StampedPose euroc_pose(const std::vector<double>& v, const std::string& where) {
+  RAYSLAM_CHECK(v.size() >= 8, where << ": expected at least 8 fields (t[ns] px py pz qw qx qy qz), got " << v.size());
+  return {v[0] * 1e-9, lie::SE3d(unit_quaternion(v[4], v[5], v[6], v[7], where), position(v[1], v[2], v[3], where))};
 }
-/// The same over a file.
-template <class Fn>
-void for_each_data_line(const std::string& path, Fn&& fn) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
-  for_each_data_line(f, path, std::forward<Fn>(fn));
+inline StampedPose index_pose(const std::vector<double>& v, std::size_t index, const std::string& where) {
+  RAYSLAM_CHECK(v.size() == 7, where << ": expected 7 fields (tx ty tz qx qy qz qw), got " << v.size());
+  return {double(index), lie::SE3d(unit_quaternion(v[6], v[3], v[4], v[5], where), position(v[0], v[1], v[2], where))};
+}
+inline StampedPose kitti_pose(const std::vector<double>& v, double stamp, const std::string& where) {
+  RAYSLAM_CHECK(v.size() == 12, where << ": expected 12 fields (row-major 3x4 [R|t]), got " << v.size());
+  Eigen::Matrix<double, 3, 4> m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) m(r, c) = v[std::size_t(4 * r + c)];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c)
+      RAYSLAM_CHECK(std::abs(m(r, c)) <= 1e3, where << ": rotation entry " << m(r, c) << " is not a rotation's");
+  position(m(0, 3), m(1, 3), m(2, 3), where);
+  return {stamp, lie::SE3d::from_matrix(m)};
+}
+
+/// The format a header comment names: EuRoC's columns ("[ns]", "q_RS_w") or TUM's ("tx ty tz qx qy qz qw").
+inline TrajectoryFormat format_from_header(const std::string& comment) {
+  if (comment.find("[ns]") != std::string::npos || comment.find("q_RS_w") != std::string::npos)
+    return TrajectoryFormat::euroc;
+  if (comment.find("qx qy qz qw") != std::string::npos) return TrajectoryFormat::tum;
+  return TrajectoryFormat::automatic;
+}
+
+/// The format of the first data line `v` (`header`: what the comments above it named). A nanosecond-size first field
+/// with exactly 8 fields is either EuRoC (qw first) or TUM with nanosecond stamps: without a header saying which,
+/// that guess is refused.
+inline TrajectoryFormat detect_from_line(const std::vector<double>& v, TrajectoryFormat header, const std::string& where) {
+  if (v.size() == 12) return TrajectoryFormat::kitti;
+  if (v.size() == 7) return TrajectoryFormat::index;
+  if (v.size() > 8 && v[0] > 1e12) return TrajectoryFormat::euroc;
+  if (v.size() == 8) {
+    if (header != TrajectoryFormat::automatic) return header;
+    RAYSLAM_CHECK(v[0] <= 1e12, where << ": 8 fields with a nanosecond-size timestamp: EuRoC (qw first) or TUM "
+                                         "with nanosecond stamps (qw last)? Name the format (--format euroc|tum)");
+    return TrajectoryFormat::tum;
+  }
+  RAYSLAM_CHECK(false, where << ": cannot tell the trajectory format from " << v.size()
+                             << " fields (TUM 8, EuRoC >= 8, KITTI 12, index 7)");
+  return TrajectoryFormat::tum;
+}
+
+/// Parses one stream, read once, in `fmt` (automatic: detected at the first data line).
+inline std::vector<StampedPose> parse_any(std::istream& in, const std::string& name, TrajectoryFormat fmt,
+                                          std::size_t max_poses, const std::vector<double>& times,
+                                          const std::string& times_name, TrajectoryFormat* used) {
+  std::vector<StampedPose> out;
+  LineReader lines(in, name);
+  std::string line;
+  TrajectoryFormat header = TrajectoryFormat::automatic;
+  while (lines.next(line)) {
+    if (skip(line)) {
+      if (out.empty() && fmt == TrajectoryFormat::automatic && header == TrajectoryFormat::automatic)
+        header = format_from_header(line);
+      continue;
+    }
+    const std::string where = lines.where();
+    const std::vector<double> v = numbers(line, where);
+    if (fmt == TrajectoryFormat::automatic) fmt = detect_from_line(v, header, where);
+    RAYSLAM_CHECK(out.size() < max_poses, where << ": more than " << max_poses
+                                                << " poses (TrajectoryReadOptions::max_poses)");
+    switch (fmt) {
+      case TrajectoryFormat::euroc: out.push_back(euroc_pose(v, where)); break;
+      case TrajectoryFormat::index: out.push_back(index_pose(v, out.size(), where)); break;
+      case TrajectoryFormat::kitti:
+        RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
+                      where << ": more poses than timestamps in '" << times_name << "'");
+        out.push_back(kitti_pose(v, times.empty() ? double(out.size()) : times[out.size()], where));
+        break;
+      default: out.push_back(tum_pose(v, where)); break;
+    }
+  }
+  if (used) *used = fmt;
+  return out;
+}
+
+inline std::ifstream open_trajectory(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  RAYSLAM_CHECK(f.good(), "cannot open trajectory file " << quoted(path) << ": " << std::strerror(errno));
+  return f;
+}
+
+/// One timestamp per data line.
+inline std::vector<double> read_times(const std::string& path) {
+  std::vector<double> times;
+  std::ifstream f = open_trajectory(path);
+  LineReader lines(f, path);
+  std::string line;
+  while (lines.next(line)) {
+    if (skip(line)) continue;
+    const auto v = numbers(line, lines.where());
+    RAYSLAM_CHECK(v.size() == 1, lines.where() << ": expected one timestamp");
+    times.push_back(v[0]);
+  }
+  return times;
 }
 }  // namespace detail
 
 /// EuRoC text from a stream (`name` for messages); read_euroc opens a file.
 inline std::vector<StampedPose> parse_euroc(std::istream& in, const std::string& name) {
-  std::vector<StampedPose> out;
-  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
-    RAYSLAM_CHECK(v.size() >= 8, where << ": expected at least 8 fields (t[ns] px py pz qw qx qy qz), got " << v.size());
-    const Eigen::Quaterniond q(v[4], v[5], v[6], v[7]);
-    RAYSLAM_CHECK(q.norm() > 1e-12, where << ": zero quaternion");
-    out.push_back({v[0] * 1e-9, lie::SE3d(q, Eigen::Vector3d(v[1], v[2], v[3]))});
-  });
-  return out;
+  return detail::parse_any(in, name, TrajectoryFormat::euroc, TrajectoryReadOptions{}.max_poses, {}, "", nullptr);
 }
 inline std::vector<StampedPose> read_euroc(const std::string& path) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  std::ifstream f = detail::open_trajectory(path);
   return parse_euroc(f, path);
 }
 
 /// KITTI poses from a stream; `times` (optional) gives one timestamp per pose, else the index is used.
 inline std::vector<StampedPose> parse_kitti(std::istream& in, const std::string& name,
                                             const std::vector<double>& times = {}, const std::string& times_name = "") {
-  std::vector<StampedPose> out;
-  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
-    RAYSLAM_CHECK(v.size() == 12, where << ": expected 12 fields (row-major 3x4 [R|t]), got " << v.size());
-    RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
-                  where << ": more poses than timestamps in '" << times_name << "'");
-    Eigen::Matrix<double, 3, 4> m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) m(r, c) = v[std::size_t(4 * r + c)];
-    out.push_back({times.empty() ? double(out.size()) : times[out.size()], lie::SE3d::from_matrix(m)});
-  });
-  return out;
+  return detail::parse_any(in, name, TrajectoryFormat::kitti, TrajectoryReadOptions{}.max_poses, times, times_name,
+                           nullptr);
 }
 
 inline std::vector<StampedPose> read_kitti(const std::string& path, const std::string& times_path = "") {
-  std::vector<double> times;
-  if (!times_path.empty()) {
-    detail::for_each_data_line(times_path, [&](const std::vector<double>& v, const std::string& where) {
-      RAYSLAM_CHECK(v.size() == 1, where << ": expected one timestamp");
-      times.push_back(v[0]);
-    });
-  }
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  const std::vector<double> times = times_path.empty() ? std::vector<double>{} : detail::read_times(times_path);
+  std::ifstream f = detail::open_trajectory(path);
   return parse_kitti(f, path, times, times_path);
 }
 
 inline std::vector<StampedPose> parse_index_stamped(std::istream& in, const std::string& name) {
-  std::vector<StampedPose> out;
-  detail::for_each_data_line(in, name, [&](const std::vector<double>& v, const std::string& where) {
-    RAYSLAM_CHECK(v.size() == 7, where << ": expected 7 fields (tx ty tz qx qy qz qw), got " << v.size());
-    const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
-    RAYSLAM_CHECK(q.norm() > 1e-12, where << ": zero quaternion");
-    out.push_back({double(out.size()), lie::SE3d(q, Eigen::Vector3d(v[0], v[1], v[2]))});
-  });
-  return out;
+  return detail::parse_any(in, name, TrajectoryFormat::index, TrajectoryReadOptions{}.max_poses, {}, "", nullptr);
 }
 inline std::vector<StampedPose> read_index_stamped(const std::string& path) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  std::ifstream f = detail::open_trajectory(path);
   return parse_index_stamped(f, path);
 }
 
 /// Checks (strict) or restores (sort_and_dedupe) strictly increasing timestamps; returns how many poses were dropped
-/// as duplicates. `name` is used in messages (the pose index counts data lines from 0).
+/// as duplicates. `name` is used in messages (the pose index counts data lines from 0; stamps printed to the ns).
 inline int check_timestamps(std::vector<StampedPose>& traj, const std::string& name, TimestampOrder order) {
   if (order == TimestampOrder::as_is) return 0;
   for (std::size_t k = 0; k < traj.size(); ++k)
@@ -133,11 +215,12 @@ inline int check_timestamps(std::vector<StampedPose>& traj, const std::string& n
   if (order == TimestampOrder::strict) {
     for (std::size_t k = 1; k < traj.size(); ++k) {
       RAYSLAM_CHECK(traj[k].timestamp != traj[k - 1].timestamp,
-                    name << ": pose " << k << " repeats timestamp " << traj[k].timestamp
-                         << " (use TimestampOrder::sort_and_dedupe to drop duplicates)");
+                    name << ": pose " << k << " repeats timestamp " << std::fixed << std::setprecision(9)
+                         << traj[k].timestamp << " (use TimestampOrder::sort_and_dedupe to drop duplicates)");
       RAYSLAM_CHECK(traj[k].timestamp > traj[k - 1].timestamp,
-                    name << ": pose " << k << " has timestamp " << traj[k].timestamp << " before the previous "
-                         << traj[k - 1].timestamp << " (use TimestampOrder::sort_and_dedupe to sort)");
+                    name << ": pose " << k << " has timestamp " << std::fixed << std::setprecision(9)
+                         << traj[k].timestamp << " before the previous " << traj[k - 1].timestamp
+                         << " (use TimestampOrder::sort_and_dedupe to sort)");
     }
     return 0;
   }
@@ -152,41 +235,55 @@ inline int check_timestamps(std::vector<StampedPose>& traj, const std::string& n
   return dropped;
 }
 
-/// Guesses the format from the first data line: 12 numbers → KITTI, a first number > 1e12 (nanoseconds) → EuRoC,
-/// 8 numbers → TUM, 7 → index-stamped.
+/// Any supported format from a stream, read once (pipes and FIFOs included); the timestamps are then checked or
+/// restored as `opt.order` says, and no pose is an error. `info` (optional) receives the format used and the
+/// duplicates dropped.
+inline std::vector<StampedPose> parse_trajectory(std::istream& in, const std::string& name,
+                                                 const TrajectoryReadOptions& opt, TrajectoryReadInfo* info = nullptr) {
+  const std::vector<double> times =
+      opt.kitti_times.empty() ? std::vector<double>{} : detail::read_times(opt.kitti_times);
+  TrajectoryFormat used = opt.format;
+  std::vector<StampedPose> t = detail::parse_any(in, name, opt.format, opt.max_poses, times, opt.kitti_times, &used);
+  RAYSLAM_CHECK(!t.empty(), quoted(name) << " holds no poses");
+  const int d = check_timestamps(t, name, opt.order);
+  if (info) *info = {used, d};
+  return t;
+}
+
+inline std::vector<StampedPose> read_trajectory(const std::string& path, const TrajectoryReadOptions& opt,
+                                                TrajectoryReadInfo* info = nullptr) {
+  std::ifstream f = detail::open_trajectory(path);
+  return parse_trajectory(f, path, opt, info);
+}
+
+/// The format of a file's first data line (opens the file; prefer read_trajectory's info, which reads once).
 inline TrajectoryFormat detect_format(const std::string& path) {
-  std::ifstream f(path);
-  RAYSLAM_CHECK(f.good(), "cannot open trajectory file '" << path << "'");
+  std::ifstream f = detail::open_trajectory(path);
+  detail::LineReader lines(f, path);
   std::string line;
-  for (int lineno = 1; std::getline(f, line); ++lineno) {
-    if (detail::skip(line)) continue;
-    const auto v = detail::numbers(line, path + ":" + std::to_string(lineno));
-    if (v.size() == 12) return TrajectoryFormat::kitti;
-    if (v.size() >= 8 && v[0] > 1e12) return TrajectoryFormat::euroc;
-    if (v.size() == 8) return TrajectoryFormat::tum;
-    if (v.size() == 7) return TrajectoryFormat::index;
-    RAYSLAM_CHECK(false, path << ":" << lineno << ": cannot tell the trajectory format from " << v.size() << " fields");
+  TrajectoryFormat header = TrajectoryFormat::automatic;
+  while (lines.next(line)) {
+    if (detail::skip(line)) {
+      if (header == TrajectoryFormat::automatic) header = detail::format_from_header(line);
+      continue;
+    }
+    return detail::detect_from_line(detail::numbers(line, lines.where()), header, lines.where());
   }
-  RAYSLAM_CHECK(false, "'" << path << "' holds no poses");
+  RAYSLAM_CHECK(false, quoted(path) << " holds no poses");
   return TrajectoryFormat::tum;
 }
 
-/// Reads any supported format; the timestamps are then checked or restored as `order` says, and an empty file is an
-/// error. `dropped` (optional) receives the number of duplicate stamps removed by sort_and_dedupe.
+/// Reads any supported format (see TrajectoryReadOptions); `dropped` (optional) receives the number of duplicate
+/// stamps removed by sort_and_dedupe.
 inline std::vector<StampedPose> read_trajectory(const std::string& path,
                                                 TrajectoryFormat fmt = TrajectoryFormat::automatic,
                                                 TimestampOrder order = TimestampOrder::strict, int* dropped = nullptr) {
-  if (fmt == TrajectoryFormat::automatic) fmt = detect_format(path);
-  std::vector<StampedPose> t;
-  switch (fmt) {
-    case TrajectoryFormat::euroc: t = read_euroc(path); break;
-    case TrajectoryFormat::kitti: t = read_kitti(path); break;
-    case TrajectoryFormat::index: t = read_index_stamped(path); break;
-    default: t = read_tum(path); break;
-  }
-  RAYSLAM_CHECK(!t.empty(), "'" << path << "' holds no poses");
-  const int d = check_timestamps(t, path, order);
-  if (dropped) *dropped = d;
+  TrajectoryReadOptions opt;
+  opt.format = fmt;
+  opt.order = order;
+  TrajectoryReadInfo info;
+  auto t = read_trajectory(path, opt, &info);
+  if (dropped) *dropped = info.dropped;
   return t;
 }
 

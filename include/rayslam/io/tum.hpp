@@ -5,6 +5,7 @@
 /// normalised (a zero or non-finite one is an error).
 #include <cmath>
 #include <fstream>
+#include <istream>
 #include <iomanip>
 #include <sstream>
 #include <string>
@@ -12,6 +13,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/data/stamped_pose.hpp"
+#include "rayslam/io/atomic_file.hpp"
 #include "rayslam/io/text.hpp"
 #include "rayslam/lie/se3.hpp"
 
@@ -20,21 +22,22 @@ namespace io {
 
 
 
-/// Parses TUM text from a stream; `name` is used in error messages.
+namespace detail {
+/// One TUM data line (8 fields) as a pose.
+inline StampedPose tum_pose(const std::vector<double>& v, const std::string& where) {
+  RAYSLAM_CHECK(v.size() == 8, where << ": expected 8 fields (timestamp tx ty tz qx qy qz qw), got " << v.size());
+  return {v[0], lie::SE3d(unit_quaternion(v[7], v[4], v[5], v[6], where), position(v[1], v[2], v[3], where))};
+}
+}  // namespace detail
+
+/// Parses TUM text from a stream (read once); `name` is used in error messages.
 inline std::vector<StampedPose> parse_tum(std::istream& in, const std::string& name) {
   std::vector<StampedPose> out;
+  detail::LineReader lines(in, name);
   std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
+  while (lines.next(line)) {
     if (detail::blank_or_comment(line)) continue;
-    const std::string where = name + ":" + std::to_string(lineno);
-    const std::vector<double> v = detail::parse_numbers(line, where);
-    RAYSLAM_CHECK(v.size() == 8, where << ": expected 8 fields (timestamp tx ty tz qx qy qz qw), got " << v.size());
-    const double qn = std::sqrt(v[4] * v[4] + v[5] * v[5] + v[6] * v[6] + v[7] * v[7]);
-    RAYSLAM_CHECK(qn > 1e-12, where << ": zero quaternion");
-    StampedPose p;
-    p.timestamp = v[0];
-    p.T_WC = lie::SE3d(Eigen::Quaterniond(v[7], v[4], v[5], v[6]), Eigen::Vector3d(v[1], v[2], v[3]));
-    out.push_back(p);
+    out.push_back(detail::tum_pose(detail::parse_numbers(line, lines.where()), lines.where()));
   }
   return out;
 }
@@ -45,6 +48,7 @@ inline std::vector<StampedPose> read_tum(const std::string& path) {
   return parse_tum(f, path);
 }
 
+/// Writes TUM text; the stream's error state is the caller's to check (AtomicFile does).
 inline void write_tum(std::ostream& out, const std::vector<StampedPose>& poses) {
   out << std::setprecision(9) << std::fixed;
   for (const auto& p : poses) {
@@ -53,6 +57,11 @@ inline void write_tum(std::ostream& out, const std::vector<StampedPose>& poses) 
     out << std::setprecision(6) << p.timestamp << std::setprecision(9) << ' ' << t.x() << ' ' << t.y() << ' ' << t.z()
         << ' ' << q.x() << ' ' << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
   }
+}
+
+/// Writes a TUM file atomically (complete or untouched; write errors are an Error naming the file).
+inline void write_tum(const std::string& path, const std::vector<StampedPose>& poses) {
+  write_file_atomically(path, [&](std::ostream& out) { write_tum(out, poses); });
 }
 
 }  // namespace io

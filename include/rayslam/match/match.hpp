@@ -10,6 +10,7 @@
 ///  4. valid = converged ∧ X11[p], X21_n finite ∧ ‖X11[p] − X21_n‖ < dist_thresh, tested at the final pixel (the
 ///     reference tests before refinement and never re-checks).
 /// seq and par give identical outputs (each pixel is independent).
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -84,6 +85,10 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
   X21.check("match: X21", X11.width, X11.height);
   RAYSLAM_CHECK(prm.max_iter >= 0 && prm.radius >= 0 && prm.dilation_max >= 0,
                 "match: max_iter, radius and dilation_max must be non-negative");
+  RAYSLAM_CHECK(prm.lambda_init > 0 && std::isfinite(prm.lambda_init) && prm.convergence_thresh >= 0 &&
+                    std::isfinite(prm.convergence_thresh) && prm.dist_thresh > 0 && prm.keep_projective_within >= 0,
+                "match: lambda_init must be positive and finite, convergence_thresh non-negative and finite, "
+                "dist_thresh positive (not NaN) and keep_projective_within non-negative");
   RAYSLAM_CHECK(idx_out && valid_out, "match: null output buffer");
   const bool refine = prm.dilation_max > 0 && D11.data && D21.data;
   if (refine) {

@@ -139,7 +139,7 @@ class System {
   using Image = typename TimedPredictor<Predictor>::Image;
 
   static SystemConfig checked(SystemConfig cfg) {
-    RAYSLAM_CHECK(cfg.width >= 1 && cfg.height >= 1, "System: image size " << cfg.width << "x" << cfg.height);
+    check_image_size(cfg.width, cfg.height, "System");
     RAYSLAM_CHECK(cfg.retrieval_k >= 0 && cfg.feature_stride >= 0 && cfg.max_features >= 0,
                   "System: retrieval_k, feature_stride and max_features must be non-negative");
     if (cfg.feature_stride == 0) cfg.feature_stride = std::max(1, cfg.width / 32);

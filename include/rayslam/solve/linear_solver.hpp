@@ -150,7 +150,10 @@ class LinearSolver {
 #ifdef RAYSLAM_HAS_CHOLMOD
   /// AMD alone: on pose graphs it gives the cheapest factorisation (sphere2500: 99 ms against 109 ms for CHOLMOD's
   /// default choice and 131 ms with METIS, single-thread OpenBLAS) and the fastest analysis.
+  /// Also silences CHOLMOD's own printing (its warnings went to stdout): a failed factorisation is reported by
+  /// factorize()'s return value, and stdout belongs to the caller.
   static void amd_only(cholmod_common& c) {
+    c.print = 0;
     c.nmethods = 1;
     c.method[0].ordering = CHOLMOD_AMD;
   }

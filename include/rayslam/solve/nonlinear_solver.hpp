@@ -9,13 +9,21 @@
 ///  * Gauss–Newton (λ = 0). `monotone` (the default) rejects a step that raises F and stops there, keeping the
 ///    linearisation at the returned state. Without it every step is taken, as in MASt3R-SLAM's backend, and the
 ///    state is not re-linearised after the last step (final_cost is then the cost at the last linearisation point).
+///  * automatic: monotone Gauss–Newton steps (cheap: no trial cost, quadratic convergence near the optimum) until one
+///    fails — a non-finite step, or a rejected step that was predicted to help (see stalled below) — then
+///    Levenberg–Marquardt from that point on, so a far start neither stops early nor costs LM's extra iterations
+///    where Gauss–Newton suffices. A singular H (an ungauged component) is still Status::singular.
 ///  * Levenberg–Marquardt, a trust-region method: D = max(diag H, 10⁻⁶), gain ratio ϱ = (F − F′)/(−gᵀδ − ½δᵀHδ),
 ///    λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen 1999).
 /// Stop rules: the relative decrease (F_old − F)/F_old below `relative_decrease` (Ceres's function_tolerance), the
-/// step norm below `step_norm`, the iteration cap (Status::max_iterations), and for Gauss–Newton the decrease the
-/// next step would bring, ½gᵀH⁻¹g, below the relative tolerance. A failed factorisation is Status::singular for
-/// Gauss–Newton and more damping for Levenberg–Marquardt, never a silent zero step; a non-finite step is
-/// Status::diverged for Gauss–Newton.
+/// step norm below `step_norm`, the iteration cap (Status::max_iterations, also for max_iterations = 0), and for
+/// Gauss–Newton the decrease the next step would bring, ½gᵀH⁻¹g, below the relative tolerance. A failed factorisation
+/// is Status::singular for Gauss–Newton and more damping for Levenberg–Marquardt, never a silent zero step; a
+/// non-finite step is Status::diverged for Gauss–Newton. A run that ends on a rejected step whose predicted decrease
+/// (the quadratic model's −gᵀδ − ½δᵀHδ) was above the relative tolerance of F (at least 10⁻¹⁰: rounding) plus 10⁻¹⁴
+/// of the initial cost (rounding at a zero-residual optimum) stopped short of a minimum:
+/// Status::stalled, however many steps were accepted before. A non-finite cost at the start is Status::invalid_input
+/// with no iteration. Status::ok therefore means a stop rule of convergence fired.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -31,9 +39,20 @@
 namespace rayslam {
 namespace solve {
 
-enum class Method { gauss_newton, levenberg_marquardt };
+enum class Method {
+  gauss_newton,
+  levenberg_marquardt,
+  automatic,  ///< Gauss–Newton (monotone) while its steps succeed, Levenberg–Marquardt from the first failed one
+};
 
-inline const char* to_string(Method m) { return m == Method::gauss_newton ? "gauss_newton" : "levenberg_marquardt"; }
+inline const char* to_string(Method m) {
+  switch (m) {
+    case Method::gauss_newton: return "gauss_newton";
+    case Method::levenberg_marquardt: return "levenberg_marquardt";
+    case Method::automatic: return "automatic";
+  }
+  return "unknown";
+}
 
 struct SolverOptions {
   Method method = Method::gauss_newton;
@@ -84,12 +103,24 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
     res.initial_cost = res.final_cost = problem.cost(x);
     return res;
   }
-  const bool lm = opt.method == Method::levenberg_marquardt;
+  bool lm = opt.method == Method::levenberg_marquardt;
+  const bool fallback = opt.method == Method::automatic;  // Gauss–Newton until a step fails, then LM
   double F = problem.linearize(x, sys);
+  res.initial_cost = res.final_cost = F;
+  if (!std::isfinite(F)) {  // a NaN or infinite start: nothing can be decided from it
+    res.status = Status::invalid_input;
+    return res;
+  }
   solver.analyze(sys);
-  res.initial_cost = F;
+  // A rejected step whose predicted decrease is significant means the run stopped short of a minimum; "significant":
+  // above the relative tolerance (at least 10⁻¹⁰, where cost comparisons drown in rounding) of the current cost plus
+  // 10⁻¹⁴ of the initial one (a zero-residual optimum has F ≈ 0, where any prediction exceeds a relative tolerance).
+  auto stalled = [&](double predicted) {
+    return predicted > std::max(opt.relative_decrease, 1e-10) * F + 1e-14 * res.initial_cost;
+  };
   double lambda = opt.lambda_init, nu = 2.0;
-  for (int it = 0; it < opt.max_iterations; ++it) {
+  int it = 0;
+  for (; it < opt.max_iterations; ++it) {
     IterationStats st;
     st.iteration = it + 1;
     const auto t0 = clock::now();
@@ -101,6 +132,12 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
     if (lm) sys.undo_damping(old_diag);
     st.solve_s = seconds(t0);
     if (!ok || !dx.allFinite()) {
+      if (!lm && fallback && ok) {  // a non-finite step: LM from here (a singular H stays Status::singular)
+        lm = true;
+        st.accepted = false;
+        res.log.push_back(st);
+        continue;
+      }
       if (!lm) {
         res.status = ok ? Status::diverged : Status::singular;
         break;
@@ -114,7 +151,7 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
     }
     st.step = dx.norm();
     const auto t1 = clock::now();
-    if (!lm && !opt.monotone) {  // every step is taken; linearise again only when another iteration follows
+    if (!lm && !fallback && !opt.monotone) {  // every step is taken; linearise again only when another iteration follows
       problem.retract(x, dx, sys);
       res.iterations = it + 1;
       const bool last = st.step < opt.step_norm || it + 1 == opt.max_iterations;
@@ -132,8 +169,10 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       const double Fn = lm ? problem.cost(xn) : problem.linearize(xn, sys);
       bool accept = std::isfinite(Fn) && (lm || Fn <= F);  // GN: a step that raises the cost ends the run
       if (!lm && !accept) problem.linearize(x, sys);        // keep H (covariances) at the returned state
+      // The quadratic model's decrease at x (for Gauss–Newton only needed when the step is rejected, sys then
+      // holding the linearisation at x again).
+      const double pred = lm || !accept ? -sys.g().dot(dx) - 0.5 * dx.dot(sys.multiply(dx)) : 0.0;
       if (lm) {
-        const double pred = -sys.g().dot(dx) - 0.5 * dx.dot(sys.multiply(dx));  // the quadratic model's decrease
         const double gain = pred > 0 ? (F - Fn) / pred : -1.0;
         accept = accept && gain > 0;
         if (accept) {
@@ -162,12 +201,18 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       } else {
         st.cost = F;
         res.log.push_back(st);
-        if (!lm) break;  // Gauss–Newton cannot decrease the cost further
-        if (st.step < opt.step_norm) break;
+        if (!lm && fallback && stalled(pred)) {  // Gauss–Newton failed short of a minimum: LM from here
+          lm = true;
+          continue;
+        }
+        if (!lm || st.step < opt.step_norm) {  // Gauss–Newton cannot decrease the cost further; LM's step vanished
+          if (stalled(pred)) res.status = Status::stalled;
+          break;
+        }
       }
     }
-    if (it + 1 == opt.max_iterations) res.status = Status::max_iterations;
   }
+  if (it == opt.max_iterations) res.status = Status::max_iterations;  // the loop ran out (no stop rule ended it)
   res.final_cost = F;
   return res;
 }

@@ -17,7 +17,9 @@ namespace rayslam {
 namespace solve {
 
 struct PoseGraphOptions {
-  Method method = Method::gauss_newton;
+  /// Gauss–Newton while it succeeds, LM from the first failed step: real graphs started from their files' odometry
+  /// (torus3D, cubicle, sphere_bignoise) reject Gauss–Newton's first step.
+  Method method = Method::automatic;
   LinearSolverKind linear_solver = default_linear_solver();
   int max_iterations = 100;
   double relative_decrease = 1e-6;  ///< stop when (F_old − F)/F_old falls below (Ceres's function_tolerance)

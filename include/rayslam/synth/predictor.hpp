@@ -57,7 +57,12 @@ using rayslam::PairPrediction;
 class Predictor {
  public:
   Predictor(Scene scene, ImagingModel cam, NoiseModel noise, std::uint64_t seed = 1)
-      : scene_(std::move(scene)), cam_(cam), noise_(noise), seed_(seed) {}
+      : scene_(std::move(scene)), cam_(cam), noise_(noise), seed_(seed) {
+    check_image_size(cam_.width, cam_.height, "synth::Predictor");
+    RAYSLAM_CHECK(std::isfinite(cam_.fx) && std::isfinite(cam_.fy) && cam_.fx > 0 && cam_.fy > 0 &&
+                      std::isfinite(cam_.cx) && std::isfinite(cam_.cy),
+                  "synth::Predictor: intrinsics must be finite with positive focal lengths");
+  }
 
   const Scene& scene() const { return scene_; }
   const ImagingModel& camera() const { return cam_; }

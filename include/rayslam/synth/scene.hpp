@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/core/image.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
@@ -226,7 +227,7 @@ struct Render {
     Render r;
     r.width = cam.width;
     r.height = cam.height;
-    const int n = cam.width * cam.height;
+    const std::size_t n = check_image_size(cam.width, cam.height, "synth::Render");
     r.world.assign(n, Vec3::Zero());
     r.ray_c.assign(n, Vec3::Zero());
     r.range.assign(n, std::numeric_limits<double>::infinity());

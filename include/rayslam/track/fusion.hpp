@@ -8,7 +8,8 @@
 ///  * recent: X ← X′, C ← C′;  first: only the first prediction is kept;
 ///  * best_score: the whole map is replaced when the new map's score (median or mean of C′) beats the stored one;
 ///  * indep_conf: pixels where C′ > C are replaced.
-/// A non-finite new point or a non-positive C′ leaves the pixel unchanged. `count` (N) grows by one per weighted
+/// A non-finite new point or a non-positive or non-finite C′ leaves the pixel unchanged; C + C′ saturates at the
+/// largest float (the mean is then taken with scaled weights), so the map never holds an infinite or NaN value. `count` (N) grows by one per weighted
 /// update, so C/N is the average confidence used downstream.
 #include <algorithm>
 #include <cmath>
@@ -41,22 +42,41 @@ struct CanonicalMap {
 
 namespace detail {
 RAYSLAM_HD inline bool usable(const float* x, float c) {
-  return c > 0.f && std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]);
+  return c > 0.f && std::isfinite(c) && std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]);
+}
+/// The map's confidence as a weight: 0 for an empty or unusable pixel.
+RAYSLAM_HD inline float map_weight(const float* X, float C) { return C > 0.f && std::isfinite(C) && std::isfinite(X[0]) ? C : 0.f; }
+/// c + c′ saturated at the largest float: two huge confidences never make an infinite one.
+RAYSLAM_HD inline float weight_sum(float c, float cn) {
+  const float w = c + cn;
+  return std::isfinite(w) ? w : 3.402823466e38f;
 }
 }  // namespace detail
 
 RAYSLAM_HD inline void fuse_weighted_pointmap(float* X, float* C, const float* Xn, float Cn) {
   if (!detail::usable(Xn, Cn)) return;
-  const float c = *C > 0.f && std::isfinite(X[0]) ? *C : 0.f;
+  const float c = detail::map_weight(X, *C);
   const float w = c + Cn;
-  for (int k = 0; k < 3; ++k) X[k] = (c * X[k] + Cn * Xn[k]) / w;
-  *C = w;
+  if (c == 0.f) {  // an empty (or non-finite) pixel takes the new point: 0·NaN would keep it NaN
+    for (int k = 0; k < 3; ++k) X[k] = Xn[k];
+  } else if (std::isfinite(w)) {
+    for (int k = 0; k < 3; ++k) X[k] = (c * X[k] + Cn * Xn[k]) / w;
+  } else {  // c + c′ overflows: the same mean as X + t·(X′ − X), t = c′/(c + c′) = 1/(1 + c/c′)
+    const float t = 1.f / (1.f + c / Cn);
+    for (int k = 0; k < 3; ++k) X[k] += t * (Xn[k] - X[k]);
+  }
+  *C = detail::weight_sum(c, Cn);
 }
 
 RAYSLAM_HD inline void fuse_weighted_spherical(float* X, float* C, const float* Xn, float Cn) {
   if (!detail::usable(Xn, Cn)) return;
-  const float c = *C > 0.f && std::isfinite(X[0]) ? *C : 0.f;
-  const float w = c + Cn;
+  const float c0 = detail::map_weight(X, *C);
+  float c = c0, cn = Cn;
+  if (!std::isfinite(c + cn)) {  // overflow: the same weighted mean with both weights halved
+    c *= 0.5f;
+    cn *= 0.5f;
+  }
+  const float w = c + cn;
   auto sph = [](const float* p, float& r, float& phi, float& theta) {
     r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
     phi = std::atan2(p[1], p[0]);
@@ -65,13 +85,13 @@ RAYSLAM_HD inline void fuse_weighted_spherical(float* X, float* C, const float* 
   float r0 = 0, p0 = 0, t0 = 0, r1, p1, t1;
   if (c > 0.f) sph(X, r0, p0, t0);
   sph(Xn, r1, p1, t1);
-  const float r = (c * r0 + Cn * r1) / w;
-  const float th = (c * t0 + Cn * t1) / w;
-  const float ph = std::atan2(c * std::sin(p0) + Cn * std::sin(p1), c * std::cos(p0) + Cn * std::cos(p1));
+  const float r = (c * r0 + cn * r1) / w;
+  const float th = (c * t0 + cn * t1) / w;
+  const float ph = std::atan2(c * std::sin(p0) + cn * std::sin(p1), c * std::cos(p0) + cn * std::cos(p1));
   X[0] = r * std::sin(th) * std::cos(ph);
   X[1] = r * std::sin(th) * std::sin(ph);
   X[2] = r * std::cos(th);
-  *C = w;
+  *C = detail::weight_sum(c0, Cn);
 }
 
 RAYSLAM_HD inline void fuse_replace(float* X, float* C, const float* Xn, float Cn) {
@@ -106,9 +126,9 @@ enum class FusionOp : int { copy, weighted_pointmap, weighted_spherical, replace
 /// policy.
 RAYSLAM_HD inline void fuse_pixel(FusionOp op, float* X, float* C, const float* Xn, float Cn) {
   switch (op) {
-    case FusionOp::copy:
+    case FusionOp::copy:  // the first prediction as it is, except that a non-finite confidence becomes 0
       for (int k = 0; k < 3; ++k) X[k] = Xn[k];
-      *C = Cn;
+      *C = std::isfinite(Cn) ? Cn : 0.f;
       break;
     case FusionOp::weighted_pointmap: fuse_weighted_pointmap(X, C, Xn, Cn); break;
     case FusionOp::weighted_spherical: fuse_weighted_spherical(X, C, Xn, Cn); break;

@@ -108,7 +108,15 @@ inline void check_track_arguments(const TrackParams& prm, const TrackInput& in, 
   in.C_kf.check("track: C_kf", W, H);
   RAYSLAM_CHECK(in.idx && in.valid && in.q, "track: idx, valid and q must be given");
   RAYSLAM_CHECK(prm.max_iters >= 0, "track: max_iters must be non-negative");
-  RAYSLAM_CHECK(T_init.params().allFinite() && T_init.scale() > 0, "track: initial pose is not a valid Sim3");
+  RAYSLAM_CHECK(prm.rel_error >= 0 && std::isfinite(prm.rel_error) && prm.delta_norm >= 0 &&
+                    std::isfinite(prm.delta_norm),
+                "track: rel_error and delta_norm must be non-negative and finite");
+  RAYSLAM_CHECK(prm.C_conf == prm.C_conf && prm.Q_conf == prm.Q_conf && prm.min_match_frac >= 0 &&
+                    prm.min_match_frac <= 1,
+                "track: C_conf and Q_conf must not be NaN, min_match_frac must lie in [0, 1]");
+  RAYSLAM_CHECK(T_init.params().allFinite() && T_init.scale() > 0 &&
+                    std::abs(T_init.quaternion().squaredNorm() - 1.0) < 1e-6,
+                "track: initial pose is not a valid Sim3 (finite, unit quaternion, positive scale)");
 }
 
 /// μ₀ of the graduated robust scale from the |whitened residual rows| at T_init (TrackParams::anneal_robust_scale):
