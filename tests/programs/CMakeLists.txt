@@ -45,3 +45,25 @@ add_test(NAME "program: rayslam-demo with keyframe reuse and a keyframe cap is b
                  -DOUT=${CMAKE_CURRENT_BINARY_DIR}/determinism_cap -P ${CMAKE_CURRENT_SOURCE_DIR}/determinism.cmake)
 add_test(NAME "program: rayslam-demo rejects a keyframe cap without the windowed backend"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo> "-DARGS=--max-keyframes;8" -DEXIT=1 -DKEYS= -P ${RUN})
+
+# The program matrix (program_matrix.py): each program on mutated inputs — overflowing and garbage numbers, a BOM,
+# pipes and FIFOs, a missing or unwritable --out, /dev/full, a file-size limit (ulimit -f), a disconnected graph, a
+# stationary ground truth, an ambiguous format, a lost run — checking exit codes, the last stdout line with a strict
+# JSON parser, and the files (valid, or untouched). One CTest entry per case.
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(Python3_Interpreter_FOUND)
+  set(MATRIX ${CMAKE_CURRENT_SOURCE_DIR}/program_matrix.py)
+  execute_process(COMMAND ${Python3_EXECUTABLE} ${MATRIX} - - - --list OUTPUT_VARIABLE matrix_cases
+                  OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE matrix_rc)
+  if(matrix_rc EQUAL 0)
+    string(REPLACE "\n" ";" matrix_cases "${matrix_cases}")
+    foreach(c IN LISTS matrix_cases)
+      add_test(NAME "program matrix: ${c}"
+               COMMAND ${Python3_EXECUTABLE} ${MATRIX} $<TARGET_FILE_DIR:rayslam-demo> ${DATA}
+                       ${CMAKE_CURRENT_BINARY_DIR}/matrix --case ${c})
+      set_tests_properties("program matrix: ${c}" PROPERTIES SKIP_REGULAR_EXPRESSION "skipped:")
+    endforeach()
+  endif()
+else()
+  message(STATUS "rayslam: no Python 3 interpreter: the program matrix is not run")
+endif()

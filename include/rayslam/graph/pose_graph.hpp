@@ -112,7 +112,7 @@ inline double g2o_chi2(const PoseGraph& g, const std::vector<lie::SE3d>& T) {
   double c = 0;
   for (const auto& e : g.edges) {
     const Vec6 r = g2o_error(edge_discrepancy(e, T));
-    c += r.dot(e.information * r);
+    c += (e.sqrt_information * r).squaredNorm();  // rᵀΩr, never negative by rounding
   }
   return c;
 }

@@ -24,6 +24,10 @@
 namespace rayslam {
 namespace io {
 
+/// Largest accepted information entry: with positions within ±1e12 every χ² term stays far from overflow (real
+/// graphs stay below 1e8).
+constexpr double kMaxInformation = 1e30;
+
 struct PoseGraphFile {
   struct Edge {
     int a = 0, b = 0;          ///< indices into poses (not the file's ids)
@@ -77,7 +81,12 @@ inline PoseGraphFile parse_g2o(std::istream& in, const std::string& name) {
       r.e.Z = lie::SE3d(detail::unit_quaternion(v[8], v[5], v[6], v[7], where), detail::position(v[2], v[3], v[4], where));
       int k = 9;
       for (int i = 0; i < 6; ++i)
-        for (int j = i; j < 6; ++j) r.e.information(i, j) = r.e.information(j, i) = v[k++];
+        for (int j = i; j < 6; ++j) {
+          RAYSLAM_CHECK(std::abs(v[std::size_t(k)]) <= kMaxInformation,
+                        where << ": information entry " << v[std::size_t(k)] << " exceeds " << kMaxInformation
+                              << " in magnitude");
+          r.e.information(i, j) = r.e.information(j, i) = v[std::size_t(k++)];
+        }
       raw.push_back(r);
     } else {
       RAYSLAM_CHECK(false, name << ":" << lineno << ": unsupported tag " << quoted(tag, 40)

@@ -5,11 +5,16 @@
 ///  * EuRoC: `timestamp[ns] px py pz qw qx qy qz [...]`, comma or space separated, qw first, extra columns ignored;
 ///  * KITTI: 12 numbers per line, the row-major 3×4 [R | t]; timestamps from an optional times file, else the index;
 ///  * index: `tx ty tz qx qy qz qw` (7 numbers, TUM order without a timestamp); the timestamp is the pose's index.
-/// An empty file (no pose) is an error. Timestamp order is checked by check_timestamps(): strictly increasing is
-/// required (`strict`, the default of read_trajectory) or restored (`sort_and_dedupe`: stable sort by time, later
-/// duplicates dropped; TUM's fr2_desk ground truth has one duplicate stamp).
+/// Every reader makes one pass over its stream (pipes and FIFOs work). `automatic` decides at the first data line:
+/// 12 numbers → KITTI, 7 → index, more than 8 with a nanosecond-size first field → EuRoC, 8 → TUM, unless a header
+/// comment above names the columns (EuRoC's "[ns]"/"q_RS_w", TUM's "qx qy qz qw"); 8 numbers with a nanosecond-size
+/// stamp and no such header is refused (EuRoC or TUM with ns stamps?). The format used is reported
+/// (TrajectoryReadInfo). An empty file (no pose) is an error, and so is more than TrajectoryReadOptions::max_poses.
+/// Timestamp order is checked by check_timestamps(): strictly increasing is required (`strict`, the default of
+/// read_trajectory) or restored (`sort_and_dedupe`: stable sort by time, later duplicates dropped; TUM's fr2_desk
+/// ground truth has one duplicate stamp).
 /// Malformed lines throw rayslam::Error with file:line; rotations are normalised / projected, never rejected for
-/// being slightly off.
+/// being slightly off; positions beyond ±1e12 are refused.
 #include <algorithm>
 #include <cerrno>
 #include <cmath>

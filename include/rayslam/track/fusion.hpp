@@ -44,6 +44,8 @@ namespace detail {
 RAYSLAM_HD inline bool usable(const float* x, float c) {
   return c > 0.f && std::isfinite(c) && std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]);
 }
+/// Above this total weight the weighted sums c·X could overflow a float: the means switch to normalised weights.
+constexpr float kLargeWeight = 1e30f;
 /// The map's confidence as a weight: 0 for an empty or unusable pixel.
 RAYSLAM_HD inline float map_weight(const float* X, float C) { return C > 0.f && std::isfinite(C) && std::isfinite(X[0]) ? C : 0.f; }
 /// c + c′ saturated at the largest float: two huge confidences never make an infinite one.
@@ -59,9 +61,9 @@ RAYSLAM_HD inline void fuse_weighted_pointmap(float* X, float* C, const float* X
   const float w = c + Cn;
   if (c == 0.f) {  // an empty (or non-finite) pixel takes the new point: 0·NaN would keep it NaN
     for (int k = 0; k < 3; ++k) X[k] = Xn[k];
-  } else if (std::isfinite(w)) {
+  } else if (w <= detail::kLargeWeight) {
     for (int k = 0; k < 3; ++k) X[k] = (c * X[k] + Cn * Xn[k]) / w;
-  } else {  // c + c′ overflows: the same mean as X + t·(X′ − X), t = c′/(c + c′) = 1/(1 + c/c′)
+  } else {  // c·X or c + c′ could overflow: the same mean as X + t·(X′ − X), t = c′/(c + c′) = 1/(1 + c/c′)
     const float t = 1.f / (1.f + c / Cn);
     for (int k = 0; k < 3; ++k) X[k] += t * (Xn[k] - X[k]);
   }
@@ -72,9 +74,10 @@ RAYSLAM_HD inline void fuse_weighted_spherical(float* X, float* C, const float* 
   if (!detail::usable(Xn, Cn)) return;
   const float c0 = detail::map_weight(X, *C);
   float c = c0, cn = Cn;
-  if (!std::isfinite(c + cn)) {  // overflow: the same weighted mean with both weights halved
-    c *= 0.5f;
-    cn *= 0.5f;
+  if (!(c + cn <= detail::kLargeWeight)) {  // c·r could overflow: the same mean with weights (1 − t, t)
+    const float t = 1.f / (1.f + c / cn);
+    c = 1.f - t;
+    cn = t;
   }
   const float w = c + cn;
   auto sph = [](const float* p, float& r, float& phi, float& theta) {
