@@ -20,9 +20,11 @@
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/io/json.hpp"
 #include "rayslam/io/trajectory.hpp"
+#include "rayslam/match/match.hpp"
 #include "rayslam/solve/pose_graph_solver.hpp"
 #include "rayslam/synth/predictor.hpp"
 #include "rayslam/track/fusion.hpp"
+#include "rayslam/track/tracker.hpp"
 
 using namespace rayslam;
 
@@ -277,6 +279,47 @@ TEST_CASE("outcome 9: numbers are whole strings in range, losses have a positive
   io::CommandLine c3("prog", "usage\n");
   c3.integer("--n", &n, 1, 10);
   CHECK_THROWS_WITH_AS(c3.parse(3, const_cast<char**>(typo)), doctest::Contains("unknown option '--m'"), Error);
+}
+
+TEST_CASE("outcome 9b: NaN tracking and matching parameters are errors, not silently accepted") {
+  const auto n = std::numeric_limits<double>::quiet_NaN();
+  const float nf = std::numeric_limits<float>::quiet_NaN();
+  std::vector<float> X(3 * 16 * 16, 1.f), C(16 * 16, 1.f);
+  std::vector<std::int32_t> idx(16 * 16, 0);
+  std::vector<std::uint8_t> valid(16 * 16, 1);
+  track::TrackInput in;
+  in.X_frame = in.X_kf = PointmapView<const float>(X.data(), 16, 16);
+  in.C_frame = in.C_kf = ImageView<const float, 1>(C.data(), 16, 16);
+  in.idx = idx.data();
+  in.valid = valid.data();
+  in.q = C.data();
+  for (int k = 0; k < 4; ++k) {
+    track::TrackParams prm;
+    if (k == 0) prm.rel_error = n;
+    if (k == 1) prm.delta_norm = n;
+    if (k == 2) prm.Q_conf = nf;
+    if (k == 3) prm.min_match_frac = n;
+    CAPTURE(k);
+    CHECK_THROWS_AS(track::track(exec::seq, prm, residual::RayDistance<double>{}, robust::Huber<double>{}, in,
+                                 lie::Sim3d()),
+                    Error);
+  }
+  lie::Sim3d zero_q;
+  zero_q.data()[3] = zero_q.data()[4] = zero_q.data()[5] = zero_q.data()[6] = 0.0;  // the quaternion [x y z w]
+  CHECK_THROWS_WITH_AS(track::track(exec::seq, track::TrackParams{}, residual::RayDistance<double>{},
+                                    robust::Huber<double>{}, in, zero_q),
+                       doctest::Contains("unit quaternion"), Error);
+  for (int k = 0; k < 3; ++k) {
+    match::MatchParams prm;
+    if (k == 0) prm.lambda_init = nf;
+    if (k == 1) prm.convergence_thresh = nf;
+    if (k == 2) prm.dist_thresh = nf;
+    CAPTURE(k);
+    CHECK_THROWS_AS(match::match(exec::seq, prm, PointmapView<const float>(X.data(), 16, 16),
+                                 PointmapView<const float>(X.data(), 16, 16), ImageView<const float, 1>{},
+                                 ImageView<const float, 1>{}),
+                    Error);
+  }
 }
 
 // ---------------------------------------------------------------- 10. messages -------------------------------------

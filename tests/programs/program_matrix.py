@@ -51,7 +51,7 @@ def run(args, exit_code, status=None, stdin=None, shell=False, cwd=None):
     assert p.returncode == exit_code, f"expected exit {exit_code}: {where}"
     if status is None:
         return None
-    assert out, f"no stdout: {where}"
+    assert len(out) == 1, f"stdout must hold the JSON line alone (no library chatter): {where}"
     obj = strict_json(out[-1])
     assert isinstance(obj, dict), where
     assert obj.get("status") == status, f"status {obj.get('status')!r}, expected {status!r}: {where}"
@@ -177,6 +177,25 @@ def pgo_disconnected_graph_named():
               "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n")
     obj = run([PGO, g, "--init", "chordal"], 1, "error")
     assert "not connected" in obj["error"], obj
+
+
+@case
+def pgo_singular_graph_is_a_status_with_one_stdout_line():
+    d = work("pgo_singular")
+    # Vertex 2 is ungauged (no edge): H is singular for every linear solver; nothing but the JSON reaches stdout.
+    g = write(os.path.join(d, "sing.g2o"), "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n"
+              "VERTEX_SE3:QUAT 2 2 0 0 0 0 0 1\nEDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 "
+              "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n")
+    for solver in ("cholmod", "cholmod-simplicial", "eigen", "dense"):
+        for method in ("gn", "lm", "auto"):
+            p = subprocess.run([PGO, g, "--solver", solver, "--method", method], capture_output=True, timeout=60)
+            out = p.stdout.decode().strip().splitlines()
+            if p.returncode == 1 and "CHOLMOD" in p.stderr.decode():
+                continue  # a build without CHOLMOD refuses the option
+            assert len(out) == 1, (solver, method, out)
+            obj = strict_json(out[0])
+            assert p.returncode == (0 if obj["status"] == "ok" else 2), (solver, method, obj)
+            assert obj["status"] in ("singular", "max_iterations", "ok"), (solver, method, obj)
 
 
 # ---------------------------------------------------------------- rayslam-ate

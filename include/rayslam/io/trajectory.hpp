@@ -21,6 +21,7 @@
 #include <cstring>
 #include <fstream>
 #include <iomanip>
+#include <new>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -50,7 +51,8 @@ struct TrajectoryReadOptions {
   TrajectoryFormat format = TrajectoryFormat::automatic;
   TimestampOrder order = TimestampOrder::strict;
   std::string kitti_times;            ///< KITTI: a file of one timestamp per pose (empty: the index)
-  std::size_t max_poses = 20000000;
+  std::size_t max_poses = 10000000;   ///< 10⁷ poses: a day at 100 Hz, ≈ 0.7 GB
+
 };
 
 /// What a read found: the format used (the detected one under automatic) and the duplicates dropped.
@@ -133,27 +135,33 @@ inline std::vector<StampedPose> parse_any(std::istream& in, const std::string& n
   LineReader lines(in, name);
   std::string line;
   TrajectoryFormat header = TrajectoryFormat::automatic;
-  while (lines.next(line)) {
-    if (skip(line)) {
-      if (out.empty() && fmt == TrajectoryFormat::automatic && header == TrajectoryFormat::automatic)
-        header = format_from_header(line);
-      continue;
+  try {
+    while (lines.next(line)) {
+      if (skip(line)) {
+        if (out.empty() && fmt == TrajectoryFormat::automatic && header == TrajectoryFormat::automatic)
+          header = format_from_header(line);
+        continue;
+      }
+      const std::string where = lines.where();
+      const std::vector<double> v = numbers(line, where);
+      if (fmt == TrajectoryFormat::automatic) fmt = detect_from_line(v, header, where);
+      RAYSLAM_CHECK(out.size() < max_poses, where << ": more than " << max_poses
+                                                  << " poses (TrajectoryReadOptions::max_poses)");
+      switch (fmt) {
+        case TrajectoryFormat::euroc: out.push_back(euroc_pose(v, where)); break;
+        case TrajectoryFormat::index: out.push_back(index_pose(v, out.size(), where)); break;
+        case TrajectoryFormat::kitti:
+          RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
+                        where << ": more poses than timestamps in '" << times_name << "'");
+          out.push_back(kitti_pose(v, times.empty() ? double(out.size()) : times[out.size()], where));
+          break;
+        default: out.push_back(tum_pose(v, where)); break;
+      }
     }
-    const std::string where = lines.where();
-    const std::vector<double> v = numbers(line, where);
-    if (fmt == TrajectoryFormat::automatic) fmt = detect_from_line(v, header, where);
-    RAYSLAM_CHECK(out.size() < max_poses, where << ": more than " << max_poses
-                                                << " poses (TrajectoryReadOptions::max_poses)");
-    switch (fmt) {
-      case TrajectoryFormat::euroc: out.push_back(euroc_pose(v, where)); break;
-      case TrajectoryFormat::index: out.push_back(index_pose(v, out.size(), where)); break;
-      case TrajectoryFormat::kitti:
-        RAYSLAM_CHECK(times.empty() || out.size() < times.size(),
-                      where << ": more poses than timestamps in '" << times_name << "'");
-        out.push_back(kitti_pose(v, times.empty() ? double(out.size()) : times[out.size()], where));
-        break;
-      default: out.push_back(tum_pose(v, where)); break;
-    }
+  } catch (const std::bad_alloc&) {  // below the pose limit but above the memory: an Error, not a crash
+    out = std::vector<StampedPose>();
+    RAYSLAM_CHECK(false, lines.where() << ": out of memory after " << lines.line_number()
+                                       << " lines (lower TrajectoryReadOptions::max_poses or read in parts)");
   }
   if (used) *used = fmt;
   return out;
