@@ -23,6 +23,9 @@ TINY = os.path.join(DATA, "posegraph", "tinyGrid3D.g2o")
 GARAGE = os.path.join(DATA, "posegraph", "parking-garage.g2o")
 GT = os.path.join(DATA, "trajectories", "tum_rgbd", "fr1_xyz_groundtruth.txt")
 EST = os.path.join(DATA, "trajectories", "tum_rgbd", "estimates_evo", "freiburg1_xyz-rgbdslam.txt")
+# Three vertices, one edge 0-1: vertex 2 is an island (disconnected, ungauged).
+ISLAND_GRAPH = ("VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\nVERTEX_SE3:QUAT 2 2 0 0 0 0 0 1\n"
+                "EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n")
 DEMO_SMALL = ["--frames", "8", "--width", "64", "--height", "48", "--noise", "none"]
 CASES = {}
 
@@ -172,9 +175,7 @@ def pgo_reads_a_fifo():
 @case
 def pgo_disconnected_graph_named():
     d = work("pgo_disc")
-    g = write(os.path.join(d, "disc.g2o"), "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n"
-              "VERTEX_SE3:QUAT 2 2 0 0 0 0 0 1\nEDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 "
-              "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n")
+    g = write(os.path.join(d, "disc.g2o"), ISLAND_GRAPH)
     obj = run([PGO, g, "--init", "chordal"], 1, "error")
     assert "not connected" in obj["error"], obj
 
@@ -183,9 +184,7 @@ def pgo_disconnected_graph_named():
 def pgo_singular_graph_is_a_status_with_one_stdout_line():
     d = work("pgo_singular")
     # Vertex 2 is ungauged (no edge): H is singular for every linear solver; nothing but the JSON reaches stdout.
-    g = write(os.path.join(d, "sing.g2o"), "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n"
-              "VERTEX_SE3:QUAT 2 2 0 0 0 0 0 1\nEDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 "
-              "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n")
+    g = write(os.path.join(d, "sing.g2o"), ISLAND_GRAPH)
     for solver in ("cholmod", "cholmod-simplicial", "eigen", "dense"):
         for method in ("gn", "lm", "auto"):
             p = subprocess.run([PGO, g, "--solver", solver, "--method", method], capture_output=True, timeout=60)
