@@ -9,13 +9,16 @@
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
 //              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes]
-//              [--max-keyframes N] [--host-predictions] [--out DIR]
+//              [--max-keyframes N] [--host-predictions] [--reference] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
 //  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr;
 //  --max-keyframes N caps the keyframes held, culling redundant ones, and needs --window;
 //  --policy cuda hands System the predictions in device memory, as a GPU network would (cuda::UploadingPredictor:
 //  the upload counts as predictor time and is reported as upload_ms_per_frame); --host-predictions makes System
-//  take host predictions and upload them itself instead.)
+//  take host predictions and upload them itself instead; --reference runs MASt3R-SLAM's configuration as it is, without
+//  the three departures the demo makes by default: the range-relative occlusion test (matching.dist_thresh_rel 0.05)
+//  and relocalisation that also tries the keyframe it was lost from and accepts a candidate as tracking would
+//  (reloc_last_keyframe, reloc_accept_tracked).)
 // Progress on stderr; the last line of stdout is one JSON object, in every outcome (status "error" and the message
 // when the run could not be made). `--trajectory synthetic:circuit` drives laps of a 1 m circle instead of a file
 // (long runs), `synthetic:loop` a slow quarter turn; without --trajectory the TUM fr1_xyz ground truth of
@@ -59,7 +62,7 @@ struct Options {
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
   int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
   int max_keyframes = 0;
-  bool calibrated = false, async = false, reuse = false, host_predictions = false;
+  bool calibrated = false, async = false, reuse = false, host_predictions = false, reference = false;
   unsigned seed = 1;
 };
 
@@ -67,7 +70,7 @@ const char* kUsage =
     "rayslam-demo [--trajectory FILE|synthetic:circuit|synthetic:loop] [--format auto|tum|euroc|kitti|index] "
     "[--frames N] [--stride K] [--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] "
     "[--policy seq|par|cuda] [--seed S] [--width W --height H] [--window K] [--backend-iters N] [--memory-every N] "
-    "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--out DIR]\n";
+    "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--reference] [--out DIR]\n";
 
 /// The most trajectory poses a run may read through (frames × stride).
 constexpr long long kMaxFramesTimesStride = 100000000;
@@ -93,7 +96,8 @@ bool parse(int argc, char** argv, Options& o) {
       .flag("--calibrated", &o.calibrated)
       .flag("--async", &o.async)
       .flag("--reuse-keyframes", &o.reuse)
-      .flag("--host-predictions", &o.host_predictions);
+      .flag("--host-predictions", &o.host_predictions)
+      .flag("--reference", &o.reference);
   if (!cl.parse(argc, argv)) return false;
   check_image_size(o.width, o.height, "--width x --height");
   RAYSLAM_CHECK((long long)o.frames * o.stride <= kMaxFramesTimesStride,
@@ -167,6 +171,9 @@ struct Summary {
   double non_network_ms = 0;  ///< front end + backend + prediction checks per frame (the predictor's time left out)
   double check_ms = 0;        ///< checking the predictions, per frame
   double upload_ms = 0;       ///< --policy cuda: the synthetic predictions' upload per frame (part of predict_ms)
+  double ate_held = 0;        ///< ATE over every frame, a lost frame holding the last pose before it (see run())
+  double tracked_path = 0;    ///< ground-truth path between consecutive frames that both have a pose
+  int ate_pairs = 0, lost_runs = 0, longest_lost_run = 0;
   std::string status;
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
 };
@@ -179,9 +186,52 @@ io::JsonObject counts_json(const std::string& source, const Summary& s) {
         .add("keyframes", s.keyframes)
         .add("culled_keyframes", s.culled)
         .add("lost_frames", s.lost)
+        .add("tracked_fraction", s.frames ? double(s.frames - s.lost) / s.frames : 0.0, 6)
+        .add("lost_runs", s.lost_runs)
+        .add("longest_lost_run", s.longest_lost_run)
         .add("reloc_count", s.reloc)
         .add("loop_edges", s.loops);
   return j;
+}
+
+std::string join(const std::vector<std::string>& v, const char* sep) {
+  std::string out;
+  for (std::size_t k = 0; k < v.size(); ++k) out += (k ? sep : "") + v[k];
+  return out;
+}
+
+/// One frame of report.json's frame_log: the outcome and its reason, the tracker's numbers, and when relocalising
+/// every candidate with its retrieval score, edge fractions, track and verdict.
+std::string frame_json(int f, const slam::FrameResult& r) {
+  io::JsonObject j;
+  j.add("frame", f).add("outcome", slam::to_string(r.outcome)).add("reason", slam::to_string(r.reason));
+  j.add("keyframe", r.keyframe);
+  const auto track = [](const track::TrackResult& t) {
+    return io::JsonObject()
+        .add("status", to_string(t.status))
+        .add("match_frac", t.match_frac, 4)
+        .add("kf_match_frac", t.kf_match_frac, 4)
+        .add("unique_frac", t.unique_frac, 4)
+        .add("iterations", t.iterations)
+        .add("initial_cost", t.initial_cost, 6)
+        .add("cost", t.cost, 6)
+        .str();
+  };
+  if (r.outcome != slam::FrameOutcome::initialized && (r.reloc.empty() || r.outcome == slam::FrameOutcome::relocalized))
+    j.raw("tracking", track(r.tracking));
+  if (!r.reloc.empty()) {
+    std::vector<std::string> c;
+    for (const auto& a : r.reloc) {
+      io::JsonObject o;
+      o.add("keyframe", a.keyframe).add("retrieved", a.retrieved).add("score", a.score, 6);
+      o.add("frac_kf", a.frac_kf, 4).add("frac_frame", a.frac_frame, 4);
+      if (a.tracked) o.raw("tracking", track(a.tracking));
+      o.add("verdict", slam::to_string(a.verdict));
+      c.push_back(o.str());
+    }
+    j.raw("reloc", "[" + join(c, ", ") + "]");
+  }
+  return j.str();
 }
 
 template <class Predictor, class Model, class Policy>
@@ -195,10 +245,17 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
   cfg.backend.window = opt.window;
   cfg.max_keyframes = opt.max_keyframes;
   cfg.backend.max_iters = opt.backend_iters;
+  if (!opt.reference) {  // the departures from the reference that keep large scenes tracked (README)
+    cfg.matching.dist_thresh_rel = 0.05f;
+    cfg.reloc_last_keyframe = true;
+    cfg.reloc_accept_tracked = true;
+  }
   slam::System<Predictor, Model, Policy> sys(net, cfg, model, policy);
   std::vector<std::array<double, 3>> memory;
+  std::vector<std::string> frame_log;  ///< report.json's "frame_log": one object per frame, the reasons included
   for (std::size_t f = 0; f < gt.size(); ++f) {
     const auto r = sys.process(int(f), gt[f].timestamp);
+    if (!opt.out.empty()) frame_log.push_back(frame_json(int(f), r));
     if (opt.memory_every > 0 && (f % std::size_t(opt.memory_every) == 0 || f + 1 == gt.size())) {
       memory.push_back({double(f), double(sys.num_live_keyframes()), rss_mib()});
       std::fprintf(stderr, "memory: frame %zu, %d keyframes held (%d made), RSS %.1f MiB\n", f,
@@ -207,8 +264,10 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
     if (r.outcome == slam::FrameOutcome::lost || r.outcome == slam::FrameOutcome::relocalized ||
         r.outcome == slam::FrameOutcome::new_keyframe || r.outcome == slam::FrameOutcome::reused_keyframe ||
         f % 20 == 0)
-      std::fprintf(stderr, "frame %zu/%zu: %s (keyframe %d, match %.2f, %d iterations)\n", f, gt.size() - 1,
-                   slam::to_string(r.outcome), r.keyframe, r.tracking.match_frac, r.tracking.iterations);
+      std::fprintf(stderr, "frame %zu/%zu: %s (keyframe %d, match %.2f, %d iterations%s%s)\n", f, gt.size() - 1,
+                   slam::to_string(r.outcome), r.keyframe, r.tracking.match_frac, r.tracking.iterations,
+                   r.reason == slam::FrameReason::none ? "" : ", ",
+                   r.reason == slam::FrameReason::none ? "" : slam::to_string(r.reason));
   }
   sys.wait_backend();
   const auto st = sys.state();
@@ -230,14 +289,33 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
   s.reloc = st.reloc_count;
   s.loops = st.loop_edges;
   s.backend_runs = st.timings.backend_runs;
-  for (std::size_t f = 1; f < gt.size(); ++f) s.path += (gt[f].T_WC.translation() - gt[f - 1].T_WC.translation()).norm();
+  for (std::size_t f = 1; f < gt.size(); ++f) {
+    const double d = (gt[f].T_WC.translation() - gt[f - 1].T_WC.translation()).norm();
+    s.path += d;
+    if (frames[f].keyframe >= 0 && frames[f - 1].keyframe >= 0) s.tracked_path += d;
+  }
+  for (std::size_t f = 0, run = 0; f < frames.size(); ++f) {
+    run = frames[f].keyframe < 0 ? run + 1 : 0;
+    if (run == 1) ++s.lost_runs;
+    s.longest_lost_run = std::max(s.longest_lost_run, int(run));
+  }
   // A run lost early has fewer than 3 tracked frames: no alignment, so the errors are null (NaN → JSON null).
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  s.ate_all = s.ate_kf = s.rpe_t = s.rpe_r = nan;
+  s.ate_all = s.ate_kf = s.rpe_t = s.rpe_r = s.ate_held = nan;
   eval::AteResult ate_all;
   if (est_all.size() >= 3) {
     ate_all = eval::trajectory_ate(gt, est_all, eval::Alignment::sim3);
     s.ate_all = ate_all.error.rmse;
+    s.ate_pairs = ate_all.pairs;
+    // Lost frames counted: each takes the pose of the latest frame before it that has one (what a system that
+    // holds its last estimate would report), under the alignment fitted to the tracked frames.
+    double sq = 0;
+    Eigen::Vector3d held = frames.front().T_WC.translation();
+    for (std::size_t f = 0; f < frames.size(); ++f) {
+      if (frames[f].keyframe >= 0) held = frames[f].T_WC.translation();
+      sq += (ate_all.alignment.act(held) - gt[f].T_WC.translation()).squaredNorm();
+    }
+    s.ate_held = std::sqrt(sq / double(frames.size()));
     const auto rpe = eval::trajectory_rpe(gt, est_all, 1, eval::Alignment::sim3);
     s.rpe_t = rpe.translation.rmse;
     s.rpe_r = rpe.rotation.rmse;
@@ -289,10 +367,14 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
         .add("ate_all_m", s.ate_all, 6)
         .add("rpe_trans_m", s.rpe_t, 6)
         .add("rpe_rot_rad", s.rpe_r, 6)
+        .add("ate_held_m", s.ate_held, 6)
+        .add("ate_pairs", s.ate_pairs)
         .add("path_length_m", s.path, 6)
+        .add("tracked_path_length_m", s.tracked_path, 6)
         .add("map_points", map.size())
         .raw("edges", edges + "]")
         .raw("memory_curve", memory + "]")
+        .raw("frame_log", "[\n" + join(frame_log, ",\n") + "\n]")
         .add("status", s.status);
     io::write_file_atomically(opt.out + "/report.json", [&](std::ostream& f) { f << rep.pretty(); });
   }
@@ -390,7 +472,10 @@ int main(int argc, char** argv) {
         .fixed("ate_kf_m", s.ate_kf, 6)
         .fixed("ate_all_m", s.ate_all, 6)
         .fixed("rpe_trans_m", s.rpe_t, 6)
+        .fixed("ate_held_m", s.ate_held, 6)
+        .add("ate_pairs", s.ate_pairs)
         .fixed("path_length_m", s.path, 4)
+        .fixed("tracked_path_length_m", s.tracked_path, 4)
         .fixed("frontend_ms_per_frame", s.frontend_ms, 2)
         .fixed("backend_ms_per_keyframe", s.backend_ms, 2)
         .fixed("check_ms_per_frame", s.check_ms, 2)

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <vector>
 
 #include "rayslam/match/match.hpp"
 #include "support/property.hpp"
@@ -280,5 +281,47 @@ TEST_CASE("matching bad input: NaN points, mismatched sizes, empty images, strid
     std::vector<float> six(18, 1.f);
     const PointmapView<const float> v6(six.data(), 3, 2);
     CHECK_NOTHROW(match::match(exec::seq, match::MatchParams{}, v6, v6, nod, nod));
+  }
+}
+
+TEST_CASE("matching: the range-relative occlusion test keeps a large scene's far matches, and they stay accurate") {
+  // A hall 4× the test room, seen from 4× as far: the network's range error outgrows the absolute 0.1 tolerance.
+  using synth::Scene;
+  std::vector<Eigen::Vector3d> cams = {Eigen::Vector3d(-1.2, -1.2, -1.2), Eigen::Vector3d(1.2, 1.2, 1.2)};
+  const synth::Predictor P(Scene::around(cams, 3, 6.0), synth::ImagingModel::pinhole(128, 96, 0.8 * 128),
+                           synth::NoiseModel::standard(), 3);
+  std::mt19937_64 rng(11);
+  double frac_abs = 0, frac_rel = 0;
+  int valid = 0, close = 0;
+  for (int i = 0; i < 6; ++i) {
+    const auto s = rayslam_test::make_pair(P, rng, 3.0, 0.3, 300 + i);
+    match::MatchParams prm;
+    const auto a = match::match(exec::seq, prm, s.pred.ii.points(), s.pred.ji.points(), s.pred.ii.desc(),
+                                s.pred.ji.desc());
+    prm.dist_thresh_rel = 0.05f;
+    const auto r = match::match(exec::seq, prm, s.pred.ii.points(), s.pred.ji.points(), s.pred.ii.desc(),
+                                s.pred.ji.desc());
+    frac_abs += a.valid_fraction() / 6;
+    frac_rel += r.valid_fraction() / 6;
+    const int W = s.pred.ii.width;
+    for (int n = 0; n < W * s.pred.ii.height; ++n) {
+      Eigen::Vector2d pt;
+      if (!r.valid[n] || !P.true_match(s.T_WCi, s.ri, s.rj, n, &pt)) continue;
+      ++valid;
+      close += (Eigen::Vector2d(r.idx[n] % W, r.idx[n] / W) - pt).cwiseAbs().maxCoeff() <= 2.0;
+    }
+  }
+  INFO("valid fraction: absolute 0.1 " << frac_abs << ", relative 0.05 " << frac_rel << "; within 2 px "
+                                       << double(close) / valid);
+  CHECK(frac_rel > frac_abs + 0.2);
+  CHECK(double(close) / valid > 0.99);
+  // Bad values of the new parameter are refused.
+  const auto s = rayslam_test::make_pair(P, rng, 3.0, 0.3, 400);
+  for (float bad : {-0.1f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
+    match::MatchParams prm;
+    prm.dist_thresh_rel = bad;
+    CHECK_THROWS_AS(match::match(exec::seq, prm, s.pred.ii.points(), s.pred.ji.points(), s.pred.ii.desc(),
+                                 s.pred.ji.desc()),
+                    Error);
   }
 }

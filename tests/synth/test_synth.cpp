@@ -167,3 +167,28 @@ TEST_CASE("uncalibrated mode on a fisheye: matching and ray tracking need no pin
   REQUIRE(r.status == Status::ok);
   CHECK(r.T_kf.log().norm() < 1e-3);
 }
+
+TEST_CASE("predictor: confidences are scale-invariant (far range relative to the mean range), absolute when asked") {
+  // The same room, camera path and noise at 1× and 4× the size: MASt3R's confidence does not see the metric scale.
+  auto scaled = [](double k) {
+    Scene sc;
+    sc.room = {Eigen::Vector3d(-3, -2, -1) * k, Eigen::Vector3d(3, 2, 9) * k};
+    sc.spheres.push_back({Eigen::Vector3d(0.5, 0, 3) * k, 0.6 * k});
+    return sc;
+  };
+  auto noise = NoiseModel::none();
+  const Predictor small(scaled(1.0), ImagingModel::pinhole(64, 48, 50), noise);
+  const Predictor big(scaled(4.0), ImagingModel::pinhole(64, 48, 50), noise);
+  const auto a = small.predict_mono(lie::SE3d(), 1), b = big.predict_mono(lie::SE3d(), 1);
+  int far_low = 0;
+  for (std::size_t k = 0; k < a.Q.size(); ++k) {
+    CHECK(a.Q[k] == doctest::Approx(b.Q[k]).epsilon(1e-4));
+    CHECK(a.C[k] == doctest::Approx(b.C[k]).epsilon(1e-4));
+  }
+  // far_ratio 0: R = far_range metres, so the big room's far wall (≈ 36 m) loses its confidence.
+  noise.far_ratio = 0;
+  const Predictor big_abs(scaled(4.0), ImagingModel::pinhole(64, 48, 50), noise);
+  const auto c = big_abs.predict_mono(lie::SE3d(), 1);
+  for (std::size_t k = 0; k < c.Q.size(); ++k) far_low += c.Q[k] < 1.5f && a.Q[k] > 1.5f;
+  CHECK(far_low > int(c.Q.size()) / 2);
+}

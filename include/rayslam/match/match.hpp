@@ -7,7 +7,8 @@
 ///  1. projective LM (projective.hpp) from the identity or a previous match;
 ///  2. p rounded to the nearest pixel (the reference floors, which biases matches by half a pixel);
 ///  3. descriptor refinement (refine.hpp);
-///  4. valid = converged ∧ X11[p], X21_n finite ∧ ‖X11[p] − X21_n‖ < dist_thresh, tested at the final pixel (the
+///  4. valid = converged ∧ X11[p], X21_n finite ∧ ‖X11[p] − X21_n‖ < max(dist_thresh, dist_thresh_rel·‖X21_n‖),
+///     tested at the final pixel (the
 ///     reference tests before refinement and never re-checks).
 /// seq and par give identical outputs (each pixel is independent).
 #include <cmath>
@@ -69,8 +70,9 @@ RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapVi
   const Eigen::Vector3f a = point_at(X11, u + X11.width * v).template cast<float>();
   const Eigen::Vector3f b = point_at(X21, n).template cast<float>();
   const float dist = (a - b).norm();
+  const float rel = prm.dist_thresh_rel * b.norm();
   idx_out[n] = u + X11.width * v;
-  valid_out[n] = (converged && dist < prm.dist_thresh) ? 1 : 0;  // NaN distance fails the test
+  valid_out[n] = (converged && dist < (rel > prm.dist_thresh ? rel : prm.dist_thresh)) ? 1 : 0;  // NaN fails
 }
 
 /// Matches into caller memory: idx_out and valid_out hold X21.size() entries, p_out (optional) 2·X21.size().
@@ -86,9 +88,11 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
   RAYSLAM_CHECK(prm.max_iter >= 0 && prm.radius >= 0 && prm.dilation_max >= 0,
                 "match: max_iter, radius and dilation_max must be non-negative");
   RAYSLAM_CHECK(prm.lambda_init > 0 && std::isfinite(prm.lambda_init) && prm.convergence_thresh >= 0 &&
-                    std::isfinite(prm.convergence_thresh) && prm.dist_thresh > 0 && prm.keep_projective_within >= 0,
+                    std::isfinite(prm.convergence_thresh) && prm.dist_thresh > 0 && prm.dist_thresh_rel >= 0 &&
+                    std::isfinite(prm.dist_thresh_rel) && prm.keep_projective_within >= 0,
                 "match: lambda_init must be positive and finite, convergence_thresh non-negative and finite, "
-                "dist_thresh positive (not NaN) and keep_projective_within non-negative");
+                "dist_thresh positive (not NaN), dist_thresh_rel non-negative and finite and keep_projective_within "
+                "non-negative");
   RAYSLAM_CHECK(idx_out && valid_out, "match: null output buffer");
   const bool refine = prm.dilation_max > 0 && D11.data && D21.data;
   if (refine) {

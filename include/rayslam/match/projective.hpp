@@ -28,7 +28,11 @@ struct MatchParams {
   int max_iter = 10;                 ///< LM iterations per pixel (all run)
   float lambda_init = 1e-8f;         ///< initial LM damping
   float convergence_thresh = 1e-6f;  ///< on the squared unit-ray error
-  float dist_thresh = 0.1f;          ///< occlusion test ‖X11[p] − X21_n‖ < dist_thresh (pointmap units)
+  float dist_thresh = 0.1f;          ///< occlusion test ‖X11[p] − X21_n‖ < max(dist_thresh, dist_thresh_rel·‖X21_n‖)
+  /// Beyond the reference (0 there): the occlusion test's tolerance grows with the point's range, as the network's
+  /// depth error does. The absolute 0.1 suits rooms of a few metres; at 8 m a network's range error alone exceeds it,
+  /// and the far half of a hall never matches. 0.05 keeps 0.1 up to 2 m.
+  float dist_thresh_rel = 0.f;
   int radius = 3;                    ///< descriptor refinement: (2·radius+1)² candidates per dilation
   int dilation_max = 5;              ///< dilations dilation_max … 1; 0 disables refinement
   /// Keep the (rounded) projective match when refinement lands within this many pixels of it (Chebyshev): a

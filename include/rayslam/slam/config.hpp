@@ -43,6 +43,16 @@ struct SystemConfig {
   /// Beyond the reference: the relocalised keyframe's initial pose is tracked against the best candidate (the
   /// reference copies the candidate's pose and leaves the rest to the backend). Falls back to the copy on failure.
   bool reloc_track_pose = true;
+  /// Beyond the reference (off there): relocalisation also tries the keyframe tracking was lost from, tracked from
+  /// the last relative pose, whether or not retrieval returns it. A camera that just lost track is most likely still
+  /// near it, and retrieval scores of a view that only partly overlaps can fall below retrieval_min_score.
+  bool reloc_last_keyframe = false;
+  /// Beyond the reference (off there): each candidate is judged as tracking judges a frame — the frame is tracked
+  /// against it (status ok, converged within tracking.max_iters) and both directions of its relocalisation edge reach
+  /// tracking.min_match_frac — instead of by reloc_min_match_frac over both directions with reloc_strict. The
+  /// candidates that pass are kept, the others dropped, so relocalisation succeeds whenever the view overlaps a
+  /// keyframe enough for tracking. The pose source is the passing candidate with the highest tracked match fraction.
+  bool reloc_accept_tracked = false;
 
   /// Beyond the reference: keyframe reuse on revisits. When the keyframe criterion fires, the frame is first tracked
   /// against the best retrieved older keyframe (up to `reuse_candidates`, retrieval score ≥ retrieval_min_score);
@@ -102,11 +112,71 @@ inline const char* to_string(EdgeKind k) {
   return "?";
 }
 
+/// Why System::process did what it did with a frame.
+enum class FrameReason {
+  none,                 ///< initialised, or tracked with the keyframe criterion not met
+  low_kf_match_frac,    ///< keyframe made or reused: tracking.kf_match_frac < keyframe_threshold
+  low_unique_frac,      ///< keyframe made or reused: tracking.unique_frac < keyframe_threshold (kf_match_frac is not)
+  track_failed,         ///< lost: the tracker failed otherwise (tracking.status says how: singular, …)
+  low_match_frac,       ///< lost: tracking.match_frac < tracking.min_match_frac (status too_few_matches)
+  no_candidates,        ///< still lost: no keyframe to try (none retrieved above retrieval_min_score)
+  candidates_rejected,  ///< still lost: every candidate was rejected (FrameResult::reloc says why)
+  relocalized           ///< relocalised against FrameResult::reloc's accepted candidates
+};
+inline const char* to_string(FrameReason r) {
+  switch (r) {
+    case FrameReason::none: return "none";
+    case FrameReason::low_kf_match_frac: return "low_kf_match_frac";
+    case FrameReason::low_unique_frac: return "low_unique_frac";
+    case FrameReason::track_failed: return "track_failed";
+    case FrameReason::low_match_frac: return "low_match_frac";
+    case FrameReason::no_candidates: return "no_candidates";
+    case FrameReason::candidates_rejected: return "candidates_rejected";
+    case FrameReason::relocalized: return "relocalized";
+  }
+  return "?";
+}
+
+/// What a relocalisation made of one candidate keyframe.
+enum class RelocVerdict {
+  accepted,
+  edge_below_threshold,  ///< a direction of the edge fell below its threshold (reloc_min_match_frac, or
+                         ///< tracking.min_match_frac under reloc_accept_tracked)
+  track_failed,          ///< reloc_accept_tracked: tracking against it failed or did not converge
+  rejected_with_batch,   ///< passed, but reloc_strict rejected the batch for another candidate's failure
+  culled,                ///< culled since the query (asynchronous backend): not tried
+  not_tried              ///< reloc_strict: an earlier candidate had already failed
+};
+inline const char* to_string(RelocVerdict v) {
+  switch (v) {
+    case RelocVerdict::accepted: return "accepted";
+    case RelocVerdict::edge_below_threshold: return "edge_below_threshold";
+    case RelocVerdict::track_failed: return "track_failed";
+    case RelocVerdict::rejected_with_batch: return "rejected_with_batch";
+    case RelocVerdict::culled: return "culled";
+    case RelocVerdict::not_tried: return "not_tried";
+  }
+  return "?";
+}
+
+/// One candidate of a relocalisation attempt.
+struct RelocAttempt {
+  int keyframe = -1;
+  bool retrieved = true;            ///< from retrieval (false: reloc_last_keyframe's keyframe)
+  double score = 0;                 ///< its retrieval score (0 when not retrieved)
+  double frac_kf = 0, frac_frame = 0;  ///< the edge's match fractions: the frame's pixels in it, its pixels in the frame
+  bool tracked = false;             ///< tracking was run against it (`tracking` holds the result)
+  track::TrackResult tracking;
+  RelocVerdict verdict = RelocVerdict::not_tried;
+};
+
 struct FrameResult {
   FrameOutcome outcome = FrameOutcome::lost;
+  FrameReason reason = FrameReason::none;
   int keyframe = -1;            ///< the keyframe the frame is expressed in (−1: lost)
   lie::Sim3d T_WC;              ///< the frame's pose at the time it was processed
-  track::TrackResult tracking;  ///< the tracker's result (when tracked)
+  track::TrackResult tracking;  ///< the tracker's result (when tracked; when relocalised, against the pose source)
+  std::vector<RelocAttempt> reloc;  ///< relocalising: every candidate considered, in the order tried
 };
 
 /// An undirected keyframe edge (both directed edges exist in the backend).

@@ -238,9 +238,12 @@ class System {
     const track::TrackResult tr = r.tracking;
     if (tr.status != Status::ok || tr.match_frac < cfg_.tracking.min_match_frac) {
       mode_ = Mode::relocalizing;
+      lost_from_ = cur;
       fe_.drop_matches_init();
       g_.record_lost(frame, ts);
       r.outcome = FrameOutcome::lost;
+      const bool few = tr.status == Status::too_few_matches || tr.match_frac < cfg_.tracking.min_match_frac;
+      r.reason = few ? FrameReason::low_match_frac : FrameReason::track_failed;
       return r;
     }
     T_kf_last_ = tr.T_kf;
@@ -252,6 +255,8 @@ class System {
       r.T_WC = g_.record_tracked(frame, ts, cur, tr.T_kf);
       return r;
     }
+    r.reason = tr.kf_match_frac < cfg_.keyframe_threshold ? FrameReason::low_kf_match_frac
+                                                          : FrameReason::low_unique_frac;
     if (cfg_.reuse_keyframes) {
       if (try_reuse_keyframe(frame, ts, p.ii, g_.pose(cur) * tr.T_kf, r, front)) return r;
     }
@@ -267,46 +272,99 @@ class System {
     return r;
   }
 
+  /// The keyframes a relocalisation tries: the retrieved ones, then (reloc_last_keyframe) the one tracking was lost
+  /// from when retrieval did not return it.
+  std::vector<RelocAttempt> reloc_candidates(const retrieval::FeatureSet& feats) const {
+    std::vector<RelocAttempt> v;
+    for (const auto& c : g_.query(feats, cfg_.retrieval_k, cfg_.retrieval_min_score)) {
+      RelocAttempt a;
+      a.keyframe = c.id;
+      a.score = c.score;
+      v.push_back(a);
+    }
+    const bool listed = std::any_of(v.begin(), v.end(), [&](const RelocAttempt& a) { return a.keyframe == lost_from_; });
+    if (cfg_.reloc_last_keyframe && lost_from_ >= 0 && !listed) {
+      RelocAttempt a;
+      a.keyframe = lost_from_;
+      a.retrieved = false;
+      v.push_back(a);
+    }
+    return v;
+  }
+
   FrameResult relocalize(int frame, double ts, ScopedTimer& front) {
     FrameResult r;
     const ImagePrediction mono = pred_.mono(frame, &front);
     const retrieval::FeatureSet feats = features_of(frame, mono);
-    const auto cands = g_.query(feats, cfg_.retrieval_k, cfg_.retrieval_min_score);
+    r.reloc = reloc_candidates(feats);
     auto nk = make_keyframe(frame, ts, mono);
     const int n_new = g_.next_id();
+    const bool by_tracking = cfg_.reloc_accept_tracked;
+    const double min_frac = by_tracking ? cfg_.tracking.min_match_frac : cfg_.reloc_min_match_frac;
     std::vector<EdgePair> accepted;
     track::TrackResult best_track;
     best_track.status = Status::too_few_matches;
-    bool ok = !cands.empty();
-    for (std::size_t c = 0; c < cands.size() && ok; ++c) {
-      const int ck = cands[c].id;
-      const std::shared_ptr<Keyframe> held = g_.keyframe(ck);
-      if (!held) continue;  // culled since the query (asynchronous backend)
+    bool failed = false;  // reloc_strict: a candidate failed
+    for (RelocAttempt& a : r.reloc) {
+      if (failed && cfg_.reloc_strict && !by_tracking) break;  // the rest stay not_tried
+      const std::shared_ptr<Keyframe> held = g_.keyframe(a.keyframe);
+      if (!held) {  // culled since the query (asynchronous backend)
+        a.verdict = RelocVerdict::culled;
+        continue;
+      }
       Keyframe& ckf = *held;
       const Pair p1 = pred_.pair(ckf.frame, frame, &front);  // edge (ck ← new)
       const Pair p2 = pred_.pair(frame, ckf.frame, &front);  // edge (new ← ck)
-      EdgePair e = reloc_edges_.build_edge_pair(ck, n_new, EdgeKind::reloc, p1, p2);
-      if (e.accepted) {
-        if (accepted.empty() && cfg_.reloc_track_pose)
-          best_track = fe_.track(cfg_, model_, loss_, p2.ii, p2.ji, ckf, conf_of(ckf), lie::Sim3d(), false);
+      EdgePair e = reloc_edges_.build_edge_pair(a.keyframe, n_new, EdgeKind::reloc, p1, p2);
+      a.frac_kf = e.info.frac_ij;
+      a.frac_frame = e.info.frac_ji;
+      const bool edge_ok = std::min(a.frac_kf, a.frac_frame) >= min_frac;
+      // Tracking: every candidate when it decides, else the first accepted one for the pose (reloc_track_pose).
+      if (by_tracking || (edge_ok && accepted.empty() && cfg_.reloc_track_pose)) {
+        const lie::Sim3d T0 = cfg_.reloc_last_keyframe && a.keyframe == lost_from_ ? T_kf_last_ : lie::Sim3d();
+        a.tracking = fe_.track(cfg_, model_, loss_, p2.ii, p2.ji, ckf, conf_of(ckf), T0, false);
+        a.tracked = true;
+      }
+      const bool track_ok = !by_tracking || (a.tracking.status == Status::ok &&
+                                             a.tracking.iterations < cfg_.tracking.max_iters &&
+                                             a.tracking.match_frac >= cfg_.tracking.min_match_frac);
+      if (!edge_ok || !track_ok) {
+        a.verdict = !edge_ok ? RelocVerdict::edge_below_threshold : RelocVerdict::track_failed;
+        failed = true;
+        continue;
+      }
+      a.verdict = RelocVerdict::accepted;
+      e.accepted = true;
+      // The pose source goes first: the first accepted one, or under reloc_accept_tracked the best tracked one.
+      const bool better = by_tracking && !accepted.empty() && a.tracking.match_frac > best_track.match_frac;
+      if (accepted.empty() || better) {
+        if (a.tracked) best_track = a.tracking;
+        accepted.insert(accepted.begin(), std::move(e));
+      } else {
         accepted.push_back(std::move(e));
-      } else if (cfg_.reloc_strict) {
-        ok = false;
       }
     }
-    // The first accepted candidate is the pose source; it must still be held (asynchronous backend).
+    if (failed && cfg_.reloc_strict && !by_tracking) {
+      for (RelocAttempt& a : r.reloc)
+        if (a.verdict == RelocVerdict::accepted) a.verdict = RelocVerdict::rejected_with_batch;
+      accepted.clear();
+    }
+    // The pose source must still be held (asynchronous backend).
     const int anchor = accepted.empty() ? -1 : accepted.front().info.i;
     const lie::Sim3d* T_rel = best_track.status == Status::ok ? &best_track.T_kf : nullptr;
-    if (!ok || anchor < 0 ||
+    if (anchor < 0 ||
         !g_.add_relocalized_keyframe(std::move(nk), n_new, anchor, T_rel, feats, std::move(accepted), r.T_WC)) {
       g_.record_lost(frame, ts);
       r.outcome = FrameOutcome::lost;
+      r.reason = r.reloc.empty() ? FrameReason::no_candidates : FrameReason::candidates_rejected;
       return r;
     }
     T_kf_last_ = lie::Sim3d();
+    lost_from_ = -1;
     fe_.drop_matches_init();
     mode_ = Mode::tracking;
     r.outcome = FrameOutcome::relocalized;
+    r.reason = FrameReason::relocalized;
     r.keyframe = n_new;
     r.tracking = best_track;
     schedule({n_new, -1, {}, true}, front);
@@ -325,7 +383,8 @@ class System {
 
   // The front end's thread only.
   Mode mode_ = Mode::initializing;
-  lie::Sim3d T_kf_last_;
+  lie::Sim3d T_kf_last_;  ///< the last tracked T_kf_f (while lost: the one before the loss)
+  int lost_from_ = -1;    ///< while lost: the keyframe tracking was lost from
 
   SharedKeyframeGraph g_;            ///< shared with the backend, behind its own lock
   EdgeBuilder<Policy> reloc_edges_;  ///< relocalisation's edges (the front end's thread)

@@ -9,8 +9,11 @@
 ///  * depth_sigma — relative range noise, growing with distance: σ_rel = depth_sigma·(0.5 + range/2 m), spatially
 ///    smooth (a low-frequency field over the image) plus an iid part depth_sigma_iid;
 ///  * ray_sigma — ray-direction noise (rad), smooth plus ray_sigma_iid;
-///  * confidence — C = 1 + 9f, Q = 4f with f = exp(−(range/far_range)²)·√|cos incidence|·(edge ? 0.1 : 1): low at
-///    depth edges, grazing angles and far range;
+///  * confidence — C = 1 + 9f, Q = 4f with f = exp(−(range/R)²)·√|cos incidence|·(edge ? 0.1 : 1): low at
+///    depth edges, grazing angles and far range. The far range is relative, R = far_ratio · (the mean range of the
+///    prediction's pixels; of both images for a pair), because the network's confidence is: DUSt3R/MASt3R regress
+///    pointmaps normalised by their mean distance (DUSt3R eq. 2) and learn the confidence on that normalised error
+///    (eq. 4), so a scene scaled up keeps its confidences. far_ratio 0 makes R = far_range metres;
 ///  * out-of-view / occluded pixels keep a prediction (as the network does) and simply have no true match;
 ///    pixels that image nothing (outside a fisheye's field of view) are NaN with C = Q = 0;
 ///  * outlier_fraction — that fraction of the pixels lies in spatially coherent blobs of hallucinated geometry (the
@@ -20,6 +23,7 @@
 #include <cmath>
 #include <algorithm>
 #include <cstdint>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <string>
@@ -35,11 +39,12 @@ namespace synth {
 struct NoiseModel {
   double scale_sigma = 0, depth_sigma = 0, depth_sigma_iid = 0, ray_sigma = 0, ray_sigma_iid = 0;
   double outlier_fraction = 0, descriptor_noise = 0;
-  double far_range = 8.0;
+  double far_range = 8.0;  ///< metres, used when far_ratio is 0
+  double far_ratio = 4.0;  ///< far range in units of the prediction's mean range (0: far_range metres)
 
   static NoiseModel none() { return {}; }
-  static NoiseModel standard() { return {0.05, 0.01, 0.002, 0.001, 0.0005, 0.02, 0.05, 8.0}; }
-  static NoiseModel heavy() { return {0.15, 0.02, 0.005, 0.003, 0.0005, 0.10, 0.15, 8.0}; }
+  static NoiseModel standard() { return {0.05, 0.01, 0.002, 0.001, 0.0005, 0.02, 0.05, 8.0, 4.0}; }
+  static NoiseModel heavy() { return {0.15, 0.02, 0.005, 0.003, 0.0005, 0.10, 0.15, 8.0, 4.0}; }
   /// "none", "default" or "heavy"; throws rayslam::Error otherwise.
   static NoiseModel preset(const std::string& name) {
     if (name == "none") return none();
@@ -81,8 +86,9 @@ class Predictor {
     PairPrediction p;
     p.scale = std::exp(noise_.scale_sigma * g(rng));
     const lie::SE3d T_iW = T_WCi.inverse();
-    p.ii = image(ri, T_iW * T_WCi, p.scale, rng);
-    p.ji = image(rj, T_iW * T_WCj, p.scale, rng);
+    const double R = far_range({&ri, &rj});
+    p.ii = image(ri, T_iW * T_WCi, p.scale, R, rng);
+    p.ji = image(rj, T_iW * T_WCj, p.scale, R, rng);
     return p;
   }
 
@@ -91,7 +97,8 @@ class Predictor {
     std::mt19937_64 rng(mix(id) ^ 0x5bd1e995ull);
     std::normal_distribution<double> g(0.0, 1.0);
     const double s = std::exp(noise_.scale_sigma * g(rng));
-    return image(render(T_WC), lie::SE3d(), s, rng);
+    const Render r = render(T_WC);
+    return image(r, lie::SE3d(), s, far_range({&r}), rng);
   }
 
   /// Ground truth: the continuous pixel in image i of pixel n of image j, when it is visible there (in view, not
@@ -132,10 +139,21 @@ class Predictor {
     }
   };
 
+  /// The confidence's far range R for a prediction of these renders (NoiseModel::far_ratio).
+  double far_range(std::initializer_list<const Render*> renders) const {
+    if (!(noise_.far_ratio > 0)) return noise_.far_range;
+    double sum = 0;
+    std::size_t n = 0;
+    for (const Render* r : renders)
+      for (std::size_t k = 0; k < r->range.size(); ++k)
+        if (r->hit[k]) sum += r->range[k], ++n;
+    return n ? noise_.far_ratio * sum / double(n) : noise_.far_range;
+  }
+
   /// Prediction of one render: points via T_out_cam (render camera → output frame), confidences from the render's
-  /// own geometry, noise from rng.
+  /// own geometry and the far range R, noise from rng.
   template <class Rng>
-  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, Rng& rng) const {
+  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, double R, Rng& rng) const {
     std::normal_distribution<double> g(0.0, 1.0);
     const SmoothField depth_f(rng), tilt_u(rng), tilt_v(rng);
     const SmoothField blob_f(rng, 6.0), blob_depth(rng), blob_tilt(rng);
@@ -171,7 +189,7 @@ class Predictor {
           if (!r.hit[q] || std::abs(r.range[q] - r.range[k]) > 0.05 * r.range[k]) edge = true;
         }
         const double range = r.range[k];
-        const double f = std::exp(-(range / noise_.far_range) * (range / noise_.far_range)) *
+        const double f = std::exp(-(range / R) * (range / R)) *
                          std::sqrt(r.cos_incidence[k]) * (edge ? 0.1 : 1.0);
         // Noisy range and ray, in the render camera's frame.
         const double rel = noise_.depth_sigma * (0.5 + range / 2.0) * depth_f(x, y) +
