@@ -6,14 +6,17 @@
 ///
 /// Noise knobs (NoiseModel), each named after the network behaviour it imitates:
 ///  * scale_sigma — per-pair log-scale factor (MASt3R's scale inconsistency): both pointmaps are scaled by e^{σ·g};
-///  * depth_sigma — relative range noise, growing with distance: σ_rel = depth_sigma·(0.5 + range/2 m), spatially
-///    smooth (a low-frequency field over the image) plus an iid part depth_sigma_iid;
+///  * depth_sigma — relative range noise, growing with distance: σ_rel = depth_sigma·(0.5 + range/R̄), spatially
+///    smooth (a low-frequency field over the image) plus an iid part depth_sigma_iid, where R̄ is the mean range of
+///    the prediction's pixels (of both images for a pair): scale-invariant, as the confidence below (R̄ = 2 m when
+///    far_ratio is 0);
 ///  * ray_sigma — ray-direction noise (rad), smooth plus ray_sigma_iid;
 ///  * confidence — C = 1 + 9f, Q = 4f with f = exp(−(range/R)²)·√|cos incidence|·(edge ? 0.1 : 1): low at
-///    depth edges, grazing angles and far range. The far range is relative, R = far_ratio · (the mean range of the
-///    prediction's pixels; of both images for a pair), because the network's confidence is: DUSt3R/MASt3R regress
-///    pointmaps normalised by their mean distance (DUSt3R eq. 2) and learn the confidence on that normalised error
-///    (eq. 4), so a scene scaled up keeps its confidences. far_ratio 0 makes R = far_range metres;
+///    depth edges, grazing angles and far range. The far range is relative, R = far_ratio·R̄, because the network's
+///    errors and confidence are: DUSt3R/MASt3R regress pointmaps normalised by their mean distance (DUSt3R eq. 2) and
+///    learn the confidence on that normalised error (eq. 4), so a scene scaled up keeps its confidences (with
+///    Scene::around's texture and furniture scaled with the room, a scaled scene predicts the same up to scale).
+///    far_ratio 0 makes R = far_range metres;
 ///  * out-of-view / occluded pixels keep a prediction (as the network does) and simply have no true match;
 ///    pixels that image nothing (outside a fisheye's field of view) are NaN with C = Q = 0;
 ///  * outlier_fraction — that fraction of the pixels lies in spatially coherent blobs of hallucinated geometry (the
@@ -86,7 +89,7 @@ class Predictor {
     PairPrediction p;
     p.scale = std::exp(noise_.scale_sigma * g(rng));
     const lie::SE3d T_iW = T_WCi.inverse();
-    const double R = far_range({&ri, &rj});
+    const double R = mean_range({&ri, &rj});
     p.ii = image(ri, T_iW * T_WCi, p.scale, R, rng);
     p.ji = image(rj, T_iW * T_WCj, p.scale, R, rng);
     return p;
@@ -98,7 +101,7 @@ class Predictor {
     std::normal_distribution<double> g(0.0, 1.0);
     const double s = std::exp(noise_.scale_sigma * g(rng));
     const Render r = render(T_WC);
-    return image(r, lie::SE3d(), s, far_range({&r}), rng);
+    return image(r, lie::SE3d(), s, mean_range({&r}), rng);
   }
 
   /// Ground truth: the continuous pixel in image i of pixel n of image j, when it is visible there (in view, not
@@ -139,21 +142,22 @@ class Predictor {
     }
   };
 
-  /// The confidence's far range R for a prediction of these renders (NoiseModel::far_ratio).
-  double far_range(std::initializer_list<const Render*> renders) const {
-    if (!(noise_.far_ratio > 0)) return noise_.far_range;
+  /// R̄, the mean range of these renders' pixels (NoiseModel: 2 m when far_ratio is 0 or nothing was hit).
+  double mean_range(std::initializer_list<const Render*> renders) const {
+    if (!(noise_.far_ratio > 0)) return 2.0;
     double sum = 0;
     std::size_t n = 0;
     for (const Render* r : renders)
       for (std::size_t k = 0; k < r->range.size(); ++k)
         if (r->hit[k]) sum += r->range[k], ++n;
-    return n ? noise_.far_ratio * sum / double(n) : noise_.far_range;
+    return n ? sum / double(n) : 2.0;
   }
 
   /// Prediction of one render: points via T_out_cam (render camera → output frame), confidences from the render's
-  /// own geometry and the far range R, noise from rng.
+  /// own geometry, noise from rng; `mean` is R̄ (NoiseModel).
   template <class Rng>
-  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, double R, Rng& rng) const {
+  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, double mean, Rng& rng) const {
+    const double R = noise_.far_ratio > 0 ? noise_.far_ratio * mean : noise_.far_range;
     std::normal_distribution<double> g(0.0, 1.0);
     const SmoothField depth_f(rng), tilt_u(rng), tilt_v(rng);
     const SmoothField blob_f(rng, 6.0), blob_depth(rng), blob_tilt(rng);
@@ -192,8 +196,8 @@ class Predictor {
         const double f = std::exp(-(range / R) * (range / R)) *
                          std::sqrt(r.cos_incidence[k]) * (edge ? 0.1 : 1.0);
         // Noisy range and ray, in the render camera's frame.
-        const double rel = noise_.depth_sigma * (0.5 + range / 2.0) * depth_f(x, y) +
-                           noise_.depth_sigma_iid * (0.5 + range / 2.0) * g(rng);
+        const double rel = noise_.depth_sigma * (0.5 + range / mean) * depth_f(x, y) +
+                           noise_.depth_sigma_iid * (0.5 + range / mean) * g(rng);
         Vec3 d = r.ray_c[k];
         if (noise_.ray_sigma > 0 || noise_.ray_sigma_iid > 0) {
           const Vec3 e1 = d.unitOrthogonal(), e2 = d.cross(e1);

@@ -3,6 +3,7 @@
 /// Synthetic textured scenes for tests, examples and benchmarks: a closed room (seen from inside) with boxes and
 /// spheres, ray-cast from a camera. Surfaces carry a procedural texture from which the descriptors are derived, so
 /// the same surface point has the same descriptor in every view. Host-only, double precision.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -86,14 +87,16 @@ struct DescriptorField {
   Eigen::Matrix<double, 12, 3> freq;
   Eigen::Matrix<double, 12, 1> phase;
 
-  explicit DescriptorField(std::uint64_t seed = 7) {
+  /// `scale` multiplies the wavelengths (Scene::around: texture in proportion to the room).
+  explicit DescriptorField(std::uint64_t seed = 7, double scale = 1.0) {
+    RAYSLAM_CHECK(std::isfinite(scale) && scale > 0, "DescriptorField: scale " << scale << " must be positive");
     std::mt19937_64 rng(seed);
     std::uniform_real_distribution<double> u(0.0, 1.0);
     const double wavelength[4] = {0.08, 0.16, 0.30, 0.60};
     for (int b = 0; b < 4; ++b) {
       const Eigen::Matrix3d R = lie::SO3d::sample_uniform(rng).matrix();
       for (int a = 0; a < 3; ++a) {
-        freq.row(3 * b + a) = (2.0 * M_PI / wavelength[b]) * R.col(a).transpose();
+        freq.row(3 * b + a) = (2.0 * M_PI / (scale * wavelength[b])) * R.col(a).transpose();
         phase[3 * b + a] = 2.0 * M_PI * u(rng);
       }
     }
@@ -178,7 +181,14 @@ class Scene {
   }
 
   /// A room enclosing the camera positions with `margin` metres to spare, furnished with random boxes and spheres
-  /// that keep `clearance` metres from every camera position.
+  /// that keep `clearance` metres from every camera position. A room larger than a few metres is furnished and
+  /// textured in proportion: the texture wavelengths, the furniture sizes and the clearance are multiplied by
+  /// feature_scale(room) (1 up to a 6 m room), so a hall or a street looks to the camera as a room does — the
+  /// synthetic network stays scale-invariant, as MASt3R is (predictor.hpp).
+  static double feature_scale(const Box& room) {
+    const Vec3 e = (room.hi - room.lo).cwiseMax(1e-9);
+    return std::max(1.0, std::cbrt(e.x() * e.y() * e.z()) / 6.0);
+  }
   static Scene around(const std::vector<Vec3>& cameras, std::uint64_t seed, double margin = 2.0,
                       int n_boxes = 8, int n_spheres = 6, double clearance = 0.6) {
     RAYSLAM_CHECK(!cameras.empty(), "Scene::around: no camera positions");
@@ -190,7 +200,9 @@ class Scene {
       hi = hi.cwiseMax(c);
     }
     sc.room = {lo - Vec3::Constant(margin), hi + Vec3::Constant(margin)};
-    sc.descriptors = DescriptorField(seed ^ 0x9e3779b97f4a7c15ull);
+    const double k = feature_scale(sc.room);
+    clearance *= k;
+    sc.descriptors = DescriptorField(seed ^ 0x9e3779b97f4a7c15ull, k);
     std::mt19937_64 rng(seed);
     std::uniform_real_distribution<double> u(0.0, 1.0);
     auto clear_of_cameras = [&](const Vec3& c, double r) {
@@ -200,12 +212,12 @@ class Scene {
     };
     const Vec3 ext = sc.room.hi - sc.room.lo;
     for (int tries = 0; int(sc.boxes.size()) < n_boxes && tries < 2000; ++tries) {
-      const Vec3 half(0.15 + 0.35 * u(rng), 0.15 + 0.35 * u(rng), 0.15 + 0.35 * u(rng));
+      const Vec3 half = k * Vec3(0.15 + 0.35 * u(rng), 0.15 + 0.35 * u(rng), 0.15 + 0.35 * u(rng));
       const Vec3 c = sc.room.lo + ext.cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
       if (clear_of_cameras(c, half.norm())) sc.boxes.push_back({c - half, c + half});
     }
     for (int tries = 0; int(sc.spheres.size()) < n_spheres && tries < 2000; ++tries) {
-      const double r = 0.15 + 0.35 * u(rng);
+      const double r = k * (0.15 + 0.35 * u(rng));
       const Vec3 c = sc.room.lo + ext.cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
       if (clear_of_cameras(c, r)) sc.spheres.push_back({c, r});
     }
