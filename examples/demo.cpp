@@ -47,6 +47,7 @@
 #include "rayslam/residual/models.hpp"
 #include "rayslam/slam/system.hpp"
 #include "rayslam/synth/network.hpp"
+#include "rayslam/synth/overlap.hpp"
 #ifdef RAYSLAM_DEMO_CUDA
 #include "rayslam/cuda.cuh"  // this build compiles the demo as CUDA: --policy cuda is available
 #endif
@@ -71,6 +72,10 @@ const char* kUsage =
     "[--frames N] [--stride K] [--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] "
     "[--policy seq|par|cuda] [--seed S] [--width W --height H] [--window K] [--backend-iters N] [--memory-every N] "
     "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--reference] [--out DIR]\n";
+
+/// A lost frame whose view shares this fraction with an earlier keyframe's (ground truth) could be relocalised: the
+/// tracker holds frames at true overlaps down to about 0.45 (KITTI at stride 10).
+constexpr double kMinRelocOverlap = 0.5;
 
 /// The most trajectory poses a run may read through (frames × stride).
 constexpr long long kMaxFramesTimesStride = 100000000;
@@ -174,6 +179,10 @@ struct Summary {
   double ate_held = 0;        ///< ATE over every frame, a lost frame holding the last pose before it (see run())
   double tracked_path = 0;    ///< ground-truth path between consecutive frames that both have a pose
   int ate_pairs = 0, lost_runs = 0, longest_lost_run = 0;
+  /// Lost runs whose view came to overlap a keyframe made before the loss (≥ kMinRelocOverlap of the view, ground
+  /// truth), and the most frames any of them took from that frame to a pose again.
+  int overlapping_lost_runs = 0, max_reloc_delay = 0;
+  std::vector<synth::LostRun> lost_run_log;
   std::string status;
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
 };
@@ -189,6 +198,8 @@ io::JsonObject counts_json(const std::string& source, const Summary& s) {
         .add("tracked_fraction", s.frames ? double(s.frames - s.lost) / s.frames : 0.0, 6)
         .add("lost_runs", s.lost_runs)
         .add("longest_lost_run", s.longest_lost_run)
+        .add("overlapping_lost_runs", s.overlapping_lost_runs)
+        .add("max_reloc_delay", s.max_reloc_delay)
         .add("reloc_count", s.reloc)
         .add("loop_edges", s.loops);
   return j;
@@ -234,9 +245,24 @@ std::string frame_json(int f, const slam::FrameResult& r) {
   return j.str();
 }
 
+/// report.json's lost_run_log: each run of lost frames [first, end), the first frame whose view overlapped an earlier
+/// keyframe (−1: none), the frames from it to a pose again, and the best overlap seen.
+std::string lost_runs_json(const std::vector<synth::LostRun>& runs) {
+  std::vector<std::string> v;
+  for (const auto& r : runs)
+    v.push_back(io::JsonObject()
+                    .add("first", r.first)
+                    .add("end", r.end)
+                    .add("overlapping", r.overlapping)
+                    .add("delay", r.delay)
+                    .add("best_overlap", r.best_overlap, 4)
+                    .str());
+  return "[" + join(v, ", ") + "]";
+}
+
 template <class Predictor, class Model, class Policy>
-Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPose>& gt, Model model, Policy policy,
-            const std::string& source) {
+Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, const std::vector<io::StampedPose>& gt,
+            Model model, Policy policy, const std::string& source) {
   slam::SystemConfig cfg;
   cfg.width = opt.width;
   cfg.height = opt.height;
@@ -298,6 +324,16 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
     run = frames[f].keyframe < 0 ? run + 1 : 0;
     if (run == 1) ++s.lost_runs;
     s.longest_lost_run = std::max(s.longest_lost_run, int(run));
+  }
+  if (s.lost_runs > 0) {
+    std::vector<SE3d> poses;
+    std::vector<bool> has_pose;
+    std::vector<int> kf_frames;
+    for (std::size_t f = 0; f < frames.size(); ++f) poses.push_back(gt[f].T_WC), has_pose.push_back(frames[f].keyframe >= 0);
+    for (const auto& k : st.keyframes) kf_frames.push_back(k.frame);
+    s.lost_run_log = synth::relocalization_delays(scene, poses, has_pose, kf_frames, kMinRelocOverlap);
+    for (const auto& lr : s.lost_run_log)
+      if (lr.overlapping >= 0) ++s.overlapping_lost_runs, s.max_reloc_delay = std::max(s.max_reloc_delay, lr.delay);
   }
   // A run lost early has fewer than 3 tracked frames: no alignment, so the errors are null (NaN → JSON null).
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -374,6 +410,7 @@ Summary run(const Options& opt, Predictor& net, const std::vector<io::StampedPos
         .add("map_points", map.size())
         .raw("edges", edges + "]")
         .raw("memory_curve", memory + "]")
+        .raw("lost_run_log", lost_runs_json(s.lost_run_log))
         .raw("frame_log", "[\n" + join(frame_log, ",\n") + "\n]")
         .add("status", s.status);
     io::write_file_atomically(opt.out + "/report.json", [&](std::ostream& f) { f << rep.pretty(); });
@@ -439,25 +476,25 @@ int main(int argc, char** argv) {
     const auto t0 = std::chrono::steady_clock::now();
     Summary s;
     if (opt.policy == "seq") {
-      if (opt.calibrated) s = run(opt, net, gt, calib, exec::seq, source);
-      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::seq, source);
+      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::seq, source);
+      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::seq, source);
     } else if (opt.policy == "cuda") {
 #ifdef RAYSLAM_DEMO_CUDA
       cuda::Context ctx;
       std::fprintf(stderr, "CUDA device: %s\n", ctx.name().c_str());
       if (opt.host_predictions) {  // System uploads host predictions itself (front-end time)
-        if (opt.calibrated) s = run(opt, net, gt, calib, exec::Cuda(ctx), source);
-        else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+        if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Cuda(ctx), source);
+        else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
       } else {  // the predictions arrive in device memory, as a GPU network's do (the upload is predictor time)
         cuda::UploadingPredictor<synth::Network> dnet(net, ctx);
-        if (opt.calibrated) s = run(opt, dnet, gt, calib, exec::Cuda(ctx), source);
-        else s = run(opt, dnet, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+        if (opt.calibrated) s = run(opt, P, dnet, gt, calib, exec::Cuda(ctx), source);
+        else s = run(opt, P, dnet, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
         s.upload_ms = 1e3 * dnet.upload_s() / double(std::max(1, s.frames));
       }
 #endif
     } else {
-      if (opt.calibrated) s = run(opt, net, gt, calib, exec::Par(pool), source);
-      else s = run(opt, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
+      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Par(pool), source);
+      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
     }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     // Errors that could not be computed (fewer than 3 tracked frames or keyframes) are null.

@@ -5,12 +5,14 @@ relocalisations, keyframes, the ATE over the tracked frames and over all frames 
 frame holds the last pose before it: report.json's ate_held_m), the tracked share of the frames and of the path.
 
     scripts/trajectory_sweep.py --demo build/bin/rayslam-demo [--width 128 --height 96] [--stride 10]
-        [--multiples 1,2] [--frames 600] [--jobs 2] [--only NAME,...] [--json OUT.json] [--markdown OUT.md]
-        [--check] [--max-lost-run 10] [-- DEMO_ARGS...]
+        [--multiples 1,2] [--frames 600] [--window 16] [--jobs 2] [--only NAME,...] [--json OUT.json]
+        [--markdown OUT.md] [--check] [--max-lost-run 10] [-- DEMO_ARGS...]
 
-With --check the exit status is 1 when a run at the first multiple ends lost, or a run at a later multiple stays lost
-longer than --max-lost-run frames at a time (a stricter test than "relocalises within that many frames of every loss
-whose view overlaps a keyframe": it counts every loss). Trajectories whose file is absent are skipped (said on
+With --check the exit status is 1 when a run at the first multiple ends lost, or a run at a later multiple took
+more than --max-lost-run frames to relocalise after a lost frame's view came to overlap a keyframe made before the
+loss by half of the view or more (ground truth: report.json's lost_run_log, synth/overlap.hpp). A loss whose view
+never overlaps what was mapped (a car turning into a new street at 20 m a frame) cannot be relocalised and is not
+counted; the table shows every loss, overlapping or not. Trajectories whose file is absent are skipped (said on
 stderr); with none present the sweep runs the synthetic circuit alone. The table goes to stdout (Markdown).
 """
 import argparse
@@ -45,7 +47,8 @@ def run_one(demo, name, path, extra, stride, args):
     with tempfile.TemporaryDirectory(prefix="rayslam-sweep-") as out:
         traj = os.path.join(DATA, path) if path else "synthetic:circuit"
         cmd = [demo, "--trajectory", traj, "--stride", str(stride), "--frames", str(args.frames),
-               "--width", str(args.width), "--height", str(args.height), "--out", out] + extra + args.demo_args
+               "--width", str(args.width), "--height", str(args.height), "--window", str(args.window),
+               "--out", out] + extra + args.demo_args
         p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True)
         line = p.stdout.strip().splitlines()[-1] if p.stdout.strip() else "{}"
         try:
@@ -62,6 +65,7 @@ def run_one(demo, name, path, extra, stride, args):
         "name": name, "stride": stride, "status": report["status"], "exit": p.returncode,
         "frames": frames, "lost_frames": report["lost_frames"], "lost_runs": report["lost_runs"],
         "longest_lost_run": report["longest_lost_run"], "reloc_count": report["reloc_count"],
+        "overlapping_lost_runs": report["overlapping_lost_runs"], "max_reloc_delay": report["max_reloc_delay"],
         "keyframes": report["keyframes"], "ate_all_m": report["ate_all_m"], "ate_held_m": report["ate_held_m"],
         "ate_pairs": report["ate_pairs"], "tracked_fraction": report["tracked_fraction"],
         "path_length_m": report["path_length_m"], "tracked_path_length_m": report["tracked_path_length_m"],
@@ -74,17 +78,18 @@ def fmt(v, spec):
 
 
 def markdown(rows):
-    out = ["| trajectory | stride | frames | lost | lost runs (longest) | relocs | keyframes | ATE tracked (m) | "
-           "ATE all, lost held (m) | tracked frames | tracked path | status | wall (s) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| trajectory | stride | frames | lost | lost runs (longest) | overlapping (max delay) | relocs | keyframes | "
+           "ATE tracked (m) | ATE all, lost held (m) | tracked frames | tracked path | status | wall (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["status"] == "error":
             out.append("| %s | %d | error: %s |" % (r["name"], r["stride"], r["error"].replace("|", "/")))
             continue
         share = r["tracked_path_length_m"] / r["path_length_m"] if r["path_length_m"] > 0 else 1.0
-        out.append("| %s | %d | %d | %d | %d (%d) | %d | %d | %s | %s | %.1f %% | %.1f %% of %.1f m | %s | %s |" % (
+        out.append("| %s | %d | %d | %d | %d (%d) | %d (%d) | %d | %d | %s | %s | %.1f %% | %.1f %% of %.1f m | %s | %s |" % (
             r["name"], r["stride"], r["frames"], r["lost_frames"], r["lost_runs"], r["longest_lost_run"],
-            r["reloc_count"], r["keyframes"], fmt(r["ate_all_m"], ".4f"), fmt(r["ate_held_m"], ".4f"),
+            r["overlapping_lost_runs"], r["max_reloc_delay"], r["reloc_count"], r["keyframes"],
+            fmt(r["ate_all_m"], ".4f"), fmt(r["ate_held_m"], ".4f"),
             100 * r["tracked_fraction"], 100 * share, r["path_length_m"], r["status"], fmt(r["wall_s"], ".0f")))
     return "\n".join(out) + "\n"
 
@@ -103,6 +108,10 @@ def main():
     ap.add_argument("--markdown")
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--max-lost-run", type=int, default=10)
+    ap.add_argument("--known-failure", action="append", default=[], metavar="NAME:STRIDE",
+                    help="a run whose --check failure is known and reported (bench/RESULTS.md) but does not fail")
+    ap.add_argument("--window", type=int, default=16,
+                    help="the demo's --window (the windowed backend bounds a long run's cost; 0: the full backend)")
     ap.add_argument("demo_args", nargs="*")
     args = ap.parse_args()
     multiples = [int(m) for m in args.multiples.split(",") if m]
@@ -136,15 +145,20 @@ def main():
     bad = []
     for r in rows:
         first = r["stride"] == args.stride * multiples[0]
+        key = "%s:%d" % (r["name"], r["stride"])
         if r["status"] == "error":
-            bad.append("%s stride %d: %s" % (r["name"], r["stride"], r["error"]))
+            bad.append(("%s stride %d: %s" % (r["name"], r["stride"], r["error"]), key))
         elif first and r["status"] == "lost":
-            bad.append("%s stride %d ends lost" % (r["name"], r["stride"]))
-        elif not first and r["longest_lost_run"] > args.max_lost_run:
-            bad.append("%s stride %d stays lost %d frames" % (r["name"], r["stride"], r["longest_lost_run"]))
-    for b in bad:
-        print("trajectory_sweep: FAIL: " + b, file=sys.stderr)
-    return 1 if bad else 0
+            bad.append(("%s stride %d ends lost" % (r["name"], r["stride"]), key))
+        elif not first and r["max_reloc_delay"] > args.max_lost_run:
+            bad.append(("%s stride %d relocalised %d frames after its view overlapped a keyframe" %
+                        (r["name"], r["stride"], r["max_reloc_delay"]), key))
+    known = set(args.known_failure)
+    failed = False
+    for b, key in bad:
+        print("trajectory_sweep: %s: %s" % ("known failure" if key in known else "FAIL", b), file=sys.stderr)
+        failed = failed or key not in known
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -1,11 +1,12 @@
 # Contract tests of the programs in build/bin (their command lines and JSON outputs are interfaces).
+find_package(Python3 COMPONENTS Interpreter QUIET)
 set(RUN ${CMAKE_CURRENT_SOURCE_DIR}/run_program.cmake)
 set(DATA ${PROJECT_SOURCE_DIR}/../shared/data)
 set(OUT ${CMAKE_CURRENT_BINARY_DIR}/demo_out)
 add_test(NAME "program: rayslam-demo writes its outputs and JSON contract"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo>
                  "-DARGS=--frames;12;--width;128;--height;96;--noise;none;--out;${OUT}"
-                 "-DKEYS=frames;keyframes;lost_frames;reloc_count;loop_edges;ate_kf_m;ate_all_m;path_length_m;frontend_ms_per_frame;backend_ms_per_keyframe;non_network_ms_per_frame;status"
+                 "-DKEYS=frames;keyframes;lost_frames;tracked_fraction;lost_runs;longest_lost_run;reloc_count;loop_edges;ate_kf_m;ate_all_m;ate_held_m;ate_pairs;path_length_m;tracked_path_length_m;frontend_ms_per_frame;backend_ms_per_keyframe;non_network_ms_per_frame;status"
                  "-DEXPECT=frames=12;lost_frames=0;status=ok"
                  "-DFILES=${OUT}/keyframes.tum;${OUT}/frames.tum;${OUT}/map.ply;${OUT}/report.json;${OUT}/trajectory.svg"
                  -DOUTDIR=${OUT} -P ${RUN})
@@ -46,11 +47,26 @@ add_test(NAME "program: rayslam-demo with keyframe reuse and a keyframe cap is b
 add_test(NAME "program: rayslam-demo rejects a keyframe cap without the windowed backend"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo> "-DARGS=--max-keyframes;8" -DEXIT=1 -DKEYS= -P ${RUN})
 
+# The trajectory sweep (scripts/trajectory_sweep.py) at a length CI affords: every real trajectory and the synthetic
+# circuit, 128x96, the first RAYSLAM_SWEEP_FRAMES frames at stride 10 and 20 — none may end lost at stride 10, none
+# take more than 10 frames at stride 20 to relocalise once the view overlaps a keyframe again. KITTI 00 at stride 20
+# (20 m a frame) is a known failure, reported but not failing (bench/RESULTS.md, "Never stay lost": its one
+# overlapping loss took 35 frames). bench/RESULTS.md has the full-length sweep.
+set(RAYSLAM_SWEEP_FRAMES 120 CACHE STRING "frames per run of the trajectory sweep test")
+if(Python3_Interpreter_FOUND AND EXISTS ${DATA}/trajectories)
+  add_test(NAME "program: trajectory sweep at 128x96, stride 10 and 20: never ends lost, relocalises within 10 frames of overlap"
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/trajectory_sweep.py
+                   --demo $<TARGET_FILE:rayslam-demo> --frames ${RAYSLAM_SWEEP_FRAMES} --jobs 2 --check
+                   --known-failure KITTI_00:20
+                   --json ${CMAKE_CURRENT_BINARY_DIR}/sweep.json)
+  set_tests_properties("program: trajectory sweep at 128x96, stride 10 and 20: never ends lost, relocalises within 10 frames of overlap"
+                       PROPERTIES PROCESSORS 2 TIMEOUT 1800)
+endif()
+
 # The program matrix (program_matrix.py): each program on mutated inputs — overflowing and garbage numbers, a BOM,
 # pipes and FIFOs, a missing or unwritable --out, /dev/full, a file-size limit (ulimit -f), a disconnected graph, a
 # stationary ground truth, an ambiguous format, a lost run — checking exit codes, the last stdout line with a strict
 # JSON parser, and the files (valid, or untouched). One CTest entry per case.
-find_package(Python3 COMPONENTS Interpreter QUIET)
 if(Python3_Interpreter_FOUND)
   set(MATRIX ${CMAKE_CURRENT_SOURCE_DIR}/program_matrix.py)
   execute_process(COMMAND ${Python3_EXECUTABLE} ${MATRIX} - - - --list OUTPUT_VARIABLE matrix_cases

@@ -9,6 +9,7 @@
 #include "rayslam/match/match.hpp"
 #include "rayslam/residual/models.hpp"
 #include "rayslam/track/tracker.hpp"
+#include "rayslam/synth/overlap.hpp"
 #include "support/synth_pairs.hpp"
 
 using namespace rayslam;
@@ -191,4 +192,43 @@ TEST_CASE("predictor: confidences are scale-invariant (far range relative to the
   const auto c = big_abs.predict_mono(lie::SE3d(), 1);
   for (std::size_t k = 0; k < c.Q.size(); ++k) far_low += c.Q[k] < 1.5f && a.Q[k] > 1.5f;
   CHECK(far_low > int(c.Q.size()) / 2);
+}
+
+TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse not at all; delays count from overlap") {
+  Scene sc;
+  sc.room = {Eigen::Vector3d(-3, -3, -3), Eigen::Vector3d(3, 3, 3)};
+  const Predictor P(sc, ImagingModel::pinhole(64, 48, 50), NoiseModel::none());
+  const lie::SE3d a, turned(lie::SO3d::exp(Eigen::Vector3d(0, M_PI, 0)), Eigen::Vector3d::Zero());
+  const Render ra = P.render(a), rt = P.render(turned);
+  CHECK(view_overlap(P, a, ra, ra) == doctest::Approx(1.0));
+  CHECK(view_overlap(P, a, ra, rt) == 0.0);
+  CHECK_THROWS_AS(view_overlap(P, a, ra, ra, 0), Error);
+  // Frames 0–9: 0–2 tracked facing forward (keyframe at 0), 3–4 lost facing backward, 5–7 lost facing forward
+  // again, 8–9 tracked: one lost run [3, 8), overlapping from frame 5, relocalised 3 frames later.
+  std::vector<lie::SE3d> poses;
+  std::vector<bool> has_pose;
+  for (int f = 0; f < 10; ++f) {
+    poses.push_back(f == 3 || f == 4 ? turned : a);
+    has_pose.push_back(f < 3 || f >= 8);
+  }
+  const auto runs = relocalization_delays(P, poses, has_pose, {0}, 0.5);
+  REQUIRE(runs.size() == 1);
+  CHECK(runs[0].first == 3);
+  CHECK(runs[0].end == 8);
+  CHECK(runs[0].overlapping == 5);
+  CHECK(runs[0].delay == 3);
+  CHECK(runs[0].best_overlap == doctest::Approx(1.0));
+  // A run that never ends counts to the last frame; one whose views never overlap has no delay.
+  has_pose = {true, false, false, false};
+  poses = {a, turned, turned, a};
+  const auto open = relocalization_delays(P, poses, has_pose, {0}, 0.5);
+  REQUIRE(open.size() == 1);
+  CHECK(open[0].end == 4);
+  CHECK(open[0].delay == 1);
+  has_pose = {true, false, true};
+  poses = {a, turned, a};
+  const auto apart = relocalization_delays(P, poses, has_pose, {0}, 0.5);
+  REQUIRE(apart.size() == 1);
+  CHECK(apart[0].overlapping == -1);
+  CHECK(apart[0].delay == 0);
 }
