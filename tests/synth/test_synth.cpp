@@ -194,7 +194,7 @@ TEST_CASE("predictor: confidences are scale-invariant (far range relative to the
   CHECK(far_low > int(c.Q.size()) / 2);
 }
 
-TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse not at all; delays count from overlap") {
+TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse not at all, delays count from overlap") {
   Scene sc;
   sc.room = {Eigen::Vector3d(-3, -3, -3), Eigen::Vector3d(3, 3, 3)};
   const Predictor P(sc, ImagingModel::pinhole(64, 48, 50), NoiseModel::none());
