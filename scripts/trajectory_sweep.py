@@ -77,6 +77,14 @@ def fmt(v, spec):
     return "–" if v is None else format(v, spec)
 
 
+def write_atomically(path, text):
+    """Writes the file the user named through a temporary file beside it and a rename."""
+    tmp = "%s.tmp.%d" % (path, os.getpid())
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
 def markdown(rows):
     out = ["| trajectory | stride | frames | lost | lost runs (longest) | overlapping (max delay) | relocs | keyframes | "
            "ATE tracked (m) | ATE all, lost held (m) | tracked frames | tracked path | status | wall (s) |",
@@ -135,11 +143,9 @@ def main():
     table = markdown(rows)
     sys.stdout.write(table)
     if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(table)
+        write_atomically(args.markdown, table)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        write_atomically(args.json, json.dumps(rows, indent=1))
     if not args.check:
         return 0
     bad = []

@@ -49,15 +49,13 @@ add_test(NAME "program: rayslam-demo rejects a keyframe cap without the windowed
 
 # The trajectory sweep (scripts/trajectory_sweep.py) at a length CI affords: every real trajectory and the synthetic
 # circuit, 128x96, the first RAYSLAM_SWEEP_FRAMES frames at stride 10 and 20 — none may end lost at stride 10, none
-# take more than 10 frames at stride 20 to relocalise once the view overlaps a keyframe again. KITTI 00 at stride 20
-# (20 m a frame) is a known failure, reported but not failing (bench/RESULTS.md, "Never stay lost": its one
-# overlapping loss took 35 frames). bench/RESULTS.md has the full-length sweep.
+# take more than 10 frames at stride 20 to relocalise once the view and a keyframe's overlap again (both ways,
+# synth/overlap.hpp). bench/RESULTS.md has the full-length sweep.
 set(RAYSLAM_SWEEP_FRAMES 120 CACHE STRING "frames per run of the trajectory sweep test")
 if(Python3_Interpreter_FOUND AND EXISTS ${DATA}/trajectories)
   add_test(NAME "program: trajectory sweep at 128x96, stride 10 and 20: never ends lost, relocalises within 10 frames of overlap"
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/trajectory_sweep.py
                    --demo $<TARGET_FILE:rayslam-demo> --frames ${RAYSLAM_SWEEP_FRAMES} --jobs 2 --check
-                   --known-failure KITTI_00:20
                    --json ${CMAKE_CURRENT_BINARY_DIR}/sweep.json)
   set_tests_properties("program: trajectory sweep at 128x96, stride 10 and 20: never ends lost, relocalises within 10 frames of overlap"
                        PROPERTIES PROCESSORS 2 TIMEOUT 1800)

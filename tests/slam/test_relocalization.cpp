@@ -65,11 +65,7 @@ slam::SystemConfig config(bool reference) {
   slam::SystemConfig cfg;
   cfg.width = W;
   cfg.height = H;
-  if (!reference) {
-    cfg.matching.dist_thresh_rel = 0.05f;
-    cfg.reloc_last_keyframe = true;
-    cfg.reloc_accept_tracked = true;
-  }
+  if (!reference) slam::use_tracking_departures(cfg);
   return cfg;
 }
 

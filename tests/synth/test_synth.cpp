@@ -194,7 +194,7 @@ TEST_CASE("predictor: confidences are scale-invariant (far range relative to the
   CHECK(far_low > int(c.Q.size()) / 2);
 }
 
-TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse not at all, delays count from overlap") {
+TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse not at all, a zoomed view only its part (mutual), delays count from overlap") {
   Scene sc;
   sc.room = {Eigen::Vector3d(-3, -3, -3), Eigen::Vector3d(3, 3, 3)};
   const Predictor P(sc, ImagingModel::pinhole(64, 48, 50), NoiseModel::none());
@@ -203,6 +203,15 @@ TEST_CASE("view overlap and lost runs: a view overlaps itself fully, its reverse
   CHECK(view_overlap(P, a, ra, ra) == doctest::Approx(1.0));
   CHECK(view_overlap(P, a, ra, rt) == 0.0);
   CHECK_THROWS_AS(view_overlap(P, a, ra, ra, 0), Error);
+  // Zoomed in on the wall ahead (3 m closer to it, 1 m from it): all of the near view lies in the far one, but the
+  // near view holds only a small part of the far one, and the mutual overlap is that small part.
+  const lie::SE3d near(lie::SO3d(), Eigen::Vector3d(0, 0, 2));
+  const Render rn = P.render(near);
+  const double in_far = view_overlap(P, a, ra, rn), in_near = view_overlap(P, near, rn, ra);
+  CHECK(in_far > 0.9);
+  CHECK(in_near < 0.5);
+  CHECK(mutual_view_overlap(P, a, ra, near, rn) == doctest::Approx(in_near));
+  CHECK(mutual_view_overlap(P, near, rn, a, ra) == doctest::Approx(in_near));
   // Frames 0–9: 0–2 tracked facing forward (keyframe at 0), 3–4 lost facing backward, 5–7 lost facing forward
   // again, 8–9 tracked: one lost run [3, 8), overlapping from frame 5, relocalised 3 frames later.
   std::vector<lie::SE3d> poses;

@@ -79,6 +79,17 @@ struct SystemConfig {
   bool asynchronous = false;
 };
 
+/// The departures from the reference that keep large scenes tracked and bring a lost camera back (README, "Tracking
+/// and relocalisation"): a range-relative occlusion test in matching (dist_thresh_rel 0.05), relocalisation that
+/// also tries the keyframe tracking was lost from, and candidates judged as tracking judges a frame. rayslam-demo
+/// uses them unless --reference.
+inline SystemConfig& use_tracking_departures(SystemConfig& cfg) {
+  cfg.matching.dist_thresh_rel = 0.05f;
+  cfg.reloc_last_keyframe = true;
+  cfg.reloc_accept_tracked = true;
+  return cfg;
+}
+
 enum class Mode { initializing, tracking, relocalizing };
 inline const char* to_string(Mode m) {
   switch (m) {

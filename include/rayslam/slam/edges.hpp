@@ -92,12 +92,13 @@ struct EdgePair {
 };
 
 /// The minimum match fraction of both directions for an edge of this kind: consecutive edges are always kept,
-/// loop edges need edge_min_match_frac and relocalisation edges reloc_min_match_frac (§5, §6).
+/// loop edges need edge_min_match_frac and relocalisation edges reloc_min_match_frac (§5, §6), or
+/// tracking.min_match_frac under reloc_accept_tracked (a candidate is then judged as tracking judges a frame).
 inline double edge_threshold(const SystemConfig& cfg, EdgeKind kind) {
   switch (kind) {
     case EdgeKind::consecutive: return 0;
     case EdgeKind::loop: return cfg.edge_min_match_frac;
-    case EdgeKind::reloc: return cfg.reloc_min_match_frac;
+    case EdgeKind::reloc: return cfg.reloc_accept_tracked ? cfg.tracking.min_match_frac : cfg.reloc_min_match_frac;
   }
   return 0;
 }

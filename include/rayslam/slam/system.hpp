@@ -300,7 +300,6 @@ class System {
     auto nk = make_keyframe(frame, ts, mono);
     const int n_new = g_.next_id();
     const bool by_tracking = cfg_.reloc_accept_tracked;
-    const double min_frac = by_tracking ? cfg_.tracking.min_match_frac : cfg_.reloc_min_match_frac;
     std::vector<EdgePair> accepted;
     track::TrackResult best_track;
     best_track.status = Status::too_few_matches;
@@ -318,7 +317,7 @@ class System {
       EdgePair e = reloc_edges_.build_edge_pair(a.keyframe, n_new, EdgeKind::reloc, p1, p2);
       a.frac_kf = e.info.frac_ij;
       a.frac_frame = e.info.frac_ji;
-      const bool edge_ok = std::min(a.frac_kf, a.frac_frame) >= min_frac;
+      const bool edge_ok = e.accepted;  // edge_threshold(cfg_, EdgeKind::reloc) over both directions
       // Tracking: every candidate when it decides, else the first accepted one for the pose (reloc_track_pose).
       if (by_tracking || (edge_ok && accepted.empty() && cfg_.reloc_track_pose)) {
         const lie::Sim3d T0 = cfg_.reloc_last_keyframe && a.keyframe == lost_from_ ? T_kf_last_ : lie::Sim3d();

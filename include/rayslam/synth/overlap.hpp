@@ -3,9 +3,9 @@
 /// Ground-truth view overlap on a synthetic scene, to judge a run's losses: was a lost frame's view covered by a
 /// keyframe the system already had, so that relocalisation could have succeeded?
 ///  * view_overlap: the fraction of view b's pixels (on a grid) that view a sees too (Predictor::true_match: in a's
-///    image and not occluded there);
-///  * relocalization_delays: for each run of lost frames, the first frame whose view overlaps an earlier keyframe by
-///    at least `min_overlap`, and how many frames later the system had a pose again.
+///    image and not occluded there); mutual_view_overlap: the smaller of both directions;
+///  * relocalization_delays: for each run of lost frames, the first frame whose view and an earlier keyframe's
+///    overlap by at least `min_overlap` both ways, and how many frames later the system had a pose again.
 #include <algorithm>
 #include <cstddef>
 #include <map>
@@ -32,12 +32,22 @@ inline double view_overlap(const Predictor& P, const lie::SE3d& T_WCa, const Ren
   return total ? double(seen) / total : 0.0;
 }
 
+/// The overlap both ways: min(view_overlap(a → b), view_overlap(b → a)). Tracking matches the keyframe's pixels into
+/// the frame, so a frame can be tracked against a keyframe only when enough of the keyframe's view is in it, not
+/// only the frame's view in the keyframe: 300 m down a straight road a frame sees 47 % of its pixels in the first
+/// keyframe's view, the distant end of that road, which is 0.5 % of the keyframe (KITTI 00 at stride 20).
+inline double mutual_view_overlap(const Predictor& P, const lie::SE3d& T_WCa, const Render& ra, const lie::SE3d& T_WCb,
+                                  const Render& rb, int step = 4) {
+  return std::min(view_overlap(P, T_WCa, ra, rb, step), view_overlap(P, T_WCb, rb, ra, step));
+}
+
 /// One run of lost frames [first, end): `end` is the frame that had a pose again (the number of frames when the run
-/// never ended). `overlapping` is the first frame of the run (or after it, up to `end`) whose view overlaps a
-/// keyframe made before `first` by at least the threshold (−1: none did), `delay` = end − overlapping.
+/// never ended). `overlapping` is the first frame of the run (or after it, up to `end`) whose view and a keyframe's
+/// made before `first` overlap by at least the threshold both ways (mutual_view_overlap; −1: none did),
+/// `delay` = end − overlapping.
 struct LostRun {
   int first = 0, end = 0, overlapping = -1, delay = 0;
-  double best_overlap = 0;  ///< the largest overlap of any frame of the run with such a keyframe
+  double best_overlap = 0;  ///< the largest mutual overlap of any frame of the run with such a keyframe
 };
 
 /// The lost runs of a run: `has_pose[f]` for every frame, `poses[f]` the frames' true poses and `keyframe_frames`
@@ -75,7 +85,7 @@ inline std::vector<LostRun> relocalization_delays(const Predictor& P, const std:
       if (int(cand.size()) > nearest) cand.resize(std::size_t(nearest));
       const auto rg = render(g);
       for (int k : cand) {
-        const double o = view_overlap(P, poses[std::size_t(k)], *render(k), *rg);
+        const double o = mutual_view_overlap(P, poses[std::size_t(k)], *render(k), poses[std::size_t(g)], *rg);
         run.best_overlap = std::max(run.best_overlap, o);
         if (o >= min_overlap && run.overlapping < 0) run.overlapping = g;
       }
