@@ -21,6 +21,24 @@ rayslam_add_test(test_lie_se3 lie/test_se3.cpp)
 rayslam_add_test(test_lie_sim3 lie/test_sim3.cpp)
 rayslam_add_test(test_lie_api lie/test_api.cpp lie/test_bad_input.cpp)
 rayslam_add_test(test_camera camera/test_camera.cpp)
+rayslam_add_test(test_distortion camera/test_distortion.cpp)
+# Cross-check against OpenCV's projectPoints / fisheye.projectPoints (test-only peer, Python): run with BUILD/venv's
+# Python when scripts/test_venv.sh made it, else the system one; skipped (exit 77) where cv2 is absent.
+add_executable(project_points camera/project_points.cpp)
+target_link_libraries(project_points PRIVATE rayslam::rayslam)
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(EXISTS ${CMAKE_BINARY_DIR}/venv/bin/python)
+  set(RAYSLAM_TEST_PYTHON ${CMAKE_BINARY_DIR}/venv/bin/python)
+elseif(Python3_Interpreter_FOUND)
+  set(RAYSLAM_TEST_PYTHON ${Python3_EXECUTABLE})
+endif()
+if(RAYSLAM_TEST_PYTHON)
+  add_test(NAME "camera: radial-tangential and equidistant projections equal OpenCV's to 1e-9 px"
+           COMMAND ${RAYSLAM_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/camera/opencv_crosscheck.py
+                   $<TARGET_FILE:project_points>)
+  set_tests_properties("camera: radial-tangential and equidistant projections equal OpenCV's to 1e-9 px"
+                       PROPERTIES SKIP_RETURN_CODE 77)
+endif()
 rayslam_add_test(test_robust robust/test_robust.cpp)
 rayslam_add_test(test_readme_example test_readme_example.cpp)
 
@@ -42,6 +60,7 @@ rayslam_add_test(test_track track/test_track.cpp)
 rayslam_add_test(test_fusion track/test_fusion.cpp)
 rayslam_add_test(test_synth synth/test_synth.cpp)
 rayslam_add_test(test_trajectory io/test_trajectory.cpp)
+rayslam_add_test(test_camera_calibration io/test_camera_calibration.cpp)
 rayslam_add_test(test_align eval/test_align.cpp)
 rayslam_add_test(test_pose_graph solve/test_pose_graph.cpp)
 rayslam_add_test(test_dense_backend solve/test_dense_backend.cpp)

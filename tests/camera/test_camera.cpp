@@ -8,10 +8,12 @@
 
 #include "rayslam/camera/camera.hpp"
 #include "rayslam/lie.hpp"
+#include "support/camera_numeric.hpp"
 #include "support/property.hpp"
 
 using namespace rayslam::camera;
 using rayslam_test::check_property;
+using rayslam_test::numeric_project_jacobian;
 using rayslam_test::Trial;
 
 namespace {
@@ -26,19 +28,6 @@ Eigen::Vector3d point_in_front(Rng& rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), z(0.2, 10.0);
   const double d = z(rng);
   return Eigen::Vector3d(u(rng) * d, u(rng) * d * 0.75, d);
-}
-
-/// Central differences of a camera's project() in double.
-template <class Cam>
-Eigen::Matrix<double, Cam::MeasurementDim, 3> numeric_project_jacobian(const Cam& cam, const Eigen::Vector3d& X) {
-  Eigen::Matrix<double, Cam::MeasurementDim, 3> J;
-  const double h = 1e-6 * X.norm();
-  for (int i = 0; i < 3; ++i) {
-    Eigen::Vector3d d = Eigen::Vector3d::Zero();
-    d[i] = h;
-    J.col(i) = (cam.project(X + d) - cam.project(X - d)) / (2 * h);
-  }
-  return J;
 }
 
 /// Written once against the camera concept: the measurement of point X_c = T·X and its Jacobian with respect to a

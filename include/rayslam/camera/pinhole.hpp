@@ -7,9 +7,11 @@
 /// constrain_to_ray keeps the predicted depth z and replaces the ray by the calibrated one, X' = z·K⁻¹[u, v, 1]ᵀ.
 #include <Eigen/Core>
 
+#include "rayslam/camera/image_bounds.hpp"
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/hd.hpp"
 #include "rayslam/core/scalar.hpp"
+#include "rayslam/core/status.hpp"
 
 namespace rayslam {
 namespace camera {
@@ -18,11 +20,14 @@ template <class S>
 struct Pinhole {
   using Scalar = S;
   static constexpr int MeasurementDim = 2;
+  static constexpr int ParamDim = 4;
   static constexpr bool calibrated = true;
   using Vector2 = Eigen::Matrix<S, 2, 1>;
   using Vector3 = Eigen::Matrix<S, 3, 1>;
   using Measurement = Eigen::Matrix<S, 2, 1>;
   using ProjectJacobian = Eigen::Matrix<S, 2, 3>;
+  using ParamJacobian = Eigen::Matrix<S, 2, ParamDim>;
+  using Params = Eigen::Matrix<S, ParamDim, 1>;
 
   S fx = S(1), fy = S(1), cx = S(0), cy = S(0);
   int width = 0, height = 0;
@@ -30,11 +35,7 @@ struct Pinhole {
 
   /// Validated construction (host): focal lengths finite and positive, principal point finite, size positive.
   static Pinhole make(S fx_, S fy_, S cx_, S cy_, int width_, int height_) {
-    RAYSLAM_CHECK(sm::isfinite(fx_) && sm::isfinite(fy_) && fx_ > S(0) && fy_ > S(0),
-                  "Pinhole: focal lengths must be finite and positive, got fx=" << fx_ << " fy=" << fy_);
-    RAYSLAM_CHECK(sm::isfinite(cx_) && sm::isfinite(cy_),
-                  "Pinhole: principal point must be finite, got cx=" << cx_ << " cy=" << cy_);
-    RAYSLAM_CHECK(width_ > 0 && height_ > 0, "Pinhole: image size must be positive, got " << width_ << "x" << height_);
+    detail::check_intrinsics<Pinhole>("Pinhole", Params(fx_, fy_, cx_, cy_), width_, height_);
     Pinhole c;
     c.fx = fx_;
     c.fy = fy_;
@@ -45,6 +46,15 @@ struct Pinhole {
     return c;
   }
 
+  static Pinhole make(const Params& p, int width_, int height_) { return make(p[0], p[1], p[2], p[3], width_, height_); }
+
+  static const char* param_name(int k) {
+    static const char* names[ParamDim] = {"fx", "fy", "cx", "cy"};
+    return k >= 0 && k < ParamDim ? names[k] : "?";
+  }
+  Params params() const { return Params(fx, fy, cx, cy); }
+  void set_params(const Params& p) { fx = p[0], fy = p[1], cx = p[2], cy = p[3]; }
+
   RAYSLAM_HD Eigen::Matrix<S, 3, 3> K() const {
     Eigen::Matrix<S, 3, 3> k;
     k << fx, S(0), cx, S(0), fy, cy, S(0), S(0), S(1);
@@ -53,18 +63,28 @@ struct Pinhole {
 
   RAYSLAM_HD bool valid_point(const Vector3& X) const { return sm::all_finite(X) && X.z() > depth_eps; }
 
-  /// π(X). Call only on valid points (z ≤ 0 gives a meaningless but finite-or-Inf result, never a crash).
-  RAYSLAM_HD Measurement project(const Vector3& X, ProjectJacobian* J_m_X = nullptr) const {
+  /// π(X), with ∂π/∂X and ∂π/∂(fx, fy, cx, cy). Call only on valid points (z ≤ 0 gives a meaningless but
+  /// finite-or-Inf result, never a crash).
+  RAYSLAM_HD Measurement project(const Vector3& X, ProjectJacobian* J_m_X = nullptr,
+                                 ParamJacobian* J_m_params = nullptr) const {
     const S iz = S(1) / X.z();
     const S x = X.x() * iz, y = X.y() * iz;
     if (J_m_X) {
       *J_m_X << fx * iz, S(0), -fx * x * iz, S(0), fy * iz, -fy * y * iz;
     }
+    if (J_m_params) *J_m_params << x, S(0), S(1), S(0), S(0), y, S(0), S(1);
     return Measurement(fx * x + cx, fy * y + cy);
   }
 
   /// The calibrated ray through pixel (u, v), K⁻¹[u, v, 1]ᵀ (z component 1, not unit length).
   RAYSLAM_HD Vector3 ray(const S& u, const S& v) const { return Vector3((u - cx) / fx, (v - cy) / fy, S(1)); }
+
+  /// The unit bearing of pixel uv (status: ok, or invalid_input for a non-finite uv).
+  RAYSLAM_HD Vector3 unproject(const Measurement& uv, Status* status = nullptr) const {
+    const Vector3 b = ray(uv.x(), uv.y());
+    if (status) *status = sm::all_finite(b) ? Status::ok : Status::invalid_input;
+    return b.normalized();
+  }
 
   /// The point at depth z through pixel (u, v).
   RAYSLAM_HD Vector3 unproject(const Measurement& uv, const S& z) const { return z * ray(uv.x(), uv.y()); }
@@ -72,11 +92,9 @@ struct Pinhole {
   /// Keep the predicted depth X.z, put the point on pixel (u, v)'s calibrated ray.
   RAYSLAM_HD Vector3 constrain_to_ray(const Vector3& X, const S& u, const S& v) const { return X.z() * ray(u, v); }
 
-  /// Inside [border, W−1−border] × [border, H−1−border]. A negative border accepts projections up to |border| px
-  /// outside the image (MASt3R-SLAM uses −10).
+  /// Inside [border, W−1−border] × [border, H−1−border] (image_bounds.hpp).
   RAYSLAM_HD bool in_image(const Measurement& uv, const S& border = S(0)) const {
-    return uv.x() >= border && uv.y() >= border && uv.x() <= S(width - 1) - border &&
-           uv.y() <= S(height - 1) - border;
+    return in_image_bounds(uv, width, height, border);
   }
 };
 

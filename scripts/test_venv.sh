@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Installs the test-only Python peers into BUILD/venv (default build/venv): NumPy and OpenCV (opencv-python-headless),
+# for the camera cross-check against OpenCV's projectPoints. Configure BUILD after it: CMake then runs those tests
+# with BUILD/venv/bin/python; without the venv (or offline) they report as skipped.
+#   scripts/test_venv.sh [BUILD]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+B=${1:-build}
+mkdir -p "$B"
+python3 -m venv "$B/venv"
+"$B/venv/bin/pip" install -q --disable-pip-version-check numpy opencv-python-headless
+"$B/venv/bin/python" -c "import cv2, numpy; print('test_venv: OpenCV', cv2.__version__, 'NumPy', numpy.__version__)"
