@@ -11,6 +11,10 @@ enum class Status : int {
   max_iterations,
   invalid_input,
   stalled,  ///< a step the local model predicted to lower the cost raised it: stopped short of a minimum
+  // Multi-view geometry (geometry/):
+  behind_camera,  ///< the solution lies behind a camera that observes it (cheirality)
+  low_parallax,   ///< the rays are too close to parallel (or the disparity too small) for a reliable point
+  degenerate,     ///< the configuration does not determine the answer: zero baseline, coincident or colinear points
 };
 
 inline const char* to_string(Status s) {
@@ -22,6 +26,9 @@ inline const char* to_string(Status s) {
     case Status::max_iterations: return "max_iterations";
     case Status::invalid_input: return "invalid_input";
     case Status::stalled: return "stalled";
+    case Status::behind_camera: return "behind_camera";
+    case Status::low_parallax: return "low_parallax";
+    case Status::degenerate: return "degenerate";
   }
   return "unknown";
 }

@@ -16,7 +16,7 @@
 ///  * Levenberg–Marquardt, a trust-region method: D = max(diag H, 10⁻⁶), gain ratio ϱ = (F − F′)/(−gᵀδ − ½δᵀHδ),
 ///    λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen 1999).
 /// Stop rules: the relative decrease (F_old − F)/F_old below `relative_decrease` (Ceres's function_tolerance), the
-/// step norm below `step_norm`, the iteration cap (Status::max_iterations, also for max_iterations = 0), and for
+/// step norm below `step_norm`, the cost at or below `absolute_cost` (when set), the iteration cap (Status::max_iterations, also for max_iterations = 0), and for
 /// Gauss–Newton the decrease the next step would bring, ½gᵀH⁻¹g, below the relative tolerance. A failed factorisation
 /// is Status::singular for Gauss–Newton and more damping for Levenberg–Marquardt, never a silent zero step; a
 /// non-finite step is Status::diverged for Gauss–Newton. A run that ends on a rejected step whose predicted decrease
@@ -61,6 +61,9 @@ struct SolverOptions {
   double step_norm = 1e-10;         ///< stop when ‖δ‖ falls below
   double lambda_init = 1e-5;        ///< Levenberg–Marquardt's initial damping (relative to diag H)
   bool monotone = true;             ///< Gauss–Newton: reject a step that raises the cost (and stop)
+  /// Stop (Status::ok) once F ≤ absolute_cost, as GTSAM's absoluteErrorTol; 0 disables. For zero-residual problems
+  /// (noise-free geometry) whose cost reaches the rounding floor, where relative tests only see rounding.
+  double absolute_cost = 0;
 };
 
 struct IterationStats {
@@ -115,9 +118,11 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
   // A rejected step whose predicted decrease is significant means the run stopped short of a minimum; "significant":
   // above the relative tolerance (at least 10⁻¹⁰, where cost comparisons drown in rounding) of the current cost plus
   // 10⁻¹⁴ of the initial one (a zero-residual optimum has F ≈ 0, where any prediction exceeds a relative tolerance).
+  const auto small_enough = [&](double f) { return opt.absolute_cost > 0 && f <= opt.absolute_cost; };
   auto stalled = [&](double predicted) {
-    return predicted > std::max(opt.relative_decrease, 1e-10) * F + 1e-14 * res.initial_cost;
+    return !small_enough(F) && predicted > std::max(opt.relative_decrease, 1e-10) * F + 1e-14 * res.initial_cost;
   };
+  if (small_enough(F)) return res;  // already at the cost the caller asked for
   double lambda = opt.lambda_init, nu = 2.0;
   int it = 0;
   for (; it < opt.max_iterations; ++it) {
@@ -193,7 +198,8 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
         st.cost = F;
         res.iterations = it + 1;
         res.log.push_back(st);
-        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm)
+        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm ||
+            small_enough(F))
           break;
         // Gauss–Newton: the decrease the next step would bring, ½gᵀH⁻¹g, estimated with the factorisation still
         // held (of the previous H, close to the new one near convergence) — one solve instead of a factorisation.

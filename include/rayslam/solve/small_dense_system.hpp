@@ -1,0 +1,70 @@
+#pragma once
+/// \file small_dense_system.hpp
+/// A linear system of N variables held dense, and its Cholesky solver: what the driver (nonlinear_solver.hpp) needs
+/// for the small problems of multi-view geometry (a landmark's 3 coordinates, a pose's 6, a similarity's 7), where a
+/// sparse matrix would cost more than the solve. The same damping and H·v as block_sparse.hpp's system.
+#include <algorithm>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
+namespace rayslam {
+namespace solve {
+
+template <int N>
+class SmallDenseSystem {
+ public:
+  using Matrix = Eigen::Matrix<double, N, N>;
+  using Vector = Eigen::Matrix<double, N, 1>;
+
+  SmallDenseSystem() : g_(Eigen::VectorXd::Zero(N)) { H_.setZero(); }
+
+  void clear() {
+    H_.setZero();
+    g_.setZero();
+  }
+  /// H += JᵀwJ and g += Jᵀw·r for one residual block of R rows.
+  template <int R>
+  void add(const Eigen::Matrix<double, R, N>& J, const Eigen::Matrix<double, R, 1>& r, double w) {
+    H_.noalias() += w * J.transpose() * J;
+    g_.noalias() += w * J.transpose() * r;
+  }
+
+  int dim() const { return N; }
+  const Eigen::VectorXd& g() const { return g_; }
+  const Matrix& H() const { return H_; }
+  int offset(int variable) const { return variable == 0 ? 0 : -1; }
+
+  Eigen::VectorXd damp(double lambda, double floor = 1e-6) {
+    Eigen::VectorXd old = H_.diagonal();
+    for (int k = 0; k < N; ++k) H_(k, k) += lambda * std::max(H_(k, k), floor);
+    return old;
+  }
+  void undo_damping(const Eigen::VectorXd& old) { H_.diagonal() = old; }
+  Eigen::VectorXd multiply(const Eigen::VectorXd& v) const { return H_ * v; }
+
+ private:
+  Matrix H_;
+  Eigen::VectorXd g_;
+};
+
+/// Cholesky (LDLᵀ) of a SmallDenseSystem; factorize fails on an indefinite or non-finite H.
+template <int N>
+class SmallDenseCholesky {
+ public:
+  void analyze(const SmallDenseSystem<N>&) {}
+  bool factorize(const SmallDenseSystem<N>& s) {
+    if (!s.H().allFinite()) return false;
+    ldlt_.compute(s.H());
+    return ldlt_.info() == Eigen::Success && ldlt_.isPositive() && (ldlt_.vectorD().array() > 0).all();
+  }
+  Eigen::VectorXd solve(const SmallDenseSystem<N>&, const Eigen::VectorXd& b) const {
+    return ldlt_.solve(Eigen::Matrix<double, N, 1>(b));
+  }
+
+ private:
+  Eigen::LDLT<Eigen::Matrix<double, N, N>> ldlt_;
+};
+
+}  // namespace solve
+}  // namespace rayslam
