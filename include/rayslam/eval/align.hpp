@@ -2,7 +2,7 @@
 /// \file align.hpp
 /// Trajectory alignment (Umeyama 1991) and the absolute trajectory error.
 /// align() finds s, R, t minimising Σ‖g_k − (s·R·e_k + t)‖² for paired positions (estimate e, ground truth g); with
-/// `with_scale = false` it is the SE(3) (Horn) alignment.
+/// `with_scale = false` it is the SE(3) (Horn) alignment; geometry/umeyama.hpp computes it.
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -11,6 +11,7 @@
 #include <Eigen/SVD>
 
 #include "rayslam/core/error.hpp"
+#include "rayslam/geometry/umeyama.hpp"
 #include "rayslam/lie/sim3.hpp"
 
 namespace rayslam {
@@ -20,37 +21,27 @@ inline lie::Sim3d align(const std::vector<Eigen::Vector3d>& est, const std::vect
                         bool with_scale = true) {
   RAYSLAM_CHECK(est.size() == gt.size(), "align: " << est.size() << " estimates but " << gt.size() << " references");
   RAYSLAM_CHECK(est.size() >= 3, "align: need at least 3 pairs, got " << est.size());
-  const double n = double(est.size());
-  Eigen::Vector3d me = Eigen::Vector3d::Zero(), mg = Eigen::Vector3d::Zero();
-  for (size_t k = 0; k < est.size(); ++k) {
+  for (size_t k = 0; k < est.size(); ++k)
     RAYSLAM_CHECK(est[k].allFinite() && gt[k].allFinite(), "align: non-finite position at pair " << k);
-    me += est[k];
-    mg += gt[k];
+  lie::Sim3d T;
+  const Status st = geometry::umeyama(est.data(), gt.data(), int(est.size()), with_scale, &T);
+  // Positions that all agree to rounding define no rotation or scale; colinear ones (a straight trajectory) leave the
+  // rotation about their line free, which the error does not see, so they are aligned.
+  if (st == Status::degenerate) {
+    const auto all_equal = [](const std::vector<Eigen::Vector3d>& p) {
+      Eigen::Vector3d m = Eigen::Vector3d::Zero();
+      for (const auto& x : p) m += x;
+      m /= double(p.size());
+      double var = 0;
+      for (const auto& x : p) var += (x - m).squaredNorm();
+      return !(var / double(p.size()) > 1e-20 * (1.0 + m.squaredNorm()));
+    };
+    RAYSLAM_CHECK(!all_equal(est), "align: the estimated positions are all equal");
+    RAYSLAM_CHECK(!with_scale || !all_equal(gt),
+                  "align: the reference positions are all equal (a stationary ground truth): the Sim(3) scale is "
+                  "undefined (align in SE(3) or not at all)");
   }
-  me /= n;
-  mg /= n;
-  Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-  double var_e = 0, var_g = 0;
-  for (size_t k = 0; k < est.size(); ++k) {
-    S += (gt[k] - mg) * (est[k] - me).transpose();
-    var_e += (est[k] - me).squaredNorm();
-    var_g += (gt[k] - mg).squaredNorm();
-  }
-  S /= n;
-  var_e /= n;
-  var_g /= n;
-  // Positions that all agree to rounding (spread below 1e-10 of their magnitude) define no rotation or scale.
-  auto spread = [](double var, const Eigen::Vector3d& mean) { return var > 1e-20 * (1.0 + mean.squaredNorm()); };
-  RAYSLAM_CHECK(spread(var_e, me), "align: the estimated positions are all equal");
-  RAYSLAM_CHECK(!with_scale || spread(var_g, mg),
-                "align: the reference positions are all equal (a stationary ground truth): the Sim(3) scale is "
-                "undefined (align in SE(3) or not at all)");
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(S, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
-  const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();
-  const double s = with_scale ? (svd.singularValues().asDiagonal() * D).trace() / var_e : 1.0;
-  return lie::Sim3d(lie::SO3d::from_matrix(R), mg - s * R * me, s);
+  return T;
 }
 
 struct Ate {
