@@ -90,7 +90,7 @@ void check_image_camera(const M<double>& cam, const std::string& name, double mi
 
   // 1. unproject ∘ project over the whole image on a 1-px grid: every valid pixel comes back to ≤ 1e-9 px (double),
   //    and the valid pixels cover the share of the image the calibration should.
-  int valid = 0, total = 0;
+  int valid = 0, total = 0, not_unit = 0, not_valid = 0;
   double worst = 0, worst_f = 0;
   for (int v = 0; v < cam.height; ++v)
     for (int u = 0; u < cam.width; ++u) {
@@ -100,8 +100,8 @@ void check_image_camera(const M<double>& cam, const std::string& name, double mi
       const Eigen::Vector3d b = cam.unproject(uv, &st);
       if (st != Status::ok) continue;  // outside the image of the valid region (counted below)
       ++valid;
-      REQUIRE_MESSAGE(std::abs(b.norm() - 1) < 1e-12, name << " bearing of (" << u << ", " << v << ")");
-      REQUIRE_MESSAGE(cam.valid_point(b), name << " bearing of (" << u << ", " << v << ") is not valid");
+      not_unit += !(std::abs(b.norm() - 1) < 1e-12);
+      not_valid += !cam.valid_point(b);
       worst = std::max(worst, (cam.project(b) - uv).norm());
       Status sf;
       const Eigen::Vector3f bf = camf.unproject(uv.cast<float>(), &sf);
@@ -110,6 +110,8 @@ void check_image_camera(const M<double>& cam, const std::string& name, double mi
     }
   INFO(name << ": " << valid << " of " << total << " pixels valid, round trip " << worst << " px (double), "
             << worst_f << " px (float)");
+  CHECK(not_unit == 0);   // every bearing of a valid pixel has unit length
+  CHECK(not_valid == 0);  // and is a valid point of the model
   CHECK(double(valid) / total >= min_valid_fraction);
   CHECK(worst <= 1e-9);
   CHECK(worst_f <= 5e-3);
