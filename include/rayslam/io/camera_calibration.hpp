@@ -209,6 +209,7 @@ inline std::vector<CameraCalibration> plain_calibrations(std::istream& in, const
                     lines.where() << ": " << v.size() << " numbers: expected fx fy cx cy (pinhole) or fx fy cx cy k1 "
                                   << "k2 p1 p2 [k3] (radial-tangential); name other models first (equidistant, ds)");
       c.model = v.size() == 4 ? CameraModel::pinhole : CameraModel::radial_tangential;
+      if (v.size() == 8) v.push_back(0.0);  // k3 absent
     } else {
       v = parse_numbers(ss, lines.where());
       std::size_t n = 0;
@@ -222,7 +223,6 @@ inline std::vector<CameraCalibration> plain_calibrations(std::istream& in, const
       RAYSLAM_CHECK(v.size() == n, lines.where() << ": the " << first << " model takes " << n << " numbers, got "
                                                  << v.size());
     }
-    if (c.model == CameraModel::radial_tangential && v.size() == 8) v.push_back(0.0);
     c.params = v;
     out.push_back(c);
   }
