@@ -13,6 +13,7 @@ namespace rayslam {
 namespace sm {  // "scalar math"
 
 template <class S> RAYSLAM_HD inline S sqrt(const S& x) { using std::sqrt; return sqrt(x); }
+template <class S> RAYSLAM_HD inline S cbrt(const S& x) { using std::cbrt; return cbrt(x); }
 template <class S> RAYSLAM_HD inline S sin(const S& x) { using std::sin; return sin(x); }
 template <class S> RAYSLAM_HD inline S cos(const S& x) { using std::cos; return cos(x); }
 template <class S> RAYSLAM_HD inline S exp(const S& x) { using std::exp; return exp(x); }

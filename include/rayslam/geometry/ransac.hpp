@@ -10,6 +10,10 @@
 ///   int fit_minimal(const int* sample, Model* models) const;          // 0..max_models models (0: degenerate sample)
 ///   bool fit_nonminimal(const int* idx, int n, Model* model) const;   // least squares on n ≥ sample_size data
 ///   double squared_residual(const Model&, int i) const;               // +∞ where the model cannot explain datum i
+/// and optionally
+///   bool refine(const Model& from, const int* idx, int n, Model* model) const;  // an iterative refit from `from`
+/// which the local optimisation and the last fit then use instead of fit_nonminimal (LO-RANSAC's inner step: a few
+/// Gauss–Newton iterations from the current best cost far less than a closed-form fit from scratch).
 /// is_ransac_estimator<E> checks it. Scoring (Torr & Zisserman 2000): `plain` counts inliers (r² ≤ t²); `msac` sums
 /// min(r², t²) (lower is better), which ranks models with the same inliers by how well they fit them.
 /// Stopping: after k iterations with best inlier ratio w, stop once k ≥ log(1 − confidence)/log(1 − w^s), within
@@ -42,6 +46,10 @@ struct RansacParams {
   RansacScoring scoring = RansacScoring::msac;
   bool local_optimization = true;
   int lo_iterations = 4;       ///< refits per new best model
+  /// Largest inlier set a local-optimisation refit uses (a random subset beyond; 0: all), as in Lebeda et al.'s
+  /// LO+ (BMVC 2012): the refit only has to lead the search, the last fit uses every inlier.
+  int lo_max_points = 256;
+  bool final_fit = true;       ///< a last least-squares fit on every inlier (off when the caller refines anyway)
   std::uint64_t seed = 0x5eed;
 };
 
@@ -74,6 +82,22 @@ struct is_ransac_estimator<
 template <class E>
 constexpr bool is_ransac_estimator_v = detail::is_ransac_estimator<E>::value;
 
+namespace detail {
+template <class E, class = void>
+struct has_refine : std::false_type {};
+template <class E>
+struct has_refine<E, std::void_t<decltype(bool(std::declval<const E&>().refine(
+                         std::declval<const typename E::Model&>(), std::declval<const int*>(), 0,
+                         std::declval<typename E::Model*>())))>> : std::true_type {};
+
+/// A least-squares refit on idx: the estimator's refine from `from` where it has one, else its non-minimal fit.
+template <class E>
+bool refit(const E& est, const typename E::Model& from, const int* idx, int n, typename E::Model* out) {
+  if constexpr (has_refine<E>::value) return est.refine(from, idx, n, out);
+  else return est.fit_nonminimal(idx, n, out);
+}
+}  // namespace detail
+
 /// Robust estimation of E's model from its data; `prior` (if given) is scored first and can win.
 template <class Estimator>
 RansacResult<typename Estimator::Model> ransac(const Estimator& est, const RansacParams& prm,
@@ -86,7 +110,7 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   RansacResult<Model> res;
   const int n = est.num_data();
   if (!(std::isfinite(prm.threshold) && prm.threshold > 0) || !(prm.confidence > 0 && prm.confidence < 1) ||
-      prm.max_iterations < 0 || prm.min_iterations < 0 || prm.lo_iterations < 0)
+      prm.max_iterations < 0 || prm.min_iterations < 0 || prm.lo_iterations < 0 || prm.lo_max_points < 0)
     return res;  // invalid_input
   res.inliers.assign(std::size_t(std::max(n, 0)), 0);
   if (n < s) {
@@ -95,42 +119,58 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   }
   const double t2 = prm.threshold * prm.threshold;
   // Score (lower is better) and inlier count of a model.
-  auto score = [&](const Model& m, int* inl) {
+  // Score (lower is better) and inlier count of a model; the inliers' indices into *idx when asked. Scoring stops
+  // as soon as the partial score reaches `bound` (every term is ≥ 0): most samples lose early.
+  auto score = [&](const Model& m, int* inl, double bound, std::vector<int>* idx) {
     double sc = 0;
     int c = 0;
+    if (idx) idx->clear();
     for (int i = 0; i < n; ++i) {
       const double r2 = est.squared_residual(m, i);
       const bool in = r2 <= t2;  // NaN and +∞ are outliers
       c += in;
+      if (in && idx) idx->push_back(i);
       sc += prm.scoring == RansacScoring::msac ? (in ? r2 : t2) : (in ? 0.0 : 1.0);
+      if (sc >= bound) return std::numeric_limits<double>::infinity();
     }
     *inl = c;
     return sc;
   };
-  auto inlier_indices = [&](const Model& m) {
-    std::vector<int> idx;
-    for (int i = 0; i < n; ++i)
-      if (est.squared_residual(m, i) <= t2) idx.push_back(i);
-    return idx;
-  };
+  const double no_bound = std::numeric_limits<double>::infinity();
   std::optional<Model> best;  // (Eigen models are not zero-initialised: no value until one is considered)
   double best_score = std::numeric_limits<double>::infinity();
   int best_inliers = -1;
-  bool best_prior = false, any_model = false;
-  // Local optimisation: refit on the inliers while that lowers the score.
+  bool best_prior = false, any_model = false, best_refit = false;
+  std::vector<int> idx, idx_r;
+  std::mt19937_64 rng(prm.seed);
+  // The inliers a local refit uses: all, or a random lo_max_points of them (a partial Fisher–Yates shuffle).
+  auto lo_subset = [&](std::vector<int>& v) {
+    const int cap = prm.lo_max_points;
+    if (cap <= 0 || int(v.size()) <= std::max(cap, s)) return int(v.size());
+    for (int k = 0; k < cap; ++k) {
+      std::uniform_int_distribution<int> pick(k, int(v.size()) - 1);
+      std::swap(v[std::size_t(k)], v[std::size_t(pick(rng))]);
+    }
+    return std::max(cap, s);
+  };
+  // Local optimisation: refit on the inliers while the support grows and the score falls.
   auto consider = [&](const Model& m, bool is_prior) {
     int c = 0;
-    const double sc = score(m, &c);
+    const double sc = score(m, &c, best_score, &idx);
     if (!(sc < best_score)) return;
-    best = m, best_score = sc, best_inliers = c, best_prior = is_prior;
+    best = m, best_score = sc, best_inliers = c, best_prior = is_prior, best_refit = false;
     for (int k = 0; prm.local_optimization && k < prm.lo_iterations && best_inliers >= s; ++k) {
-      const std::vector<int> idx = inlier_indices(*best);
       Model r;
-      if (!est.fit_nonminimal(idx.data(), int(idx.size()), &r)) break;
+      const int used = lo_subset(idx);
+      if (!detail::refit(est, *best, idx.data(), used, &r)) break;
       int cr = 0;
-      const double sr = score(r, &cr);
+      const double sr = score(r, &cr, best_score, &idx_r);
       if (!(sr < best_score)) break;
-      best = r, best_score = sr, best_inliers = cr;
+      const bool grew = cr > best_inliers, same = cr == best_inliers;
+      // The fit of its own support (the count unchanged): the last fit would repeat it.
+      best = r, best_score = sr, best_inliers = cr, best_refit = same && used == int(idx.size());
+      idx.swap(idx_r);
+      if (!grew) break;  // the same support again: the refit has converged
     }
   };
   int needed = prm.max_iterations;
@@ -148,7 +188,6 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     consider(*prior, true);
     update_needed();
   }
-  std::mt19937_64 rng(prm.seed);
   std::vector<int> pool(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) pool[std::size_t(i)] = i;
   Model models[Estimator::max_models];
@@ -175,16 +214,19 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     res.status = Status::too_few_matches;
     return res;
   }
-  // A last least-squares fit on every inlier, kept when it scores no worse.
-  {
-    const std::vector<int> idx = inlier_indices(*best);
+  // A last least-squares fit on every inlier (unless the local optimisation just made it), kept when it scores no
+  // worse.
+  if (prm.final_fit && !best_refit) {
+    score(*best, &best_inliers, no_bound, &idx);
     Model r;
     int cr = 0;
-    if (est.fit_nonminimal(idx.data(), int(idx.size()), &r) && score(r, &cr) <= best_score && cr >= s) best = r;
+    if (detail::refit(est, *best, idx.data(), int(idx.size()), &r) && score(r, &cr, no_bound, nullptr) <= best_score &&
+        cr >= s)
+      best = r;
   }
   res.model = *best;
   res.from_prior = best_prior;
-  res.score = score(res.model, &res.num_inliers);
+  res.score = score(res.model, &res.num_inliers, no_bound, nullptr);
   for (int i = 0; i < n; ++i) res.inliers[std::size_t(i)] = est.squared_residual(res.model, i) <= t2;
   res.status = res.num_inliers >= s ? Status::ok : Status::too_few_matches;
   return res;

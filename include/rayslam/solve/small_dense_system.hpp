@@ -26,8 +26,9 @@ class SmallDenseSystem {
   /// H += JᵀwJ and g += Jᵀw·r for one residual block of R rows.
   template <int R>
   void add(const Eigen::Matrix<double, R, N>& J, const Eigen::Matrix<double, R, 1>& r, double w) {
-    H_.noalias() += w * J.transpose() * J;
-    g_.noalias() += w * J.transpose() * r;
+    const Eigen::Matrix<double, N, R> wJt = w * J.transpose();
+    H_.noalias() += wJt.lazyProduct(J);  // coefficient-wise: the fastest form for these small fixed sizes
+    g_.noalias() += wJt * r;
   }
 
   int dim() const { return N; }

@@ -1,0 +1,160 @@
+// PnP + RANSAC side by side with OpenCV's solvePnPRansac (P3P, SQPnP and EPnP minimal solvers) on the same inputs
+// in the same run, one thread: a synthetic room seen by a 640×480 pinhole (f = 525, TUM's) along the real TUM
+// fr1_xyz trajectory, landmarks on the room's surfaces, 0.7 px noise and 0 / 30 / 60 % outliers (uniform pixels).
+// Each benchmark solves every frame once per iteration; counters give the success rate (rotation within 1°,
+// translation within 5 cm) and the median rotation / translation errors of the successes.
+//   build/bin/bench_pnp --benchmark_min_time=1
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "rayslam/camera/pinhole.hpp"
+#include "rayslam/geometry/absolute_pose.hpp"
+#include "rayslam/io/trajectory.hpp"
+#include "rayslam/synth/landmarks.hpp"
+
+using namespace rayslam;
+
+namespace {
+
+struct Frame {
+  lie::SE3d T_CW;
+  std::vector<Eigen::Vector3d> X;
+  std::vector<Eigen::Vector2d> uv;
+};
+
+const camera::Pinhole<double> kCam = camera::Pinhole<double>::make(525, 525, 319.5, 239.5, 640, 480);
+
+std::vector<Frame> make_frames(double outliers) {
+  std::vector<lie::SE3d> T_WB;
+  const std::string path = std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
+  try {
+    const auto traj = io::read_trajectory(path, io::TrajectoryReadOptions{});
+    for (std::size_t i = 0; i < traj.size() && T_WB.size() < 60; i += 10) T_WB.push_back(traj[i].T_WC);
+  } catch (const Error&) {  // no shared data: a circle of poses looking inwards
+    for (int i = 0; i < 60; ++i) {
+      const double a = 0.05 * i;
+      T_WB.push_back(lie::SE3d(lie::SO3d::exp(Eigen::Vector3d(0, a, 0)), Eigen::Vector3d(0.3 * std::sin(a), 0, 0)));
+    }
+  }
+  std::vector<Eigen::Vector3d> centres;
+  for (const auto& T : T_WB) centres.push_back(T.translation());
+  const synth::Scene scene = synth::Scene::around(centres, 7);
+  const std::vector<synth::RigCamera<camera::Pinhole<double>>> rig{{kCam, lie::SE3d()}};
+  const synth::Landmarks lm = synth::sample_landmarks(scene, T_WB, rig, 3000, 11);
+  synth::ObservationParams op;
+  op.noise_px = 0.7;
+  op.outlier_fraction = outliers;
+  op.seed = 13;
+  const auto obs = synth::observe(scene, lm, T_WB, rig, op);
+  std::vector<Frame> frames(T_WB.size());
+  for (std::size_t f = 0; f < T_WB.size(); ++f) frames[f].T_CW = T_WB[f].inverse();
+  for (const auto& o : obs) {
+    frames[std::size_t(o.frame)].X.push_back(lm.points[std::size_t(o.landmark)]);
+    frames[std::size_t(o.frame)].uv.push_back(o.uv);
+  }
+  return frames;
+}
+
+const std::vector<Frame>& frames(int outlier_percent) {
+  static const std::vector<Frame> f0 = make_frames(0.0), f30 = make_frames(0.3), f60 = make_frames(0.6);
+  return outlier_percent == 0 ? f0 : outlier_percent == 30 ? f30 : f60;
+}
+
+constexpr double kThreshold = 2.0;  // px
+constexpr double kConfidence = 0.999;
+
+struct Accuracy {
+  std::vector<double> rot_deg, trans_m;
+  int success = 0, total = 0;
+  double points = 0;  ///< observations per frame
+  double refine_iterations = 0, ransac_iterations = 0;
+  void add(const lie::SE3d& T, const lie::SE3d& truth, bool ok) {
+    ++total;
+    if (!ok) return;
+    const double r = (T.so3().inverse() * truth.so3()).log().norm() * 180 / M_PI;
+    // Camera centres: the translation error a user sees.
+    const double t = (T.inverse().translation() - truth.inverse().translation()).norm();
+    if (r < 1 && t < 0.05) ++success, rot_deg.push_back(r), trans_m.push_back(t);
+  }
+  static double median(std::vector<double> v) {
+    if (v.empty()) return std::nan("");
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  }
+  void report(benchmark::State& st) const {
+    st.counters["success"] = total ? double(success) / total : 0;
+    st.counters["rot_deg_med"] = median(rot_deg);
+    st.counters["trans_mm_med"] = 1000 * median(trans_m);
+    st.counters["frames"] = total;
+    st.counters["points"] = points;
+    if (refine_iterations > 0) st.counters["refine_it"] = refine_iterations / total;
+    if (ransac_iterations > 0) st.counters["samples"] = ransac_iterations / total;
+  }
+};
+
+void BM_rayslam(benchmark::State& st) {
+  const auto& fr = frames(int(st.range(0)));
+  geometry::AbsolutePoseParams prm;
+  prm.ransac.threshold = kThreshold;
+  prm.ransac.confidence = kConfidence;
+  Accuracy acc;
+  for (auto _ : st) {
+    acc = Accuracy();
+    for (const Frame& f : fr) {
+      const geometry::AbsolutePose r = geometry::estimate_pose(kCam, f.uv, f.X, prm);
+      benchmark::DoNotOptimize(r.T_CW);
+      acc.refine_iterations += r.refinement_iterations;
+      acc.ransac_iterations += r.iterations;
+      acc.add(r.T_CW, f.T_CW, r.status == Status::ok);
+    }
+  }
+  for (const Frame& f : fr) acc.points += double(f.X.size()) / double(fr.size());
+  acc.report(st);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(fr.size()));
+}
+
+void BM_opencv(benchmark::State& st, int flag) {
+  cv::setNumThreads(1);
+  const auto& fr = frames(int(st.range(0)));
+  std::vector<std::vector<cv::Point3d>> X(fr.size());
+  std::vector<std::vector<cv::Point2d>> uv(fr.size());
+  for (std::size_t k = 0; k < fr.size(); ++k)
+    for (std::size_t i = 0; i < fr[k].X.size(); ++i) {
+      X[k].emplace_back(fr[k].X[i].x(), fr[k].X[i].y(), fr[k].X[i].z());
+      uv[k].emplace_back(fr[k].uv[i].x(), fr[k].uv[i].y());
+    }
+  const cv::Matx33d K(kCam.fx, 0, kCam.cx, 0, kCam.fy, kCam.cy, 0, 0, 1);
+  Accuracy acc;
+  for (auto _ : st) {
+    acc = Accuracy();
+    for (std::size_t k = 0; k < fr.size(); ++k) {
+      cv::Mat rvec, tvec;
+      const bool ok = cv::solvePnPRansac(X[k], uv[k], K, cv::noArray(), rvec, tvec, false, 10000, float(kThreshold),
+                                         kConfidence, cv::noArray(), flag);
+      lie::SE3d T;
+      if (ok) {
+        const Eigen::Vector3d w(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2));
+        T = lie::SE3d(lie::SO3d::exp(w), Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+      }
+      acc.add(T, fr[k].T_CW, ok);
+    }
+  }
+  for (const Frame& f : fr) acc.points += double(f.X.size()) / double(fr.size());
+  acc.report(st);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(fr.size()));
+}
+
+}  // namespace
+
+BENCHMARK(BM_rayslam)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_opencv, p3p, cv::SOLVEPNP_P3P)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_opencv, sqpnp, cv::SOLVEPNP_SQPNP)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_opencv, epnp, cv::SOLVEPNP_EPNP)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+BENCHMARK_MAIN();

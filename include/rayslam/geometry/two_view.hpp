@@ -1,0 +1,130 @@
+#pragma once
+/// \file two_view.hpp
+/// Two-view initialisation of a monocular map: the relative pose X₂ = R·X₁ + t (‖t‖ = 1: the scale is free) from
+/// bearing correspondences with outliers, by the 5-point essential matrix inside the one RANSAC (ransac.hpp) with
+/// eight-point refits, scored by the Sampson error on the bearings' tangent planes (the threshold in tangent units,
+/// ≈ radians: pixels / focal length for a pinhole); then the decomposition whose cheirality puts the most inliers in
+/// front of both cameras, and the scale-free map: each inlier triangulated (midpoint of the rays, triangulation.hpp)
+/// in camera 1's frame with its own status.
+/// Status: ok; too_few_matches (fewer than 5 correspondences, or fewer than 5 inliers in front); degenerate (no sample
+/// gave a model); low_parallax (the inliers' median parallax below params.min_parallax: pure rotation or a too short
+/// baseline leaves t unobservable — the rotation is still returned); invalid_input (bad parameters).
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/geometry/essential.hpp"
+#include "rayslam/geometry/ransac.hpp"
+#include "rayslam/geometry/triangulation.hpp"
+#include "rayslam/lie/se3.hpp"
+
+namespace rayslam {
+namespace geometry {
+
+class EssentialEstimator {
+ public:
+  using Model = Eigen::Matrix3d;
+  static constexpr int sample_size = 5;
+  static constexpr int max_models = 10;
+
+  EssentialEstimator(const std::vector<Eigen::Vector3d>& f1, const std::vector<Eigen::Vector3d>& f2) : f1_(f1), f2_(f2) {
+    RAYSLAM_CHECK(f1.size() == f2.size(), "EssentialEstimator: " << f1.size() << " bearings against " << f2.size());
+  }
+  int num_data() const { return int(f1_.size()); }
+  int fit_minimal(const int* s, Model* E) const {
+    Eigen::Vector3d a[5], b[5];
+    for (int k = 0; k < 5; ++k) a[k] = f1_[std::size_t(s[k])], b[k] = f2_[std::size_t(s[k])];
+    return essential_5pt(a, b, E);
+  }
+  bool fit_nonminimal(const int* idx, int n, Model* E) const {
+    if (n < 8) return false;
+    std::vector<Eigen::Vector3d> a(static_cast<std::size_t>(n)), b(static_cast<std::size_t>(n));
+    for (int k = 0; k < n; ++k) a[std::size_t(k)] = f1_[std::size_t(idx[k])], b[std::size_t(k)] = f2_[std::size_t(idx[k])];
+    return essential_linear(a.data(), b.data(), n, E) == Status::ok;
+  }
+  double squared_residual(const Model& E, int i) const {
+    const double r2 = sampson_error2(E, f1_[std::size_t(i)], f2_[std::size_t(i)]);
+    return std::isfinite(r2) ? r2 : std::numeric_limits<double>::infinity();
+  }
+
+ private:
+  const std::vector<Eigen::Vector3d>& f1_;
+  const std::vector<Eigen::Vector3d>& f2_;
+};
+
+struct RelativePoseParams {
+  RansacParams ransac{};                      ///< threshold in tangent units (≈ rad)
+  double min_parallax = 1.0 * M_PI / 180;     ///< rad: the inliers' median parallax needed for an observable t
+  TriangulationParams<double> triangulation{};
+};
+
+struct RelativePose {
+  lie::SE3d T_21;                  ///< X₂ = T_21·X₁, ‖t‖ = 1
+  Eigen::Matrix3d E = Eigen::Matrix3d::Zero();
+  Status status = Status::invalid_input;
+  std::vector<std::uint8_t> inliers;  ///< RANSAC inliers that are also in front of both cameras
+  int num_inliers = 0;
+  int iterations = 0;
+  double median_parallax = 0;      ///< rad, over the inliers
+  std::vector<Eigen::Vector3d> points;  ///< per correspondence, camera 1's frame (NaN for outliers)
+  std::vector<Status> point_status;     ///< per correspondence (invalid_input for outliers)
+};
+
+/// The relative pose of two views from unit bearings f1[i] ↔ f2[i].
+inline RelativePose estimate_relative_pose(const std::vector<Eigen::Vector3d>& f1, const std::vector<Eigen::Vector3d>& f2,
+                                           const RelativePoseParams& prm = {}) {
+  RAYSLAM_CHECK(f1.size() == f2.size(), "estimate_relative_pose: " << f1.size() << " bearings against " << f2.size());
+  RelativePose out;
+  std::vector<Eigen::Vector3d> u1(f1.size()), u2(f2.size());
+  for (std::size_t i = 0; i < f1.size(); ++i) u1[i] = f1[i].normalized(), u2[i] = f2[i].normalized();
+  const EssentialEstimator unit(u1, u2);
+  const RansacResult<Eigen::Matrix3d> rr = ransac(unit, prm.ransac);
+  out.iterations = rr.iterations;
+  out.inliers = rr.inliers;
+  out.status = rr.status;
+  const int n = int(f1.size());
+  out.points.assign(f1.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  out.point_status.assign(f1.size(), Status::invalid_input);
+  if (rr.status != Status::ok) return out;
+  out.E = rr.model;
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+  if (decompose_essential(rr.model, u1.data(), u2.data(), rr.inliers.data(), n, &R, &t) < EssentialEstimator::sample_size) {
+    out.status = Status::too_few_matches;
+    return out;
+  }
+  out.T_21 = lie::SE3d(Eigen::Quaterniond(R).normalized(), t);
+  const lie::SE3d T_WC1, T_WC2 = out.T_21.inverse();
+  std::vector<double> parallax;
+  out.num_inliers = 0;
+  for (int i = 0; i < n; ++i) {
+    if (!out.inliers[std::size_t(i)]) continue;
+    double l1, l2;
+    if (!two_view_depths(R, t, u1[std::size_t(i)], u2[std::size_t(i)], &l1, &l2) || !(l1 > 0 && l2 > 0)) {
+      out.inliers[std::size_t(i)] = 0;
+      continue;
+    }
+    ++out.num_inliers;
+    const Triangulated<double> p = triangulate_midpoint(T_WC1, u1[std::size_t(i)], T_WC2, u2[std::size_t(i)], prm.triangulation);
+    out.points[std::size_t(i)] = p.X;
+    out.point_status[std::size_t(i)] = p.status;
+    parallax.push_back(p.parallax);
+  }
+  if (out.num_inliers < EssentialEstimator::sample_size) {
+    out.status = Status::too_few_matches;
+    return out;
+  }
+  std::nth_element(parallax.begin(), parallax.begin() + long(parallax.size() / 2), parallax.end());
+  out.median_parallax = parallax[parallax.size() / 2];
+  out.status = out.median_parallax >= prm.min_parallax ? Status::ok : Status::low_parallax;
+  return out;
+}
+
+}  // namespace geometry
+}  // namespace rayslam
