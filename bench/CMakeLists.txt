@@ -27,7 +27,7 @@ if(RAYSLAM_WITH_CUDA)
                                              RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 endif()
 
-# PnP against OpenCV's solvePnPRansac (a peer for the benchmark only, never a dependency of the library).
+# PnP and two-view geometry against OpenCV (a peer for the benchmark only, never a dependency of the library).
 find_package(OpenCV QUIET COMPONENTS core calib3d)
 if(NOT OpenCV_FOUND)  # Debian's libopencv-calib3d-dev alone ships no CMake config: headers and libraries then
   find_path(RAYSLAM_OPENCV_INCLUDE opencv2/calib3d.hpp PATH_SUFFIXES opencv4)
@@ -40,11 +40,11 @@ if(NOT OpenCV_FOUND)  # Debian's libopencv-calib3d-dev alone ships no CMake conf
   endif()
 endif()
 if(OpenCV_FOUND)
-  add_executable(bench_pnp bench_pnp.cpp)
-  target_link_libraries(bench_pnp PRIVATE rayslam::rayslam benchmark::benchmark ${OpenCV_LIBS})
-  target_include_directories(bench_pnp PRIVATE ${OpenCV_INCLUDE_DIRS})
-  target_compile_definitions(bench_pnp PRIVATE RAYSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  set_target_properties(bench_pnp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+  add_executable(bench_geometry bench_geometry.cpp)
+  target_link_libraries(bench_geometry PRIVATE rayslam::rayslam benchmark::benchmark ${OpenCV_LIBS})
+  target_include_directories(bench_geometry PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_definitions(bench_geometry PRIVATE RAYSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  set_target_properties(bench_geometry PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 else()
-  message(STATUS "rayslam: OpenCV not found, bench_pnp (PnP against solvePnPRansac) is skipped")
+  message(STATUS "rayslam: OpenCV not found, bench_geometry (PnP and essential matrices against OpenCV) is skipped")
 endif()

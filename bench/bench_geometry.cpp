@@ -1,13 +1,18 @@
-// PnP + RANSAC side by side with OpenCV's solvePnPRansac (P3P, SQPnP and EPnP minimal solvers) on the same inputs
-// in the same run, one thread: a synthetic room seen by a 640×480 pinhole (f = 525, TUM's) along the real TUM
-// fr1_xyz trajectory, landmarks on the room's surfaces, 0.7 px noise and 0 / 30 / 60 % outliers (uniform pixels).
-// Each benchmark solves every frame once per iteration; counters give the success rate (rotation within 1°,
-// translation within 5 cm) and the median rotation / translation errors of the successes.
-//   build/bin/bench_pnp --benchmark_min_time=1
+// Multi-view geometry side by side with OpenCV on the same inputs in the same run, one thread: a synthetic room seen
+// by a 640×480 pinhole (f = 525, TUM's) along the real TUM fr1_xyz trajectory, landmarks on the room's surfaces,
+// 0.7 px noise and 0 / 30 / 60 % outliers (uniform pixels).
+//  * PnP + RANSAC against solvePnPRansac (P3P, SQPnP and EPnP minimal solvers): every frame once per iteration;
+//    success = rotation within 1° and camera centre within 5 cm;
+//  * the essential matrix + RANSAC against findEssentialMat + recoverPose: 25 pairs of frames ≥ 0.15 m apart, the
+//    outliers in the pair; both capped at 10 000 samples; success = rotation within 1° and translation direction
+//    within 5°.
+// Counters: the success rate and the median errors of the successes.
+//   build/bin/bench_geometry --benchmark_min_time=1
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -16,6 +21,7 @@
 
 #include "rayslam/camera/pinhole.hpp"
 #include "rayslam/geometry/absolute_pose.hpp"
+#include "rayslam/geometry/two_view.hpp"
 #include "rayslam/io/trajectory.hpp"
 #include "rayslam/synth/landmarks.hpp"
 
@@ -27,6 +33,7 @@ struct Frame {
   lie::SE3d T_CW;
   std::vector<Eigen::Vector3d> X;
   std::vector<Eigen::Vector2d> uv;
+  std::vector<int> landmark;
 };
 
 const camera::Pinhole<double> kCam = camera::Pinhole<double>::make(525, 525, 319.5, 239.5, 640, 480);
@@ -58,6 +65,7 @@ std::vector<Frame> make_frames(double outliers) {
   for (const auto& o : obs) {
     frames[std::size_t(o.frame)].X.push_back(lm.points[std::size_t(o.landmark)]);
     frames[std::size_t(o.frame)].uv.push_back(o.uv);
+    frames[std::size_t(o.frame)].landmark.push_back(o.landmark);
   }
   return frames;
 }
@@ -151,8 +159,126 @@ void BM_opencv(benchmark::State& st, int flag) {
   st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(fr.size()));
 }
 
+/// Correspondences between two frames whose centres lie 0.15 m apart or more (fr1_xyz sways by about ±0.2 m): the
+/// landmarks both observe, from the outlier-free frames, then the asked share of the second view's pixels replaced
+/// by uniform ones (so the pair, not each view, has that share of outliers).
+struct Pair {
+  lie::SE3d T_21;
+  std::vector<Eigen::Vector2d> uv1, uv2;
+  std::vector<Eigen::Vector3d> f1, f2;
+};
+
+std::vector<Pair> make_pairs(int outlier_percent) {
+  const auto& fr = frames(0);
+  std::vector<Pair> pairs;
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (std::size_t a = 0; a < fr.size() && pairs.size() < 25; a += 2) {
+    std::size_t b = a + 1;
+    while (b < fr.size() && (fr[b].T_CW.inverse().translation() - fr[a].T_CW.inverse().translation()).norm() < 0.15) ++b;
+    if (b >= fr.size()) continue;
+    const Frame &A = fr[a], &B = fr[b];
+    Pair p;
+    p.T_21 = B.T_CW * A.T_CW.inverse();
+    std::vector<int> where(4000, -1);
+    for (std::size_t i = 0; i < B.landmark.size(); ++i) where[std::size_t(B.landmark[i])] = int(i);
+    for (std::size_t i = 0; i < A.landmark.size(); ++i) {
+      const int j = where[std::size_t(A.landmark[i])];
+      if (j >= 0) p.uv1.push_back(A.uv[i]), p.uv2.push_back(B.uv[std::size_t(j)]);
+    }
+    std::vector<std::size_t> order(p.uv2.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::shuffle(order.begin(), order.end(), rng);
+    for (std::size_t k = 0; k < order.size() * std::size_t(outlier_percent) / 100; ++k)
+      p.uv2[order[k]] = Eigen::Vector2d(u(rng) * 639, u(rng) * 479);
+    for (std::size_t i = 0; i < p.uv1.size(); ++i)
+      p.f1.push_back(kCam.unproject(p.uv1[i])), p.f2.push_back(kCam.unproject(p.uv2[i]));
+    pairs.push_back(std::move(p));
+  }
+  return pairs;
+}
+
+const std::vector<Pair>& pairs(int outlier_percent) {
+  static const std::vector<Pair> p0 = make_pairs(0), p30 = make_pairs(30), p60 = make_pairs(60);
+  return outlier_percent == 0 ? p0 : outlier_percent == 30 ? p30 : p60;
+}
+
+struct TwoViewAccuracy {
+  std::vector<double> rot_deg, dir_deg;
+  int success = 0, total = 0;
+  double points = 0;
+  void add(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const lie::SE3d& truth, bool ok) {
+    ++total;
+    if (!ok) return;
+    const double r = Eigen::AngleAxisd(R.transpose() * truth.rotation_matrix()).angle() * 180 / M_PI;
+    const double d = std::acos(std::clamp(t.normalized().dot(truth.translation().normalized()), -1.0, 1.0)) * 180 / M_PI;
+    if (r < 1 && d < 5) ++success, rot_deg.push_back(r), dir_deg.push_back(d);
+  }
+  void report(benchmark::State& st) const {
+    st.counters["success"] = total ? double(success) / total : 0;
+    st.counters["rot_deg_med"] = Accuracy::median(rot_deg);
+    st.counters["dir_deg_med"] = Accuracy::median(dir_deg);
+    st.counters["pairs"] = total;
+    st.counters["points"] = points;
+  }
+};
+
+void BM_rayslam_essential(benchmark::State& st) {
+  const auto& ps = pairs(int(st.range(0)));
+  geometry::RelativePoseParams prm;
+  prm.ransac.threshold = kThreshold / kCam.fx;
+  prm.ransac.confidence = kConfidence;
+  TwoViewAccuracy acc;
+  for (auto _ : st) {
+    acc = TwoViewAccuracy();
+    for (const Pair& p : ps) {
+      const geometry::RelativePose r = geometry::estimate_relative_pose(p.f1, p.f2, prm);
+      benchmark::DoNotOptimize(r.E);
+      acc.add(r.T_21.rotation_matrix(), r.T_21.translation(), p.T_21, r.status == Status::ok);
+    }
+  }
+  for (const Pair& p : ps) acc.points += double(p.f1.size()) / double(ps.size());
+  acc.report(st);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(ps.size()));
+}
+
+void BM_opencv_essential(benchmark::State& st) {
+  cv::setNumThreads(1);
+  const auto& ps = pairs(int(st.range(0)));
+  std::vector<std::vector<cv::Point2d>> a(ps.size()), b(ps.size());
+  for (std::size_t k = 0; k < ps.size(); ++k)
+    for (std::size_t i = 0; i < ps[k].uv1.size(); ++i)
+      a[k].emplace_back(ps[k].uv1[i].x(), ps[k].uv1[i].y()), b[k].emplace_back(ps[k].uv2[i].x(), ps[k].uv2[i].y());
+  const cv::Matx33d K(kCam.fx, 0, kCam.cx, 0, kCam.fy, kCam.cy, 0, 0, 1);
+  TwoViewAccuracy acc;
+  for (auto _ : st) {
+    acc = TwoViewAccuracy();
+    for (std::size_t k = 0; k < ps.size(); ++k) {
+      cv::Mat mask;
+      const cv::Mat E = cv::findEssentialMat(a[k], b[k], K, cv::RANSAC, kConfidence, kThreshold, 10000, mask);
+      Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+      Eigen::Vector3d t = Eigen::Vector3d::Zero();
+      bool ok = E.rows == 3 && E.cols == 3;
+      if (ok) {
+        cv::Mat Rc, tc;
+        ok = cv::recoverPose(E, a[k], b[k], K, Rc, tc, mask) > 0;
+        for (int i = 0; i < 3; ++i) {
+          t[i] = tc.at<double>(i);
+          for (int j = 0; j < 3; ++j) R(i, j) = Rc.at<double>(i, j);
+        }
+      }
+      acc.add(R, t, ps[k].T_21, ok);
+    }
+  }
+  for (const Pair& p : ps) acc.points += double(p.f1.size()) / double(ps.size());
+  acc.report(st);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(ps.size()));
+}
+
 }  // namespace
 
+BENCHMARK(BM_rayslam_essential)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_opencv_essential)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_rayslam)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_opencv, p3p, cv::SOLVEPNP_P3P)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_opencv, sqpnp, cv::SOLVEPNP_SQPNP)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
