@@ -92,3 +92,7 @@ if(TARGET rayslam-demo AND TARGET rayslam-ate AND TARGET rayslam-pgo)
 endif()
 rayslam_add_test(test_bad_input_matrix hardening/test_bad_input_matrix.cpp)
 rayslam_add_test(test_outcomes hardening/test_outcomes.cpp)
+
+# Every test case name must survive CTest's list splitting.
+add_test(NAME "test names: no semicolon in a test case name"
+         COMMAND ${CMAKE_COMMAND} -DROOT=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/support/check_test_names.cmake)

@@ -210,7 +210,7 @@ double reprojection_cost(const Cam& cam, const SE3d& T, const std::vector<Vector
 
 }  // namespace
 
-TEST_CASE("RANSAC PnP: exact without noise through 0, 30 and 60 % outliers; every true inlier found") {
+TEST_CASE("RANSAC PnP: exact without noise through 0, 30 and 60 % outliers, every true inlier found") {
   const auto cam = camera::Pinhole<double>::make(500, 500, 320, 240, 640, 480);
   for (double out : {0.0, 0.3, 0.6}) {
     check_property("pnp ransac exact " + std::to_string(out), 1000, [&](std::mt19937_64& rng, int) {

@@ -86,7 +86,7 @@ TEST_CASE("5-point: noise-free samples give the true essential matrix among at m
   });
 }
 
-TEST_CASE("Eight-point refit and decomposition: exact without noise; cheirality picks the true pose") {
+TEST_CASE("Eight-point refit and decomposition: exact without noise, cheirality picks the true pose") {
   check_property("essential linear + decomposition", 1000, [](std::mt19937_64& rng, int) {
     const int n = std::uniform_int_distribution<int>(8, 200)(rng);
     const TwoViewCase c = make_case(rng, n);
@@ -111,7 +111,7 @@ TEST_CASE("Eight-point refit and decomposition: exact without noise; cheirality 
   CHECK(s <= 1.01e-3);
 }
 
-TEST_CASE("RANSAC relative pose: exact without noise through 0, 30 and 60 % outliers; every true inlier found") {
+TEST_CASE("RANSAC relative pose: exact without noise through 0, 30 and 60 % outliers, every true inlier found") {
   for (double out : {0.0, 0.3, 0.6}) {
     check_property("relative pose exact " + std::to_string(out), 1000, [&](std::mt19937_64& rng, int) {
       // (At 60 % outliers the adaptive stop needs ≈ 670 samples: fewer points keep the 1000 trials short.)
@@ -155,7 +155,7 @@ TEST_CASE("RANSAC relative pose: exact without noise through 0, 30 and 60 % outl
   }
 }
 
-TEST_CASE("RANSAC relative pose with noise: errors within a few σ; pure rotation is reported") {
+TEST_CASE("RANSAC relative pose with noise: errors within a few σ, pure rotation is reported") {
   check_property("relative pose noise", 1000, [](std::mt19937_64& rng, int) {
     const int n = std::uniform_int_distribution<int>(50, 200)(rng);
     TwoViewCase c = make_case(rng, n);

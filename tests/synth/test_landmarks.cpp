@@ -80,7 +80,7 @@ TEST_CASE("landmarks: noise-free observations are exact projections of visible, 
   CHECK(never == 0);  // each landmark was sampled from a view that sees it
 }
 
-TEST_CASE("landmarks: the outlier share and the noise are as asked; PnP recovers every frame from them") {
+TEST_CASE("landmarks: the outlier share and the noise are as asked, PnP recovers every frame from them") {
   const auto T_WB = trajectory();
   const synth::Scene scene = synth::Scene::around(centres(T_WB), 4);
   const auto cam = camera::Pinhole<double>::make(525, 525, 319.5, 239.5, 640, 480);
