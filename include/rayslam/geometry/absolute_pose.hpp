@@ -158,9 +158,14 @@ AbsolutePose estimate_pose_with(const std::vector<Eigen::Vector3d>& f, const std
   return out;
 }
 
+/// The refinement's kernel: the caller's, else the default-constructed one (Huber scaled to the inlier threshold).
 template <class Loss>
-void check_pose_loss() {
+Loss refinement_loss(const Loss* loss, double threshold) {
   static_assert(robust::is_loss<Loss>::value, "estimate_pose: Loss must be a loss kernel of robust/loss.hpp");
+  if (loss) return *loss;
+  Loss l{};
+  if constexpr (std::is_same<Loss, robust::Huber<double>>::value) l.k = threshold;
+  return l;
 }
 
 }  // namespace detail
@@ -172,7 +177,6 @@ AbsolutePose estimate_pose(const Cam& cam, const std::vector<Eigen::Vector2d>& u
                            const AbsolutePoseParams& prm = {}, const lie::SE3d* prior = nullptr,
                            const Loss* loss = nullptr) {
   static_assert(camera::is_image_camera_v<Cam>, "estimate_pose: Cam must be an image camera (camera/camera.hpp)");
-  detail::check_pose_loss<Loss>();
   RAYSLAM_CHECK(uv.size() == X.size(), "estimate_pose: " << uv.size() << " pixels against " << X.size() << " points");
   std::vector<Eigen::Vector3d> f(uv.size());
   for (std::size_t i = 0; i < uv.size(); ++i) {
@@ -181,10 +185,7 @@ AbsolutePose estimate_pose(const Cam& cam, const std::vector<Eigen::Vector2d>& u
     if (st != Status::ok) f[i].setConstant(std::nan(""));  // never sampled into a pose
   }
   const ReprojectionResidual<Cam> res(cam, uv);
-  Loss l{};
-  if (loss) l = *loss;
-  else if constexpr (std::is_same<Loss, robust::Huber<double>>::value) l.k = prm.ransac.threshold;
-  return detail::estimate_pose_with(f, X, res, prm, prior, l);
+  return detail::estimate_pose_with(f, X, res, prm, prior, detail::refinement_loss(loss, prm.ransac.threshold));
 }
 
 /// T_CW from unit bearings f (camera frame) of world points X, the threshold in tangent-plane units
@@ -193,13 +194,9 @@ template <class Loss = robust::Huber<double>>
 AbsolutePose estimate_pose_bearings(const std::vector<Eigen::Vector3d>& f, const std::vector<Eigen::Vector3d>& X,
                                     const AbsolutePoseParams& prm = {}, const lie::SE3d* prior = nullptr,
                                     const Loss* loss = nullptr) {
-  detail::check_pose_loss<Loss>();
   RAYSLAM_CHECK(f.size() == X.size(), "estimate_pose_bearings: " << f.size() << " bearings against " << X.size() << " points");
   const BearingResidual res(f);
-  Loss l{};
-  if (loss) l = *loss;
-  else if constexpr (std::is_same<Loss, robust::Huber<double>>::value) l.k = prm.ransac.threshold;
-  return detail::estimate_pose_with(f, X, res, prm, prior, l);
+  return detail::estimate_pose_with(f, X, res, prm, prior, detail::refinement_loss(loss, prm.ransac.threshold));
 }
 
 }  // namespace geometry

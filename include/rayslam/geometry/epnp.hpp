@@ -20,6 +20,7 @@
 #include <Eigen/QR>
 
 #include "rayslam/core/status.hpp"
+#include "rayslam/geometry/triangulation.hpp"
 #include "rayslam/geometry/umeyama.hpp"
 #include "rayslam/lie/se3.hpp"
 
@@ -27,13 +28,6 @@ namespace rayslam {
 namespace geometry {
 
 namespace detail {
-
-/// Two unit directions orthogonal to the unit vector f (and to each other).
-inline void tangent_basis(const Eigen::Vector3d& f, Eigen::Vector3d* u, Eigen::Vector3d* w) {
-  const Eigen::Vector3d a = std::abs(f.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  *u = (a - f * f.dot(a)).normalized();
-  *w = f.cross(*u);
-}
 
 /// The squared tangent-plane error of bearing f against camera-frame point P: ‖P/(f·P) − f‖² (≈ tan² of their
 /// angle); +∞ when P is not in front along f.

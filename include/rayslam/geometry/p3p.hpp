@@ -130,10 +130,8 @@ RAYSLAM_HD inline int p3p_impl(const Eigen::Matrix<S, 3, 1>* f_in, const Eigen::
   for (int sgn = -1; sgn <= 1; sgn += 2) {
     const V3 normal = sm::sqrt(sp) * ep + S(sgn) * sm::sqrt(-sn) * en;  // the plane normal·Λ = 0
     // An orthonormal basis (u, w) of the plane.
-    const V3 nn = normal.normalized();
-    V3 u = sm::abs(nn.x()) < S(0.9) ? V3(V3::UnitX()) : V3(V3::UnitY());
-    u = (u - nn * nn.dot(u)).normalized();
-    const V3 w = nn.cross(u);
+    V3 u, w;
+    detail::tangent_basis<S>(normal.normalized(), &u, &w);
     // (α·u + β·w)ᵀ·Dc·(α·u + β·w) = A·α² + 2B·αβ + C·β² = 0: two directions.
     const S qa = u.dot(Dc * u), qb = u.dot(Dc * w), qc = w.dot(Dc * w);
     // A double root (two poses merging) may come out slightly negative: rounding, not a complex pair.

@@ -48,6 +48,16 @@ RAYSLAM_HD inline S angle_between(const Eigen::Matrix<S, 3, 1>& a, const Eigen::
   return sm::atan2(a.cross(b).norm(), a.dot(b));
 }
 
+/// Two unit directions orthogonal to the unit vector f and to each other (f, u, w right-handed).
+template <class S>
+RAYSLAM_HD inline void tangent_basis(const Eigen::Matrix<S, 3, 1>& f, Eigen::Matrix<S, 3, 1>* u,
+                                     Eigen::Matrix<S, 3, 1>* w) {
+  using V3 = Eigen::Matrix<S, 3, 1>;
+  const V3 a = sm::abs(f.x()) < S(0.9) ? V3(V3::UnitX()) : V3(V3::UnitY());
+  *u = (a - f * f.dot(a)).normalized();
+  *w = f.cross(*u);
+}
+
 /// The eigenvalues of a symmetric 3×3 matrix, ascending (closed form, Smith 1961).
 template <class S>
 RAYSLAM_HD inline Eigen::Matrix<S, 3, 1> symmetric_eigenvalues(const Eigen::Matrix<S, 3, 3>& A) {
