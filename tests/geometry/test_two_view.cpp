@@ -11,69 +11,17 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/geometry/two_view.hpp"
+#include "geometry/two_view_case.hpp"
 #include "support/property.hpp"
 
 using namespace rayslam;
 using namespace rayslam::geometry;
 using rayslam_test::check_property;
 using rayslam_test::Trial;
+using namespace rayslam_test;
 using lie::SE3d;
 using Eigen::Matrix3d;
 using Eigen::Vector3d;
-
-namespace {
-
-/// Two views X₂ = T_21·X₁ (a unit baseline unless `baseline` says otherwise) and n points in front of both,
-/// within `half_fov` of camera 1's axis.
-struct TwoViewCase {
-  SE3d T_21;
-  std::vector<Vector3d> X, f1, f2;
-};
-
-template <class Rng>
-TwoViewCase make_case(Rng& rng, int n, double baseline = 1.0, double half_fov = 0.7) {
-  std::uniform_real_distribution<double> u(-1, 1), depth(2, 10);
-  TwoViewCase c;
-  for (;;) {
-    const lie::SO3d R = lie::SO3d::exp(0.5 * Vector3d(u(rng), u(rng), u(rng)));
-    Vector3d t = Vector3d(u(rng), u(rng), u(rng));
-    if (t.norm() < 0.1) continue;
-    t = baseline * t.normalized();
-    c.T_21 = SE3d(R, t);
-    break;
-  }
-  while (int(c.X.size()) < n) {
-    Vector3d b(u(rng), u(rng), 1.0);
-    if (std::atan(b.head<2>().norm()) > half_fov) continue;
-    const Vector3d X = depth(rng) * b.normalized();
-    const Vector3d X2 = c.T_21.act(X);
-    if (X2.z() < 0.5) continue;  // in front of camera 2 too
-    c.X.push_back(X);
-    c.f1.push_back(X.normalized());
-    c.f2.push_back(X2.normalized());
-  }
-  return c;
-}
-
-Matrix3d true_essential(const SE3d& T) {
-  Matrix3d tx;
-  const Vector3d t = T.translation().normalized();
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  const Matrix3d E = tx * T.rotation_matrix();
-  return E / E.norm();
-}
-
-double essential_distance(const Matrix3d& a, const Matrix3d& b) {
-  const Matrix3d an = a / a.norm(), bn = b / b.norm();
-  return std::min((an - bn).norm(), (an + bn).norm());
-}
-
-double rotation_error(const SE3d& a, const SE3d& b) { return (a.so3().inverse() * b.so3()).log().norm(); }
-double direction_error(const SE3d& a, const SE3d& b) {
-  return (a.translation().normalized() - b.translation().normalized()).norm();
-}
-
-}  // namespace
 
 TEST_CASE("5-point: noise-free samples give the true essential matrix among at most ten, to 1e-9") {
   check_property("essential 5pt", 1000, [](std::mt19937_64& rng, int) {

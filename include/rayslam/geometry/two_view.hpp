@@ -76,53 +76,71 @@ struct RelativePose {
   std::vector<Status> point_status;     ///< per correspondence (invalid_input for outliers)
 };
 
+namespace detail {
+
+/// The scale-free map of (R, t) (‖t‖ = 1): out->inliers (on entry, the model's inliers) keeps those in front of both
+/// cameras, each triangulated in camera 1's frame; then the median parallax and the status.
+inline void build_two_view_map(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const std::vector<Eigen::Vector3d>& u1,
+                               const std::vector<Eigen::Vector3d>& u2, const RelativePoseParams& prm,
+                               RelativePose* out) {
+  out->T_21 = lie::SE3d(Eigen::Quaterniond(R).normalized(), t);
+  const lie::SE3d T_WC1, T_WC2 = out->T_21.inverse();
+  std::vector<double> parallax;
+  out->num_inliers = 0;
+  for (std::size_t i = 0; i < u1.size(); ++i) {
+    if (!out->inliers[i]) continue;
+    double l1, l2;
+    if (!two_view_depths(R, t, u1[i], u2[i], &l1, &l2) || !(l1 > 0 && l2 > 0)) {
+      out->inliers[i] = 0;
+      continue;
+    }
+    ++out->num_inliers;
+    const Triangulated<double> p = triangulate_midpoint(T_WC1, u1[i], T_WC2, u2[i], prm.triangulation);
+    out->points[i] = p.X;
+    out->point_status[i] = p.status;
+    parallax.push_back(p.parallax);
+  }
+  if (out->num_inliers < EssentialEstimator::sample_size) {
+    out->status = Status::too_few_matches;
+    return;
+  }
+  std::nth_element(parallax.begin(), parallax.begin() + long(parallax.size() / 2), parallax.end());
+  out->median_parallax = parallax[parallax.size() / 2];
+  out->status = out->median_parallax >= prm.min_parallax ? Status::ok : Status::low_parallax;
+}
+
+/// Unit copies of the bearings (non-finite ones stay non-finite: every residual on them is +∞).
+inline std::vector<Eigen::Vector3d> unit_bearings(const std::vector<Eigen::Vector3d>& f) {
+  std::vector<Eigen::Vector3d> u(f.size());
+  for (std::size_t i = 0; i < f.size(); ++i) u[i] = f[i].normalized();
+  return u;
+}
+
+}  // namespace detail
+
 /// The relative pose of two views from unit bearings f1[i] ↔ f2[i].
 inline RelativePose estimate_relative_pose(const std::vector<Eigen::Vector3d>& f1, const std::vector<Eigen::Vector3d>& f2,
                                            const RelativePoseParams& prm = {}) {
   RAYSLAM_CHECK(f1.size() == f2.size(), "estimate_relative_pose: " << f1.size() << " bearings against " << f2.size());
   RelativePose out;
-  std::vector<Eigen::Vector3d> u1(f1.size()), u2(f2.size());
-  for (std::size_t i = 0; i < f1.size(); ++i) u1[i] = f1[i].normalized(), u2[i] = f2[i].normalized();
+  const std::vector<Eigen::Vector3d> u1 = detail::unit_bearings(f1), u2 = detail::unit_bearings(f2);
   const EssentialEstimator unit(u1, u2);
   const RansacResult<Eigen::Matrix3d> rr = ransac(unit, prm.ransac);
   out.iterations = rr.iterations;
   out.inliers = rr.inliers;
   out.status = rr.status;
-  const int n = int(f1.size());
   out.points.assign(f1.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
   out.point_status.assign(f1.size(), Status::invalid_input);
   if (rr.status != Status::ok) return out;
   out.E = rr.model;
   Eigen::Matrix3d R;
   Eigen::Vector3d t;
-  if (decompose_essential(rr.model, u1.data(), u2.data(), rr.inliers.data(), n, &R, &t) < EssentialEstimator::sample_size) {
+  if (decompose_essential(rr.model, u1.data(), u2.data(), rr.inliers.data(), int(f1.size()), &R, &t) <
+      EssentialEstimator::sample_size) {
     out.status = Status::too_few_matches;
     return out;
   }
-  out.T_21 = lie::SE3d(Eigen::Quaterniond(R).normalized(), t);
-  const lie::SE3d T_WC1, T_WC2 = out.T_21.inverse();
-  std::vector<double> parallax;
-  out.num_inliers = 0;
-  for (int i = 0; i < n; ++i) {
-    if (!out.inliers[std::size_t(i)]) continue;
-    double l1, l2;
-    if (!two_view_depths(R, t, u1[std::size_t(i)], u2[std::size_t(i)], &l1, &l2) || !(l1 > 0 && l2 > 0)) {
-      out.inliers[std::size_t(i)] = 0;
-      continue;
-    }
-    ++out.num_inliers;
-    const Triangulated<double> p = triangulate_midpoint(T_WC1, u1[std::size_t(i)], T_WC2, u2[std::size_t(i)], prm.triangulation);
-    out.points[std::size_t(i)] = p.X;
-    out.point_status[std::size_t(i)] = p.status;
-    parallax.push_back(p.parallax);
-  }
-  if (out.num_inliers < EssentialEstimator::sample_size) {
-    out.status = Status::too_few_matches;
-    return out;
-  }
-  std::nth_element(parallax.begin(), parallax.begin() + long(parallax.size() / 2), parallax.end());
-  out.median_parallax = parallax[parallax.size() / 2];
-  out.status = out.median_parallax >= prm.min_parallax ? Status::ok : Status::low_parallax;
+  detail::build_two_view_map(R, t, u1, u2, prm, &out);
   return out;
 }
 
