@@ -62,6 +62,8 @@ struct TwoViewInitParams {
   double planar_support = 0.75;
   double max_angle = 80 * M_PI / 180;  ///< rad from the axis: bearings beyond sit out the fundamental matrix's fit
   double confidence = 0.999;           ///< RANSAC (the thresholds come from σ: √T_H·σ and √T_F·σ)
+  /// Draws of each RANSAC at most; the homography's also stop at those that find a clean sample among the epipolar
+  /// model's inliers (a planar scene's homography has about as many).
   int max_iterations = 2000;
   std::uint64_t seed = 0x5eed;
   double min_parallax = 1.0 * M_PI / 180;  ///< rad, as RelativePoseParams
@@ -153,8 +155,6 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
   rp.seed = prm.seed;
   const double inv_s2 = 1 / (prm.sigma * prm.sigma);
 
-  rp.threshold = std::sqrt(detail::chi2_homography) * prm.sigma;
-  RansacResult<HomographyModel> rh = ransac(HomographyEstimator<Eigen::Vector3d>(u1, u2), rp);
   rp.threshold = std::sqrt(detail::chi2_epipolar) * prm.sigma;
   RansacResult<Eigen::Matrix3d> re;
   re.status = Status::too_few_matches;
@@ -183,6 +183,17 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
       }
     }
   }
+  // The homography second, with the draws that would find a clean 4-point sample among the epipolar inliers: a
+  // planar scene's homography has about as many, and a 3D scene's must not run to the cap.
+  rp.threshold = std::sqrt(detail::chi2_homography) * prm.sigma;
+  if (re.status == Status::ok) {
+    const double miss = 1 - std::pow(double(re.num_inliers) / double(n), 4);
+    const double needed = miss <= 0 ? 1.0 : miss >= 1 ? double(prm.max_iterations)
+                                                      : std::ceil(std::log(1 - prm.confidence) / std::log(miss));
+    // (At least 20: a draw may be a degenerate sample.)
+    rp.max_iterations = int(std::min<double>(prm.max_iterations, std::max(20.0, needed)));
+  }
+  const RansacResult<HomographyModel> rh = ransac(HomographyEstimator<Eigen::Vector3d>(u1, u2), rp);
   pose.iterations = rh.iterations + re.iterations;
   const bool have_h = rh.status == Status::ok, have_e = re.status == Status::ok;
   if (!have_h && !have_e) {
