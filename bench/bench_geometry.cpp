@@ -206,7 +206,7 @@ const std::vector<Pair>& pairs(int outlier_percent) {
 struct TwoViewAccuracy {
   std::vector<double> rot_deg, dir_deg;
   int success = 0, total = 0;
-  double points = 0;
+  double points = 0, refine_iterations = 0, refine_failed = 0;
   void add(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const lie::SE3d& truth, bool ok) {
     ++total;
     if (!ok) return;
@@ -219,6 +219,8 @@ struct TwoViewAccuracy {
     st.counters["rot_deg_med"] = Accuracy::median(rot_deg);
     st.counters["dir_deg_med"] = Accuracy::median(dir_deg);
     st.counters["pairs"] = total;
+    if (refine_iterations > 0) st.counters["refine_it"] = refine_iterations / total;
+    if (refine_iterations > 0) st.counters["refine_not_ok"] = refine_failed / total;
     st.counters["points"] = points;
   }
 };
@@ -228,12 +230,15 @@ void BM_rayslam_essential(benchmark::State& st) {
   geometry::RelativePoseParams prm;
   prm.ransac.threshold = kThreshold / kCam.fx;
   prm.ransac.confidence = kConfidence;
+  prm.refine = st.range(1) != 0;
   TwoViewAccuracy acc;
   for (auto _ : st) {
     acc = TwoViewAccuracy();
     for (const Pair& p : ps) {
       const geometry::RelativePose r = geometry::estimate_relative_pose(p.f1, p.f2, prm);
       benchmark::DoNotOptimize(r.E);
+      acc.refine_iterations += r.refinement_iterations;
+      acc.refine_failed += r.refinement != Status::ok;
       acc.add(r.T_21.rotation_matrix(), r.T_21.translation(), p.T_21, r.status == Status::ok);
     }
   }
@@ -277,7 +282,8 @@ void BM_opencv_essential(benchmark::State& st) {
 
 }  // namespace
 
-BENCHMARK(BM_rayslam_essential)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
+// Second argument: the relative-pose refinement on (1) or off (0).
+BENCHMARK(BM_rayslam_essential)->ArgsProduct({{0, 30, 60}, {0, 1}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_opencv_essential)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_rayslam)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_opencv, p3p, cv::SOLVEPNP_P3P)->Arg(0)->Arg(30)->Arg(60)->Unit(benchmark::kMillisecond);

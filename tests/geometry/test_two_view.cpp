@@ -11,6 +11,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/geometry/two_view.hpp"
+#include "rayslam/robust/loss.hpp"
 #include "geometry/two_view_case.hpp"
 #include "support/property.hpp"
 
@@ -157,4 +158,62 @@ TEST_CASE("Relative pose on bad input") {
   CHECK(ro.T_21.params().allFinite());
   prm.ransac.threshold = std::nan("");
   CHECK(estimate_relative_pose(c.f1, c.f2, prm).status == Status::invalid_input);
+}
+
+TEST_CASE("Relative pose refinement: the Sampson residual's Jacobian on SO(3) x S2 against central differences") {
+  check_property("sampson jacobian", 1000, [](std::mt19937_64& rng, int) {
+    TwoViewCase c = make_case(rng, 1);
+    std::normal_distribution<double> g(0, 1);
+    c.f2[0] = (c.f2[0] + 0.01 * Vector3d(g(rng), g(rng), g(rng))).normalized();  // off the constraint: r ≠ 0
+    RelativePoseState x;
+    x.R = c.T_21.so3();
+    x.t = c.T_21.translation().normalized();
+    double r = 0;
+    Eigen::Matrix<double, 1, 5> J;
+    if (!sampson_residual(x, c.f1[0], c.f2[0], &r, &J)) return Trial{1e9, 0, "undefined"};
+    const RelativePoseRefinementProblem<robust::NoLoss<double>> problem(c.f1.data(), c.f2.data(), nullptr, 1, {});
+    solve::SmallDenseSystem<5> sys;
+    double worst = 0;
+    for (int k = 0; k < 5; ++k) {
+      const double h = 1e-6;
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(5);
+      d[k] = h;
+      RelativePoseState xp = x, xm = x;
+      problem.retract(xp, d, sys);
+      problem.retract(xm, -d, sys);
+      double rp = 0, rm = 0;
+      sampson_residual(xp, c.f1[0], c.f2[0], &rp, nullptr);
+      sampson_residual(xm, c.f1[0], c.f2[0], &rm, nullptr);
+      worst = std::max(worst, std::abs((rp - rm) / (2 * h) - J[k]) / std::max(1.0, std::abs(J[k])));
+    }
+    return Trial{worst, 1e-6, "jacobian"};
+  });
+}
+
+TEST_CASE("Relative pose refinement with noise: the refined pose explains its inliers at least as well as the truth") {
+  check_property("relative pose refined cost", 1000, [](std::mt19937_64& rng, int) {
+    const int n = std::uniform_int_distribution<int>(30, 150)(rng);
+    TwoViewCase c = make_case(rng, n);
+    std::normal_distribution<double> g(0, 1);
+    for (auto& f : c.f2) f = (f + 1e-3 * Vector3d(g(rng), g(rng), g(rng))).normalized();
+    RelativePoseParams prm;
+    prm.ransac.threshold = 6e-3;  // every noisy point an inlier
+    prm.ransac.seed = rng();
+    const RelativePose r = estimate_relative_pose(c.f1, c.f2, prm);
+    if (r.status != Status::ok) return Trial{1e9, 0, "status"};
+    RelativePoseState est, truth;
+    est.R = r.T_21.so3(), est.t = r.T_21.translation();
+    truth.R = c.T_21.so3(), truth.t = c.T_21.translation().normalized();
+    double F = 0, F_true = 0, e = 0;
+    for (int i = 0; i < n; ++i) {
+      if (!r.inliers[std::size_t(i)]) continue;
+      double a = 0, b = 0;
+      sampson_residual(est, c.f1[std::size_t(i)], c.f2[std::size_t(i)], &a, nullptr);
+      sampson_residual(truth, c.f1[std::size_t(i)], c.f2[std::size_t(i)], &b, nullptr);
+      // Huber at the threshold is quadratic here: the least-squares cost.
+      F += 0.5 * a * a, F_true += 0.5 * b * b;
+    }
+    e = std::max(0.0, F - F_true) / std::max(1e-30, F_true);
+    return Trial{e, 1e-6, "refined cost above the truth's"};
+  });
 }

@@ -5,7 +5,9 @@
 /// eight-point refits, scored by the Sampson error on the bearings' tangent planes (the threshold in tangent units,
 /// ≈ radians: pixels / focal length for a pinhole); then the decomposition whose cheirality puts the most inliers in
 /// front of both cameras, and the scale-free map: each inlier triangulated (midpoint of the rays, triangulation.hpp)
-/// in camera 1's frame with its own status.
+/// in camera 1's frame with its own status. Between the two, a robust refinement of (R, t) on the Sampson error
+/// (relative_pose_refinement.hpp: Huber at the threshold, on the inliers in front), after which the inliers are
+/// recounted.
 /// Status: ok; too_few_matches (fewer than 5 correspondences, or fewer than 5 inliers in front); degenerate (no sample
 /// gave a model); low_parallax (the inliers' median parallax below params.min_parallax: pure rotation or a too short
 /// baseline leaves t unobservable — the rotation is still returned); invalid_input (bad parameters).
@@ -21,7 +23,9 @@
 #include "rayslam/core/error.hpp"
 #include "rayslam/geometry/essential.hpp"
 #include "rayslam/geometry/ransac.hpp"
+#include "rayslam/geometry/relative_pose_refinement.hpp"
 #include "rayslam/geometry/triangulation.hpp"
+#include "rayslam/lie/details.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
@@ -62,6 +66,14 @@ struct RelativePoseParams {
   RansacParams ransac{};                      ///< threshold in tangent units (≈ rad)
   double min_parallax = 1.0 * M_PI / 180;     ///< rad: the inliers' median parallax needed for an observable t
   TriangulationParams<double> triangulation{};
+  bool refine = true;  ///< robust Sampson-error refinement of (R, t) on the inliers (relative_pose_refinement.hpp)
+  /// The refinement's stop rules: the noise decides the accuracy long before the cost stops falling by 1e-6.
+  solve::SolverOptions solver = [] {
+    solve::SolverOptions o;
+    o.relative_decrease = 1e-4;
+    o.max_iterations = 20;
+    return o;
+  }();
 };
 
 struct RelativePose {
@@ -72,6 +84,8 @@ struct RelativePose {
   int num_inliers = 0;
   int iterations = 0;
   double median_parallax = 0;      ///< rad, over the inliers
+  Status refinement = Status::ok;  ///< the refinement's status (ok when it was not asked for)
+  int refinement_iterations = 0;
   std::vector<Eigen::Vector3d> points;  ///< per correspondence, camera 1's frame (NaN for outliers)
   std::vector<Status> point_status;     ///< per correspondence (invalid_input for outliers)
 };
@@ -109,6 +123,33 @@ inline void build_two_view_map(const Eigen::Matrix3d& R, const Eigen::Vector3d& 
   out->status = out->median_parallax >= prm.min_parallax ? Status::ok : Status::low_parallax;
 }
 
+/// Refines (R, t) robustly on out->inliers that lie in front of both cameras (Huber at the RANSAC threshold) and
+/// recounts the inliers at the result; keeps (R, t) where the refinement finds no finite optimum.
+inline void refine_relative_pose_inliers(const EssentialEstimator& unit, const RelativePoseParams& prm,
+                                         const std::vector<Eigen::Vector3d>& u1, const std::vector<Eigen::Vector3d>& u2,
+                                         Eigen::Matrix3d* R, Eigen::Vector3d* t, RelativePose* out) {
+  std::vector<int> idx;
+  for (std::size_t i = 0; i < u1.size(); ++i) {
+    double l1, l2;
+    if (out->inliers[i] && two_view_depths(*R, *t, u1[i], u2[i], &l1, &l2) && l1 > 0 && l2 > 0) idx.push_back(int(i));
+  }
+  robust::Huber<double> huber;
+  huber.k = prm.ransac.threshold;
+  RelativePoseState x0;
+  x0.R = lie::SO3d(Eigen::Quaterniond(*R).normalized());
+  x0.t = *t;
+  const RefinedRelativePose rp =
+      refine_relative_pose(u1.data(), u2.data(), idx.data(), int(idx.size()), x0, huber, prm.solver);
+  out->refinement = rp.status;
+  out->refinement_iterations = rp.summary.iterations;
+  if (!std::isfinite(rp.summary.final_cost) || !rp.x.t.allFinite() || !rp.x.R.matrix().allFinite()) return;
+  *R = rp.x.R.matrix(), *t = rp.x.t;
+  const Eigen::Matrix3d E = lie::details::hat3(*t) * *R;
+  out->E = E / E.norm();
+  const double t2 = prm.ransac.threshold * prm.ransac.threshold;
+  for (std::size_t i = 0; i < u1.size(); ++i) out->inliers[i] = unit.squared_residual(out->E, int(i)) <= t2;
+}
+
 /// Unit copies of the bearings (non-finite ones stay non-finite: every residual on them is +∞).
 inline std::vector<Eigen::Vector3d> unit_bearings(const std::vector<Eigen::Vector3d>& f) {
   std::vector<Eigen::Vector3d> u(f.size());
@@ -140,6 +181,7 @@ inline RelativePose estimate_relative_pose(const std::vector<Eigen::Vector3d>& f
     out.status = Status::too_few_matches;
     return out;
   }
+  if (prm.refine) detail::refine_relative_pose_inliers(unit, prm, u1, u2, &R, &t, &out);
   detail::build_two_view_map(R, t, u1, u2, prm, &out);
   return out;
 }

@@ -38,6 +38,7 @@
 #include "rayslam/geometry/homography.hpp"
 #include "rayslam/geometry/ransac.hpp"
 #include "rayslam/geometry/two_view.hpp"
+#include "rayslam/lie/details.hpp"
 
 namespace rayslam {
 namespace geometry {
@@ -68,6 +69,8 @@ struct TwoViewInitParams {
   std::uint64_t seed = 0x5eed;
   double min_parallax = 1.0 * M_PI / 180;  ///< rad, as RelativePoseParams
   TriangulationParams<double> triangulation{};
+  bool refine = true;  ///< the epipolar model's pose refined as estimate_relative_pose does (two_view.hpp)
+  solve::SolverOptions solver = RelativePoseParams{}.solver;
 };
 
 struct TwoViewInitialisation {
@@ -119,11 +122,6 @@ inline double epipolar_score(const Eigen::Matrix3d& E, const std::vector<Eigen::
   return s;
 }
 
-inline Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d S;
-  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return S;
-}
 
 }  // namespace detail
 
@@ -215,6 +213,8 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
   RelativePoseParams mp;
   mp.min_parallax = prm.min_parallax;
   mp.triangulation = prm.triangulation;
+  mp.ransac.threshold = std::sqrt(detail::chi2_epipolar) * prm.sigma;
+  mp.solver = prm.solver;
   if (!use_h) {
     pose.inliers = re.inliers;
     Eigen::Matrix3d R;
@@ -224,7 +224,8 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
       pose.status = Status::too_few_matches;
       return out;
     }
-    pose.E = detail::skew(t) * R;
+    pose.E = lie::details::hat3(t) * R;
+    if (prm.refine) detail::refine_relative_pose_inliers(EssentialEstimator(u1, u2), mp, u1, u2, &R, &t, &pose);
     detail::build_two_view_map(R, t, u1, u2, mp, &pose);
     return out;
   }
@@ -272,7 +273,7 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
   const Eigen::Vector3d t = hm.t / tn;
   out.plane_normal = hm.n;
   out.plane_distance = 1 / tn;
-  pose.E = detail::skew(t) * hm.R;
+  pose.E = lie::details::hat3(t) * hm.R;
   detail::build_two_view_map(hm.R, t, u1, u2, mp, &pose);
   if (pose.status == Status::ok && front_second > prm.max_ambiguity * front_best) pose.status = Status::degenerate;
   return out;
