@@ -191,9 +191,7 @@ RefinedPose refine_pose(const Residual& res, const Eigen::Vector3d* X, const int
     opt.absolute_cost = 1e-18 * w;
   }
   PoseRefinementProblem<Residual, Loss> problem(res, X, idx, n, loss);
-  solve::SmallDenseSystem<6> sys;
-  solve::SmallDenseCholesky<6> chol;
-  out.summary = solve::minimize(problem, out.T_CW, sys, chol, opt);
+  out.summary = solve::minimize_small(problem, out.T_CW, opt);
   out.status = out.summary.status;
   return out;
 }

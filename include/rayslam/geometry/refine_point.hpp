@@ -109,10 +109,8 @@ RefinedPoint refine_point(const std::vector<PointObservation<Cam>>& obs, const E
     opt.absolute_cost = 1e-18 * w;
   }
   PointRefinementProblem<Cam, Loss> problem(obs, loss);
-  solve::SmallDenseSystem<3> sys;
-  solve::SmallDenseCholesky<3> chol;
   out.X = X0;
-  out.summary = solve::minimize(problem, out.X, sys, chol, opt);
+  out.summary = solve::minimize_small(problem, out.X, opt);
   out.status = out.summary.status;
   if (out.status != Status::ok) return out;
   std::vector<Eigen::Vector3d> c, d;

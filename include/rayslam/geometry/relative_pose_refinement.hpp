@@ -129,9 +129,7 @@ RefinedRelativePose refine_relative_pose(const Eigen::Vector3d* f1, const Eigen:
   out.x.t.normalize();
   if (opt.absolute_cost == 0) opt.absolute_cost = 1e-24 * n;  // exact data: residuals of about 1e-12
   RelativePoseRefinementProblem<Loss> problem(f1, f2, idx, n, loss);
-  solve::SmallDenseSystem<5> sys;
-  solve::SmallDenseCholesky<5> chol;
-  out.summary = solve::minimize(problem, out.x, sys, chol, opt);
+  out.summary = solve::minimize_small(problem, out.x, opt);
   out.status = out.summary.status;
   return out;
 }

@@ -8,6 +8,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "rayslam/solve/nonlinear_solver.hpp"
+
 namespace rayslam {
 namespace solve {
 
@@ -16,6 +18,7 @@ class SmallDenseSystem {
  public:
   using Matrix = Eigen::Matrix<double, N, N>;
   using Vector = Eigen::Matrix<double, N, 1>;
+  static constexpr int size = N;
 
   SmallDenseSystem() : g_(Eigen::VectorXd::Zero(N)) { H_.setZero(); }
 
@@ -66,6 +69,15 @@ class SmallDenseCholesky {
  private:
   Eigen::LDLT<Eigen::Matrix<double, N, N>> ldlt_;
 };
+
+/// The driver on a small problem (Problem::System = SmallDenseSystem<N>) with its Cholesky: x updated in place.
+template <class Problem>
+SolveSummary minimize_small(Problem& problem, typename Problem::State& x, const SolverOptions& opt) {
+  typename Problem::System sys;
+  problem.structure(sys);
+  SmallDenseCholesky<Problem::System::size> chol;
+  return minimize(problem, x, sys, chol, opt);
+}
 
 }  // namespace solve
 }  // namespace rayslam
