@@ -118,7 +118,6 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     return res;
   }
   const double t2 = prm.threshold * prm.threshold;
-  // Score (lower is better) and inlier count of a model.
   // Score (lower is better) and inlier count of a model; the inliers' indices into *idx when asked. Scoring stops
   // as soon as the partial score reaches `bound` (every term is ≥ 0): most samples lose early.
   auto score = [&](const Model& m, int* inl, double bound, std::vector<int>* idx) {
@@ -226,8 +225,8 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   }
   res.model = *best;
   res.from_prior = best_prior;
-  res.score = score(res.model, &res.num_inliers, no_bound, nullptr);
-  for (int i = 0; i < n; ++i) res.inliers[std::size_t(i)] = est.squared_residual(res.model, i) <= t2;
+  res.score = score(res.model, &res.num_inliers, no_bound, &idx);
+  for (int i : idx) res.inliers[std::size_t(i)] = 1;
   res.status = res.num_inliers >= s ? Status::ok : Status::too_few_matches;
   return res;
 }
