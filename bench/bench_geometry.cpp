@@ -9,12 +9,14 @@
 // Counters: the success rate and the median errors of the successes.
 //   build/bin/bench_geometry --benchmark_min_time=1
 // pycolmap, the Python peer, runs on the same inputs: build/bin/bench_geometry --dump DIR, then
-// python bench/pycolmap_geometry.py DIR (bench/RESULTS.md has both).
+// python bench/pycolmap_geometry.py DIR (bench/RESULTS.md has both). RAYSLAM_BENCH_CONFIDENCE overrides our essential
+// RANSAC's confidence (COLMAP draws 3x the adaptive count: 0.999999999 matches its 0.999).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <random>
@@ -236,6 +238,7 @@ void BM_rayslam_essential(benchmark::State& st) {
   prm.ransac.threshold = kThreshold / kCam.fx;
   prm.ransac.confidence = kConfidence;
   prm.refine = st.range(1) != 0;
+  if (std::getenv("RAYSLAM_BENCH_CONFIDENCE")) prm.ransac.confidence = std::atof(std::getenv("RAYSLAM_BENCH_CONFIDENCE"));
   TwoViewAccuracy acc;
   for (auto _ : st) {
     acc = TwoViewAccuracy();

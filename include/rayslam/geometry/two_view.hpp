@@ -52,6 +52,26 @@ class EssentialEstimator {
     for (int k = 0; k < n; ++k) a[std::size_t(k)] = f1_[std::size_t(idx[k])], b[std::size_t(k)] = f2_[std::size_t(idx[k])];
     return essential_linear(a.data(), b.data(), n, E) == Status::ok;
   }
+  /// The local optimisation's refit: `from`'s motion (cheirality on idx) refined on the Sampson error of idx by three
+  /// Gauss–Newton steps (relative_pose_refinement.hpp), which the eight-point fit's algebraic error cannot match.
+  bool refine(const Model& from, const int* idx, int n, Model* E) const {
+    if (n < sample_size) return false;
+    std::vector<Eigen::Vector3d> a(static_cast<std::size_t>(n)), b(static_cast<std::size_t>(n));
+    for (int k = 0; k < n; ++k) a[std::size_t(k)] = f1_[std::size_t(idx[k])], b[std::size_t(k)] = f2_[std::size_t(idx[k])];
+    Eigen::Matrix3d R;
+    Eigen::Vector3d t;
+    if (decompose_essential(from, a.data(), b.data(), nullptr, n, &R, &t) < sample_size) return false;
+    RelativePoseState x0;
+    x0.R = lie::SO3d(Eigen::Quaterniond(R).normalized());
+    x0.t = t;
+    solve::SolverOptions opt;
+    opt.max_iterations = 3;
+    const RefinedRelativePose r = refine_relative_pose(a.data(), b.data(), nullptr, n, x0, robust::NoLoss<double>(), opt);
+    if (!std::isfinite(r.summary.final_cost) || !r.x.t.allFinite()) return false;
+    const Eigen::Matrix3d M = lie::details::hat3(r.x.t) * r.x.R.matrix();
+    *E = M / M.norm();
+    return E->allFinite();
+  }
   double squared_residual(const Model& E, int i) const {
     const double r2 = sampson_error2(E, f1_[std::size_t(i)], f2_[std::size_t(i)]);
     return std::isfinite(r2) ? r2 : std::numeric_limits<double>::infinity();
