@@ -17,8 +17,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
-#include <sstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -29,6 +27,7 @@
 #include "rayslam/camera/pinhole.hpp"
 #include "rayslam/geometry/absolute_pose.hpp"
 #include "rayslam/geometry/two_view.hpp"
+#include "rayslam/io/atomic_file.hpp"
 #include "rayslam/io/trajectory.hpp"
 #include "rayslam/synth/landmarks.hpp"
 
@@ -300,44 +299,36 @@ BENCHMARK_CAPTURE(BM_opencv, epnp, cv::SOLVEPNP_EPNP)->Arg(0)->Arg(30)->Arg(60)-
 namespace {
 
 /// Writes the benchmark's inputs for bench/pycolmap_geometry.py (the Python peer): DIR/pnp_P.txt and DIR/pairs_P.txt
-/// for P = 0, 30, 60 % outliers. Lines: "frame n  qw qx qy qz tx ty tz" (the true T_CW) then n × "u v X Y Z";
-/// "pair n  qw qx qy qz tx ty tz" (the true T_21) then n × "u1 v1 u2 v2". Each file written to a temporary name and
-/// renamed.
-bool dump_inputs(const std::string& dir) {
+/// for P = 0, 30, 60 % outliers, each atomically (io/atomic_file.hpp). Lines: "frame n  qw qx qy qz tx ty tz" (the
+/// true T_CW) then n × "u v X Y Z"; "pair n  qw qx qy qz tx ty tz" (the true T_21) then n × "u1 v1 u2 v2".
+void dump_inputs(const std::string& dir) {
   auto pose = [](std::ostream& os, const lie::SE3d& T) {
     const Eigen::Quaterniond q(T.so3().quaternion());
     os << q.w() << ' ' << q.x() << ' ' << q.y() << ' ' << q.z() << ' ' << T.translation().transpose() << '\n';
   };
-  auto write = [](const std::string& path, const std::string& text) {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream os(tmp);
-      os << text;
-      if (!os) return false;
-    }
-    return std::rename(tmp.c_str(), path.c_str()) == 0;
+  auto header = [](std::ostream& os) {
+    os.precision(17);
+    os << "camera " << kCam.fx << ' ' << kCam.fy << ' ' << kCam.cx << ' ' << kCam.cy << " 640 480 threshold "
+       << kThreshold << " confidence " << kConfidence << '\n';
   };
   for (int p : {0, 30, 60}) {
-    std::ostringstream a, b;
-    a.precision(17), b.precision(17);
-    a << "camera " << kCam.fx << ' ' << kCam.fy << ' ' << kCam.cx << ' ' << kCam.cy << " 640 480 threshold "
-      << kThreshold << " confidence " << kConfidence << '\n';
-    b << a.str();
-    for (const Frame& f : frames(p)) {
-      a << "frame " << f.X.size() << ' ';
-      pose(a, f.T_CW);
-      for (std::size_t i = 0; i < f.X.size(); ++i) a << f.uv[i].transpose() << ' ' << f.X[i].transpose() << '\n';
-    }
-    for (const Pair& q : pairs(p)) {
-      b << "pair " << q.uv1.size() << ' ';
-      pose(b, q.T_21);
-      for (std::size_t i = 0; i < q.uv1.size(); ++i) b << q.uv1[i].transpose() << ' ' << q.uv2[i].transpose() << '\n';
-    }
-    if (!write(dir + "/pnp_" + std::to_string(p) + ".txt", a.str()) ||
-        !write(dir + "/pairs_" + std::to_string(p) + ".txt", b.str()))
-      return false;
+    io::write_file_atomically(dir + "/pnp_" + std::to_string(p) + ".txt", [&](std::ostream& os) {
+      header(os);
+      for (const Frame& f : frames(p)) {
+        os << "frame " << f.X.size() << ' ';
+        pose(os, f.T_CW);
+        for (std::size_t i = 0; i < f.X.size(); ++i) os << f.uv[i].transpose() << ' ' << f.X[i].transpose() << '\n';
+      }
+    });
+    io::write_file_atomically(dir + "/pairs_" + std::to_string(p) + ".txt", [&](std::ostream& os) {
+      header(os);
+      for (const Pair& q : pairs(p)) {
+        os << "pair " << q.uv1.size() << ' ';
+        pose(os, q.T_21);
+        for (std::size_t i = 0; i < q.uv1.size(); ++i) os << q.uv1[i].transpose() << ' ' << q.uv2[i].transpose() << '\n';
+      }
+    });
   }
-  return true;
 }
 
 }  // namespace
@@ -345,9 +336,13 @@ bool dump_inputs(const std::string& dir) {
 // `bench_geometry --dump DIR` writes the inputs for the Python peer and exits; otherwise Google Benchmark's main.
 int main(int argc, char** argv) {
   if (argc == 3 && std::string(argv[1]) == "--dump") {
-    if (dump_inputs(argv[2])) return 0;
-    std::fprintf(stderr, "bench_geometry: cannot write the inputs into %s\n", argv[2]);
-    return 1;
+    try {
+      dump_inputs(argv[2]);
+      return 0;
+    } catch (const Error& e) {
+      std::fprintf(stderr, "bench_geometry: %s\n", e.what());
+      return 1;
+    }
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
