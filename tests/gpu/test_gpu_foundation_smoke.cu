@@ -41,7 +41,9 @@ int compare(const char* what, const std::vector<float>& in, const std::vector<fl
   int worst_i = -1, bad = 0;
   for (size_t k = 0; k < cpu.size(); ++k) {
     const double e = std::abs(double(gpu[k]) - double(cpu[k])) / std::max(1.0, std::abs(double(cpu[k])));
-    if (!(e <= 1e-4) && !(std::isnan(gpu[k]) && std::isnan(cpu[k]))) ++bad;
+    if (!(e <= 1e-4) && !(std::isnan(gpu[k]) && std::isnan(cpu[k])) && ++bad <= 10)
+      std::printf("%s: element %d, output %d: CPU %.9g, GPU %.9g\n", what, int(k) / (int(cpu.size()) / n),
+                  int(k) % (int(cpu.size()) / n), double(cpu[k]), double(gpu[k]));
     if (e > worst) {
       worst = e;
       worst_i = int(k);
@@ -99,7 +101,11 @@ int main() {
   for (int i = 0; i < n; ++i) {
     float* x = &gin[i * kGeomIn];
     for (int k = 0; k < 3; ++k) x[k] = 0.8f * u(rng);
-    for (int k = 0; k < 6; ++k) x[3 + k] = small(rng);  // T_21 = exp(ξ): up to 0.5 m and 30°
+    for (int k = 0; k < 6; ++k) x[3 + k] = small(rng);  // T_21 = exp(ξ): up to 30°
+    // A baseline of 0.2–0.5 m: the midpoint of nearly parallel rays moves far for a last-bit difference.
+    Eigen::Vector3f b(x[3], x[4], x[5]);
+    b = (0.2f + 0.3f * 0.5f * (u(rng) + 1.f)) * b.normalized();
+    for (int k = 0; k < 3; ++k) x[3 + k] = b[k];
     for (int k = 0; k < 3; ++k) x[9 + k] = 0.5f * (u(rng) + 1.f);
   }
   for (int i = 0; i < n; ++i) evaluate_geometry(&gin[i * kGeomIn], &gcpu[i * kGeomOut], cams);

@@ -3,6 +3,8 @@
 /// One device-callable function that exercises the multi-view geometry per element — the distortion cameras
 /// (project with both Jacobians, unproject with its status), two-view triangulation and P3P — and the __global__
 /// kernel that maps it over a batch. The host calls the same function, so GPU and CPU can be compared value by value.
+#include <cassert>
+
 #include "rayslam/camera/double_sphere.hpp"
 #include "rayslam/camera/kannala_brandt.hpp"
 #include "rayslam/camera/radial_tangential.hpp"
@@ -75,9 +77,13 @@ RAYSLAM_HD inline void evaluate_geometry(const float* in, float* out, const Geom
     const float e = (R[k] - T_21.rotation_matrix()).norm() + (t[k] - T_21.translation()).norm();
     if (e < best_e) best_e = e, best = k;
   }
+  // The nearest solution's fit to its own bearings (1 − cos of each angle), not its pose: near P3P's degenerate
+  // configurations the pose moves by far more than the bearings' last-bit differences between host and device,
+  // while the fit stays at rounding on both.
   *o++ = float(n > 0);
-  for (int i = 0; i < 9; ++i) *o++ = best >= 0 ? R[best].data()[i] : 0.f;
-  for (int i = 0; i < 3; ++i) *o++ = best >= 0 ? t[best][i] : 0.f;
+  for (int k = 0; k < 3; ++k)
+    *o++ = best >= 0 ? 1.f - (R[best] * Xw[k] + t[best]).normalized().dot(f[k]) : 1.f;
+  for (int i = 0; i < 9; ++i) *o++ = 0.f;  // (reserved: keeps the layout)
   // (3·22 + 5 + 13 = 84; the tangent basis of X's bearing fills the rest.)
   Eigen::Vector3f u, w;
   geometry::detail::tangent_basis(X.normalized().eval(), &u, &w);
@@ -85,6 +91,7 @@ RAYSLAM_HD inline void evaluate_geometry(const float* in, float* out, const Geom
   for (int i = 0; i < 3; ++i) *o++ = w[i];
   *o++ = u.dot(w);
   *o++ = u.cross(w).dot(X.normalized());
+  assert(o - out == kGeomOut);
 }
 
 #ifdef __CUDACC__
