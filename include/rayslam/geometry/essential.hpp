@@ -26,6 +26,7 @@
 #include <Eigen/SVD>
 
 #include "rayslam/core/status.hpp"
+#include "rayslam/lie/details.hpp"
 
 namespace rayslam {
 namespace geometry {
@@ -218,6 +219,19 @@ inline bool two_view_depths(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, 
   return true;
 }
 
+/// True when the correspondence lies in front of both cameras under X₂ = R·X₁ + t.
+inline bool in_front_of_both(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const Eigen::Vector3d& f1,
+                             const Eigen::Vector3d& f2) {
+  double l1, l2;
+  return two_view_depths(R, t, f1, f2, &l1, &l2) && l1 > 0 && l2 > 0;
+}
+
+/// E = [t]×·R of a motion, scaled to ‖E‖ = 1 (for ‖t‖ > 0).
+inline Eigen::Matrix3d essential_from_motion(const Eigen::Matrix3d& R, const Eigen::Vector3d& t) {
+  const Eigen::Matrix3d E = lie::details::hat3(t) * R;
+  return E / E.norm();
+}
+
 /// The (R, t) of E (‖t‖ = 1) that puts the most of the flagged correspondences in front of both cameras; returns
 /// that count (0: none in front, or E not essential).
 inline int decompose_essential(const Eigen::Matrix3d& E, const Eigen::Vector3d* f1, const Eigen::Vector3d* f2,
@@ -235,11 +249,7 @@ inline int decompose_essential(const Eigen::Matrix3d& E, const Eigen::Vector3d* 
     for (int s = -1; s <= 1; s += 2) {
       const Eigen::Vector3d ts = double(s) * t;
       int front = 0;
-      for (int k = 0; k < n; ++k) {
-        if (use && !use[k]) continue;
-        double l1, l2;
-        if (two_view_depths(Rs[r], ts, f1[k], f2[k], &l1, &l2) && l1 > 0 && l2 > 0) ++front;
-      }
+      for (int k = 0; k < n; ++k) front += (!use || use[k]) && in_front_of_both(Rs[r], ts, f1[k], f2[k]);
       if (front > best) best = front, *R_out = Rs[r], *t_out = ts;
     }
   return best;

@@ -53,6 +53,15 @@ struct RansacParams {
   std::uint64_t seed = 0x5eed;
 };
 
+/// Samples to draw for one all-inlier sample of size s with probability `confidence` at inlier ratio w:
+/// log(1 − confidence)/log(1 − wˢ), within [0, max_iterations].
+inline int ransac_samples_needed(double w, int s, double confidence, int max_iterations) {
+  const double p_fail = 1 - std::pow(w, s);
+  return p_fail <= 0   ? 0
+         : p_fail >= 1 ? max_iterations
+                       : int(std::min<double>(max_iterations, std::ceil(std::log(1 - confidence) / std::log(p_fail))));
+}
+
 template <class Model>
 struct RansacResult {
   Model model{};
@@ -176,11 +185,7 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   // Adaptive stopping from the best inlier ratio w: log(1 − confidence)/log(1 − w^s) samples.
   auto update_needed = [&]() {
     if (best_inliers <= 0) return;
-    const double p_fail = 1 - std::pow(double(best_inliers) / n, s);
-    needed = p_fail <= 0 ? 0
-             : p_fail >= 1 ? prm.max_iterations
-                           : int(std::min<double>(prm.max_iterations,
-                                                  std::ceil(std::log(1 - prm.confidence) / std::log(p_fail))));
+    needed = ransac_samples_needed(double(best_inliers) / n, s, prm.confidence, prm.max_iterations);
   };
   if (prior) {
     any_model = true;

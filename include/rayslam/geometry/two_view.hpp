@@ -25,7 +25,6 @@
 #include "rayslam/geometry/ransac.hpp"
 #include "rayslam/geometry/relative_pose_refinement.hpp"
 #include "rayslam/geometry/triangulation.hpp"
-#include "rayslam/lie/details.hpp"
 #include "rayslam/lie/se3.hpp"
 
 namespace rayslam {
@@ -68,8 +67,7 @@ class EssentialEstimator {
     opt.max_iterations = 3;
     const RefinedRelativePose r = refine_relative_pose(a.data(), b.data(), nullptr, n, x0, robust::NoLoss<double>(), opt);
     if (!std::isfinite(r.summary.final_cost) || !r.x.t.allFinite()) return false;
-    const Eigen::Matrix3d M = lie::details::hat3(r.x.t) * r.x.R.matrix();
-    *E = M / M.norm();
+    *E = essential_from_motion(r.x.R.matrix(), r.x.t);
     return E->allFinite();
   }
   double squared_residual(const Model& E, int i) const {
@@ -123,8 +121,7 @@ inline void build_two_view_map(const Eigen::Matrix3d& R, const Eigen::Vector3d& 
   out->num_inliers = 0;
   for (std::size_t i = 0; i < u1.size(); ++i) {
     if (!out->inliers[i]) continue;
-    double l1, l2;
-    if (!two_view_depths(R, t, u1[i], u2[i], &l1, &l2) || !(l1 > 0 && l2 > 0)) {
+    if (!in_front_of_both(R, t, u1[i], u2[i])) {
       out->inliers[i] = 0;
       continue;
     }
@@ -149,10 +146,8 @@ inline void refine_relative_pose_inliers(const EssentialEstimator& unit, const R
                                          const std::vector<Eigen::Vector3d>& u1, const std::vector<Eigen::Vector3d>& u2,
                                          Eigen::Matrix3d* R, Eigen::Vector3d* t, RelativePose* out) {
   std::vector<int> idx;
-  for (std::size_t i = 0; i < u1.size(); ++i) {
-    double l1, l2;
-    if (out->inliers[i] && two_view_depths(*R, *t, u1[i], u2[i], &l1, &l2) && l1 > 0 && l2 > 0) idx.push_back(int(i));
-  }
+  for (std::size_t i = 0; i < u1.size(); ++i)
+    if (out->inliers[i] && in_front_of_both(*R, *t, u1[i], u2[i])) idx.push_back(int(i));
   robust::Huber<double> huber;
   huber.k = prm.ransac.threshold;
   RelativePoseState x0;
@@ -164,8 +159,7 @@ inline void refine_relative_pose_inliers(const EssentialEstimator& unit, const R
   out->refinement_iterations = rp.summary.iterations;
   if (!std::isfinite(rp.summary.final_cost) || !rp.x.t.allFinite() || !rp.x.R.matrix().allFinite()) return;
   *R = rp.x.R.matrix(), *t = rp.x.t;
-  const Eigen::Matrix3d E = lie::details::hat3(*t) * *R;
-  out->E = E / E.norm();
+  out->E = essential_from_motion(*R, *t);
   const double t2 = prm.ransac.threshold * prm.ransac.threshold;
   for (std::size_t i = 0; i < u1.size(); ++i) out->inliers[i] = unit.squared_residual(out->E, int(i)) <= t2;
 }

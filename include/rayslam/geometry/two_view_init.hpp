@@ -38,7 +38,6 @@
 #include "rayslam/geometry/homography.hpp"
 #include "rayslam/geometry/ransac.hpp"
 #include "rayslam/geometry/two_view.hpp"
-#include "rayslam/lie/details.hpp"
 
 namespace rayslam {
 namespace geometry {
@@ -74,7 +73,7 @@ struct TwoViewInitParams {
 };
 
 struct TwoViewInitialisation {
-  RelativePose pose;  ///< T_21 (‖t‖ = 1), inliers in front, the map; pose.E = [t]×·R of the chosen motion
+  RelativePose pose;  ///< T_21 (‖t‖ = 1), inliers in front, the map; pose.E = [t]×·R/‖·‖ of the chosen motion
   TwoViewModel model = TwoViewModel::essential;
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();  ///< on bearings, f₂ ∝ H·f₁ (zero when none was found)
   Eigen::Matrix3d epipolar = Eigen::Matrix3d::Zero();  ///< the epipolar model's E (or F on the plane z = 1)
@@ -185,11 +184,9 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
   // planar scene's homography has about as many, and a 3D scene's must not run to the cap.
   rp.threshold = std::sqrt(detail::chi2_homography) * prm.sigma;
   if (re.status == Status::ok) {
-    const double miss = 1 - std::pow(double(re.num_inliers) / double(n), 4);
-    const double needed = miss <= 0 ? 1.0 : miss >= 1 ? double(prm.max_iterations)
-                                                      : std::ceil(std::log(1 - prm.confidence) / std::log(miss));
-    // (At least 20: a draw may be a degenerate sample.)
-    rp.max_iterations = int(std::min<double>(prm.max_iterations, std::max(20.0, needed)));
+    const int needed = ransac_samples_needed(double(re.num_inliers) / double(n), HomographyEstimator<>::sample_size,
+                                             prm.confidence, prm.max_iterations);
+    rp.max_iterations = std::min(prm.max_iterations, std::max(20, needed));  // (≥ 20: a draw may be degenerate)
   }
   const RansacResult<HomographyModel> rh = ransac(HomographyEstimator<Eigen::Vector3d>(u1, u2), rp);
   pose.iterations = rh.iterations + re.iterations;
@@ -224,7 +221,7 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
       pose.status = Status::too_few_matches;
       return out;
     }
-    pose.E = lie::details::hat3(t) * R;
+    pose.E = essential_from_motion(R, t);
     if (prm.refine) detail::refine_relative_pose_inliers(EssentialEstimator(u1, u2), mp, u1, u2, &R, &t, &pose);
     detail::build_two_view_map(R, t, u1, u2, mp, &pose);
     return out;
@@ -249,10 +246,7 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
     if (!(tn > 0)) continue;
     const Eigen::Vector3d t = motions[m].t / tn;
     int front = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      double l1, l2;
-      if (pose.inliers[i] && two_view_depths(motions[m].R, t, u1[i], u2[i], &l1, &l2) && l1 > 0 && l2 > 0) ++front;
-    }
+    for (std::size_t i = 0; i < n; ++i) front += pose.inliers[i] && in_front_of_both(motions[m].R, t, u1[i], u2[i]);
     if (front > front_best) {
       front_second = front_best, second = best, front_best = front, best = m;
     } else if (front > front_second) {
@@ -273,7 +267,7 @@ inline TwoViewInitialisation initialize_two_view(const std::vector<Eigen::Vector
   const Eigen::Vector3d t = hm.t / tn;
   out.plane_normal = hm.n;
   out.plane_distance = 1 / tn;
-  pose.E = lie::details::hat3(t) * hm.R;
+  pose.E = essential_from_motion(hm.R, t);
   detail::build_two_view_map(hm.R, t, u1, u2, mp, &pose);
   if (pose.status == Status::ok && front_second > prm.max_ambiguity * front_best) pose.status = Status::degenerate;
   return out;
