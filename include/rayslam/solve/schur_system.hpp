@@ -1,0 +1,222 @@
+#pragma once
+/// \file schur_system.hpp
+/// The normal equations of a two-kind problem — C cameras of Dc degrees of freedom and P points of 3 — in the block
+/// form bundle adjustment has:
+///   H = [ U   W ]     U: camera blocks (block-diagonal, plus any camera–camera couplings: priors, rigs, inertia),
+///       [ Wᵀ  V ]     V: one 3×3 block per point (points couple only through cameras),
+///                     W: one Dc×3 block per (camera, point) pair that some observation links,
+/// over the free variables (pinned cameras and points drop out: the gauge, a local window's boundary). Variables are
+/// numbered cameras first (0 … C−1), then points (C … C+P−1); the stacked step δ is the free cameras' then the free
+/// points'. A linear system for the driver (problem.hpp); schur_solver.hpp eliminates V.
+#include <algorithm>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
+
+namespace rayslam {
+namespace solve {
+
+template <int Dc>
+class SchurSystem {
+ public:
+  using CameraBlock = Eigen::Matrix<double, Dc, Dc>;
+  using CrossBlock = Eigen::Matrix<double, Dc, 3>;
+  using PointBlock = Eigen::Matrix3d;
+  using CameraVec = Eigen::Matrix<double, Dc, 1>;
+  static constexpr int camera_dof = Dc;
+
+  /// `links`: the (camera, point) pairs observations connect (any order, duplicates allowed); `camera_pairs`: extra
+  /// camera–camera couplings; `fixed_cameras` / `fixed_points`: pinned variables (sizes C and P).
+  void set_structure(int num_cameras, int num_points, const std::vector<std::pair<int, int>>& links,
+                     const std::vector<std::pair<int, int>>& camera_pairs, const std::vector<bool>& fixed_cameras,
+                     const std::vector<bool>& fixed_points) {
+    RAYSLAM_CHECK(num_cameras >= 0 && num_points >= 0, "SchurSystem: negative variable count");
+    RAYSLAM_CHECK(int(fixed_cameras.size()) == num_cameras && int(fixed_points.size()) == num_points,
+                  "SchurSystem: " << fixed_cameras.size() << " / " << fixed_points.size() << " fixed flags for "
+                                  << num_cameras << " cameras and " << num_points << " points");
+    C_ = num_cameras, P_ = num_points;
+    cam_col_.assign(std::size_t(C_), -1);
+    pt_col_.assign(std::size_t(P_), -1);
+    fc_ = fp_ = 0;
+    for (int i = 0; i < C_; ++i)
+      if (!fixed_cameras[std::size_t(i)]) cam_col_[std::size_t(i)] = fc_++;
+    for (int p = 0; p < P_; ++p)
+      if (!fixed_points[std::size_t(p)]) pt_col_[std::size_t(p)] = fp_++;
+    U_.assign(std::size_t(fc_), CameraBlock::Zero());
+    V_.assign(std::size_t(fp_), PointBlock::Zero());
+    // Camera–camera blocks above the diagonal, keyed (a, b) with a < b in free columns.
+    uu_index_.clear();
+    UU_.clear();
+    uu_pairs_.clear();
+    for (const auto& cp : camera_pairs) {
+      check_camera(cp.first), check_camera(cp.second);
+      int a = cam_col_[std::size_t(cp.first)], b = cam_col_[std::size_t(cp.second)];
+      if (a < 0 || b < 0 || a == b) continue;
+      if (a > b) std::swap(a, b);
+      if (uu_index_.emplace(key(a, b, fc_), int(UU_.size())).second) {
+        UU_.push_back(CameraBlock::Zero());
+        uu_pairs_.push_back({a, b});
+      }
+    }
+    // Cross blocks, grouped by point (the Schur complement walks each point's cameras).
+    std::vector<std::pair<int, int>> w;  // (free point, free camera)
+    for (const auto& l : links) {
+      check_camera(l.first);
+      RAYSLAM_CHECK(l.second >= 0 && l.second < P_, "SchurSystem: point " << l.second << " outside " << P_);
+      const int a = cam_col_[std::size_t(l.first)], p = pt_col_[std::size_t(l.second)];
+      if (a >= 0 && p >= 0) w.push_back({p, a});
+    }
+    std::sort(w.begin(), w.end());
+    w.erase(std::unique(w.begin(), w.end()), w.end());
+    point_start_.assign(std::size_t(fp_) + 1, 0);
+    cross_camera_.resize(w.size());
+    for (std::size_t k = 0; k < w.size(); ++k) {
+      ++point_start_[std::size_t(w[k].first) + 1];
+      cross_camera_[k] = w[k].second;
+    }
+    for (int p = 0; p < fp_; ++p) point_start_[std::size_t(p) + 1] += point_start_[std::size_t(p)];
+    W_.assign(w.size(), CrossBlock::Zero());
+    g_.setZero(dim());
+  }
+
+  int num_cameras() const { return C_; }
+  int num_points() const { return P_; }
+  int free_cameras() const { return fc_; }
+  int free_points() const { return fp_; }
+  int dim() const { return fc_ * Dc + fp_ * 3; }
+  /// Free column of camera i / point p, or −1 when pinned.
+  int camera_column(int i) const { return cam_col_[std::size_t(i)]; }
+  int point_column(int p) const { return pt_col_[std::size_t(p)]; }
+  /// First row of variable v (cameras 0 … C−1, then points) in δ, or −1 when it is pinned.
+  int offset(int v) const {
+    if (v < C_) {
+      const int a = camera_column(v);
+      return a < 0 ? -1 : a * Dc;
+    }
+    const int p = point_column(v - C_);
+    return p < 0 ? -1 : fc_ * Dc + p * 3;
+  }
+
+  void clear() {
+    std::fill(U_.begin(), U_.end(), CameraBlock::Zero());
+    std::fill(UU_.begin(), UU_.end(), CameraBlock::Zero());
+    std::fill(V_.begin(), V_.end(), PointBlock::Zero());
+    std::fill(W_.begin(), W_.end(), CrossBlock::Zero());
+    g_.setZero();
+  }
+
+  /// U_ij += M (camera i's rows, camera j's columns; i ≠ j needs a camera pair in the structure).
+  void add_cameras(int i, int j, const CameraBlock& M) {
+    const int a = camera_column(i), b = camera_column(j);
+    if (a < 0 || b < 0) return;
+    if (a == b) {
+      U_[std::size_t(a)] += M;
+      return;
+    }
+    const auto it = uu_index_.find(key(std::min(a, b), std::max(a, b), fc_));
+    RAYSLAM_CHECK(it != uu_index_.end(), "SchurSystem: cameras " << i << " and " << j << " are not coupled");
+    UU_[std::size_t(it->second)] += a < b ? M : CameraBlock(M.transpose());
+  }
+  /// V_p += M.
+  void add_point(int p, const PointBlock& M) {
+    const int q = point_column(p);
+    if (q >= 0) V_[std::size_t(q)] += M;
+  }
+  /// W_ip += M (camera i's rows, point p's columns; the pair must be one of the structure's links).
+  void add_cross(int i, int p, const CrossBlock& M) {
+    const int a = camera_column(i), q = point_column(p);
+    if (a < 0 || q < 0) return;
+    W_[std::size_t(cross_index(a, q))] += M;
+  }
+  void add_camera_gradient(int i, const CameraVec& v) {
+    const int a = camera_column(i);
+    if (a >= 0) g_.template segment<Dc>(a * Dc) += v;
+  }
+  void add_point_gradient(int p, const Eigen::Vector3d& v) {
+    const int q = point_column(p);
+    if (q >= 0) g_.template segment<3>(fc_ * Dc + q * 3) += v;
+  }
+
+  /// Adds λ·max(diag, floor) to the diagonal of U and V (Levenberg–Marquardt); returns the old diagonal for undo.
+  Eigen::VectorXd damp(double lambda, double floor = 1e-6) {
+    Eigen::VectorXd old(dim());
+    int k = 0;
+    for (auto& B : U_)
+      for (int r = 0; r < Dc; ++r, ++k) old[k] = B(r, r), B(r, r) += lambda * std::max(B(r, r), floor);
+    for (auto& B : V_)
+      for (int r = 0; r < 3; ++r, ++k) old[k] = B(r, r), B(r, r) += lambda * std::max(B(r, r), floor);
+    return old;
+  }
+  void undo_damping(const Eigen::VectorXd& old) {
+    int k = 0;
+    for (auto& B : U_)
+      for (int r = 0; r < Dc; ++r) B(r, r) = old[k++];
+    for (auto& B : V_)
+      for (int r = 0; r < 3; ++r) B(r, r) = old[k++];
+  }
+
+  /// H·v with the full symmetric H.
+  Eigen::VectorXd multiply(const Eigen::VectorXd& v) const {
+    Eigen::VectorXd out = Eigen::VectorXd::Zero(dim());
+    const int pc = fc_ * Dc;
+    for (int a = 0; a < fc_; ++a) out.template segment<Dc>(a * Dc) += U_[std::size_t(a)] * v.template segment<Dc>(a * Dc);
+    for (std::size_t k = 0; k < UU_.size(); ++k) {
+      const int a = uu_pairs_[k].first, b = uu_pairs_[k].second;
+      out.template segment<Dc>(a * Dc) += UU_[k] * v.template segment<Dc>(b * Dc);
+      out.template segment<Dc>(b * Dc) += UU_[k].transpose() * v.template segment<Dc>(a * Dc);
+    }
+    for (int q = 0; q < fp_; ++q) {
+      const auto vp = v.template segment<3>(pc + q * 3);
+      out.template segment<3>(pc + q * 3) += V_[std::size_t(q)] * vp;
+      for (int k = point_start_[std::size_t(q)]; k < point_start_[std::size_t(q) + 1]; ++k) {
+        const int a = cross_camera_[std::size_t(k)];
+        out.template segment<Dc>(a * Dc) += W_[std::size_t(k)] * vp;
+        out.template segment<3>(pc + q * 3) += W_[std::size_t(k)].transpose() * v.template segment<Dc>(a * Dc);
+      }
+    }
+    return out;
+  }
+
+  const Eigen::VectorXd& g() const { return g_; }
+  // Block access for the Schur solver (free columns).
+  const CameraBlock& U(int a) const { return U_[std::size_t(a)]; }
+  int num_camera_pairs() const { return int(UU_.size()); }
+  std::pair<int, int> camera_pair(int k) const { return uu_pairs_[std::size_t(k)]; }
+  const CameraBlock& UU(int k) const { return UU_[std::size_t(k)]; }
+  const PointBlock& V(int q) const { return V_[std::size_t(q)]; }
+  /// The cross blocks of free point q: indices [begin, end) into W / cross_camera.
+  int cross_begin(int q) const { return point_start_[std::size_t(q)]; }
+  int cross_end(int q) const { return point_start_[std::size_t(q) + 1]; }
+  int cross_camera(int k) const { return cross_camera_[std::size_t(k)]; }
+  const CrossBlock& W(int k) const { return W_[std::size_t(k)]; }
+
+ private:
+  static long long key(int a, int b, int n) { return (long long)a * (n + 1) + b; }
+  void check_camera(int i) const {
+    RAYSLAM_CHECK(i >= 0 && i < C_, "SchurSystem: camera " << i << " outside " << C_);
+  }
+  int cross_index(int a, int q) const {
+    const int* begin = cross_camera_.data() + point_start_[std::size_t(q)];
+    const int* end = cross_camera_.data() + point_start_[std::size_t(q) + 1];
+    const int* it = std::lower_bound(begin, end, a);
+    RAYSLAM_CHECK(it != end && *it == a, "SchurSystem: free camera " << a << " and free point " << q << " are not linked");
+    return int(it - cross_camera_.data());
+  }
+
+  int C_ = 0, P_ = 0, fc_ = 0, fp_ = 0;
+  std::vector<int> cam_col_, pt_col_;
+  std::vector<CameraBlock> U_, UU_;
+  std::vector<std::pair<int, int>> uu_pairs_;
+  std::unordered_map<long long, int> uu_index_;
+  std::vector<PointBlock> V_;
+  std::vector<int> point_start_, cross_camera_;
+  std::vector<CrossBlock> W_;
+  Eigen::VectorXd g_;
+};
+
+}  // namespace solve
+}  // namespace rayslam
