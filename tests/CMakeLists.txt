@@ -72,6 +72,7 @@ rayslam_add_test(test_dense_backend solve/test_dense_backend.cpp)
 rayslam_add_test(test_openmp_serial solve/test_openmp_serial.cpp)
 rayslam_add_test(test_schur solve/test_schur.cpp)
 rayslam_add_test(test_bundle_problem ba/test_bundle_problem.cpp)
+rayslam_add_test(test_bal io/test_bal.cpp)
 # Property-based solver tests (rapidcheck: random problems, shrinking to a minimal failing case).
 find_package(rapidcheck QUIET)
 if(rapidcheck_FOUND)
