@@ -21,9 +21,9 @@ include(CMakePackageConfigHelpers)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
-# Benchmarks compare against Ceres (never a dependency of the library). Ceres's own FindSuiteSparse must run first:
-# it defines SuiteSparse::CHOLMOD with its component targets, and our find module then reuses that target.
-if(RAYSLAM_BUILD_BENCH)
+# Benchmarks and the BA tests compare against Ceres (never a dependency of the library). Ceres's own FindSuiteSparse
+# must run first: it defines SuiteSparse::CHOLMOD with its component targets, and our find module then reuses it.
+if(RAYSLAM_BUILD_BENCH OR RAYSLAM_BUILD_TESTS)
   find_package(Ceres QUIET)
 endif()
 

@@ -11,6 +11,7 @@
 
 #include "rayslam/ba/bundle_problem.hpp"
 #include "rayslam/camera/pinhole.hpp"
+#include "rayslam/camera/radial_tangential.hpp"
 #include "rayslam/robust/loss.hpp"
 #include "rayslam/solve/nonlinear_solver.hpp"
 #include "rayslam/solve/schur_solver.hpp"
@@ -23,24 +24,28 @@ using Cam = camera::Pinhole<double>;
 
 namespace {
 
-struct Scene {
-  ba::BundleState truth, start;
+template <class CamT>
+struct SceneOf {
+  ba::BundleState<CamT> truth, start;
   std::vector<ba::Observation> obs;
   std::vector<bool> fixed_cameras, fixed_points;
 };
+using Scene = SceneOf<Cam>;
 
 /// C cameras along a sideways path looking at P points 3-8 m ahead; every point seen by every camera that sees it
 /// inside the image; the first two cameras pinned (the gauge, scale included); the start perturbed.
-Scene make_scene(std::mt19937_64& rng, int C, int P, double noise_px) {
+template <class CamT = Cam>
+SceneOf<CamT> make_scene(std::mt19937_64& rng, int C, int P, double noise_px,
+                         const CamT& cam = CamT::make(500, 500, 320, 240, 640, 480)) {
   std::uniform_real_distribution<double> u(-1, 1), depth(3, 8);
   std::normal_distribution<double> g(0, 1);
-  const Cam cam = Cam::make(500, 500, 320, 240, 640, 480);
-  Scene s;
+  SceneOf<CamT> s;
   for (int c = 0; c < C; ++c) {
     const lie::SE3d T_WC(lie::SO3d::exp(0.05 * Eigen::Vector3d(u(rng), u(rng), u(rng))),
                          Eigen::Vector3d(0.3 * c + 0.05 * u(rng), 0.05 * u(rng), 0.05 * u(rng)));
     s.truth.T_CW.push_back(T_WC.inverse());
   }
+  s.truth.cameras.assign(std::size_t(C), cam);
   for (int p = 0; p < P; ++p) s.truth.X.push_back(Eigen::Vector3d(2 * u(rng) + 0.15 * C, 1.5 * u(rng), depth(rng)));
   for (int c = 0; c < C; ++c)
     for (int p = 0; p < P; ++p) {
@@ -63,8 +68,11 @@ Scene make_scene(std::mt19937_64& rng, int C, int P, double noise_px) {
   return s;
 }
 
-double state_error(const ba::BundleState& a, const ba::BundleState& b) {
+template <class CamT>
+double state_error(const ba::BundleState<CamT>& a, const ba::BundleState<CamT>& b) {
   double e = 0;
+  for (std::size_t c = 0; c < a.cameras.size(); ++c)
+    e = std::max(e, (a.cameras[c].params() - b.cameras[c].params()).cwiseAbs().maxCoeff() / 500.0);
   for (std::size_t c = 0; c < a.T_CW.size(); ++c) e = std::max(e, (a.T_CW[c].inverse() * b.T_CW[c]).log().norm());
   for (std::size_t p = 0; p < a.X.size(); ++p) e = std::max(e, (a.X[p] - b.X[p]).norm());
   return e;
@@ -76,16 +84,14 @@ TEST_CASE("Bundle adjustment: noise-free problems are solved exactly from pertur
   check_property("ba exact", 1000, [](std::mt19937_64& rng, int) {
     const int C = std::uniform_int_distribution<int>(3, 6)(rng), P = std::uniform_int_distribution<int>(20, 60)(rng);
     Scene s = make_scene(rng, C, P, 0.0);
-    const Cam cam = Cam::make(500, 500, 320, 240, 640, 480);
-    ba::BundleProblem<Cam, robust::NoLoss<double>> problem(std::vector<Cam>(std::size_t(C), cam), s.obs,
-                                                           s.fixed_cameras, s.fixed_points, {});
+    ba::BundleProblem<Cam, robust::NoLoss<double>> problem(C, s.obs, s.fixed_cameras, s.fixed_points, {});
     solve::SchurSystem<6> sys;
     problem.structure(sys);
     solve::SchurSolver<6> solver;
     solve::SolverOptions opt;
     opt.method = solve::Method::levenberg_marquardt;
     opt.absolute_cost = 1e-24;
-    ba::BundleState x = s.start;
+    ba::BundleState<Cam> x = s.start;
     const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
     // A point seen by no camera keeps its start (no information); the check covers points seen twice or more.
     std::vector<int> seen(std::size_t(P), 0);
@@ -100,11 +106,9 @@ TEST_CASE("Bundle adjustment with noise: the cost ends no higher than the truth'
   check_property("ba noisy", 1000, [](std::mt19937_64& rng, int trial) {
     const int C = std::uniform_int_distribution<int>(3, 6)(rng), P = std::uniform_int_distribution<int>(20, 60)(rng);
     Scene s = make_scene(rng, C, P, 0.5);
-    const Cam cam = Cam::make(500, 500, 320, 240, 640, 480);
     robust::Huber<double> huber;
     huber.k = 2.0;
-    ba::BundleProblem<Cam, robust::Huber<double>> problem(std::vector<Cam>(std::size_t(C), cam), s.obs,
-                                                          s.fixed_cameras, s.fixed_points, huber);
+    ba::BundleProblem<Cam, robust::Huber<double>> problem(C, s.obs, s.fixed_cameras, s.fixed_points, huber);
     solve::SchurSystem<6> sys;
     problem.structure(sys);
     // The gradient against central differences of the cost through retract (every 10th trial: it is slow).
@@ -116,7 +120,7 @@ TEST_CASE("Bundle adjustment with noise: the cost ends no higher than the truth'
         Eigen::VectorXd d = Eigen::VectorXd::Zero(sys.dim());
         const double h = 1e-6;
         d[k] = h;
-        ba::BundleState xp = s.start, xm = s.start;
+        ba::BundleState<Cam> xp = s.start, xm = s.start;
         problem.retract(xp, d, sys);
         problem.retract(xm, -d, sys);
         const double num = (problem.cost(xp) - problem.cost(xm)) / (2 * h);
@@ -126,7 +130,7 @@ TEST_CASE("Bundle adjustment with noise: the cost ends no higher than the truth'
     solve::SchurSolver<6> solver;
     solve::SolverOptions opt;
     opt.method = solve::Method::levenberg_marquardt;
-    ba::BundleState x = s.start;
+    ba::BundleState<Cam> x = s.start;
     const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
     const double F_truth = problem.cost(s.truth), F = problem.cost(x);
     const double worse = std::max(0.0, F - F_truth) / F_truth;
@@ -141,23 +145,111 @@ TEST_CASE("Bundle adjustment on bad input") {
   const Cam cam = Cam::make(500, 500, 320, 240, 640, 480);
   std::vector<ba::Observation> obs = {{0, 0, {320, 240}, 1.0}};
   using Problem = ba::BundleProblem<Cam, robust::NoLoss<double>>;
-  CHECK_THROWS_AS(Problem({cam}, {{1, 0, {0, 0}, 1.0}}, {false}, {false}, {}), Error);   // a missing camera
-  CHECK_THROWS_AS(Problem({cam}, {{0, 3, {0, 0}, 1.0}}, {false}, {false}, {}), Error);   // a missing point
-  CHECK_THROWS_AS(Problem({cam}, {{0, 0, {0, 0}, -1.0}}, {false}, {false}, {}), Error);  // a negative weight
-  CHECK_THROWS_AS(Problem({cam}, obs, {false, false}, {false}, {}), Error);              // flag count
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(Problem(1, {{1, 0, {0, 0}, 1.0}}, {false}, {false}, {}), Error);   // a missing camera
+  CHECK_THROWS_AS(Problem(1, {{0, 3, {0, 0}, 1.0}}, {false}, {false}, {}), Error);   // a missing point
+  CHECK_THROWS_AS(Problem(1, {{0, 0, {0, 0}, -1.0}}, {false}, {false}, {}), Error);  // a negative weight
+  CHECK_THROWS_AS(Problem(1, {{0, 0, {nan, 0}, 1.0}}, {false}, {false}, {}), Error); // a NaN pixel
+  CHECK_THROWS_AS(Problem(1, obs, {false, false}, {false}, {}), Error);              // flag count
   // A point behind its camera: the cost is +∞, the driver reports instead of stepping.
-  Problem problem({cam}, obs, {true}, {false}, {});
-  ba::BundleState x;
+  Problem problem(1, obs, {true}, {false}, {});
+  ba::BundleState<Cam> x;
+  x.cameras = {cam};
+  CHECK_THROWS_AS(problem.cost(x), Error);  // a state that does not fit the problem
   x.T_CW = {lie::SE3d()};
   x.X = {Eigen::Vector3d(0, 0, -2)};
   CHECK(problem.cost(x) == std::numeric_limits<double>::infinity());
+  // Without the validity check the point is projected through its negative depth (BAL's objective).
+  problem.check_validity = false;
+  CHECK(std::isfinite(problem.cost(x)));
   // Everything pinned: nothing to do, the state is untouched.
-  Problem pinned({cam}, obs, {true}, {true}, {});
+  Problem pinned(1, obs, {true}, {true}, {});
   solve::SchurSystem<6> sys;
   pinned.structure(sys);
   solve::SchurSolver<6> solver;
   x.X = {Eigen::Vector3d(0.1, 0, 2)};
-  const ba::BundleState before = x;
+  const ba::BundleState<Cam> before = x;
   solve::minimize(pinned, x, sys, solver, solve::SolverOptions{});
   CHECK(x.X[0] == before.X[0]);
+}
+
+TEST_CASE("Bundle adjustment with free intrinsics: noise-free problems are solved exactly") {
+  // fx, fy, cx, cy free per image (K = 4, a selection), perturbed by up to 2 % at the start.
+  check_property("ba intrinsics exact", 1000, [](std::mt19937_64& rng, int) {
+    const int C = std::uniform_int_distribution<int>(4, 7)(rng), P = std::uniform_int_distribution<int>(40, 80)(rng);
+    Scene s = make_scene(rng, C, P, 0.0);
+    std::normal_distribution<double> g(0, 1);
+    for (int c = 2; c < C; ++c) {
+      Cam& k = s.start.cameras[std::size_t(c)];
+      k.set_params(k.params() + Eigen::Vector4d(5 * g(rng), 5 * g(rng), 3 * g(rng), 3 * g(rng)));
+    }
+    using Problem = ba::BundleProblem<Cam, robust::NoLoss<double>, 4>;
+    Problem problem(C, s.obs, s.fixed_cameras, s.fixed_points, {}, Problem::Intrinsics::Identity());
+    Problem::System sys;
+    problem.structure(sys);
+    solve::SchurSolver<Problem::camera_dof> solver;
+    solve::SolverOptions opt;
+    opt.method = solve::Method::levenberg_marquardt;
+    opt.absolute_cost = 1e-24;
+    opt.max_iterations = 200;
+    ba::BundleState<Cam> x = s.start;
+    const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
+    std::vector<int> seen(std::size_t(P), 0);
+    for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
+    for (int p = 0; p < P; ++p)
+      if (seen[std::size_t(p)] < 2) x.X[std::size_t(p)] = s.truth.X[std::size_t(p)];
+    return Trial{state_error(x, s.truth), 1e-7, std::string("status ") + to_string(r.status)};
+  });
+}
+
+TEST_CASE("Bundle adjustment with tied intrinsics (BAL's f, k1, k2 on a radial camera): exact gradient, cost <= truth") {
+  using RT = camera::RadialTangential<double>;
+  using Problem = ba::BundleProblem<RT, robust::Cauchy<double>, 3>;
+  // One focal length drives fx and fy; k1 and k2 move alone.
+  Problem::Intrinsics A = Problem::Intrinsics::Zero();
+  A(0, 0) = A(1, 0) = 1, A(4, 1) = 1, A(5, 2) = 1;
+  check_property("ba tied intrinsics", 1000, [&](std::mt19937_64& rng, int trial) {
+    const int C = std::uniform_int_distribution<int>(4, 7)(rng), P = std::uniform_int_distribution<int>(40, 80)(rng);
+    std::uniform_real_distribution<double> u(-1, 1);
+    const RT cam = RT::make(500, 500, 320, 240, 0.05 * u(rng), 0.01 * u(rng), 0, 0, 0, 640, 480);
+    auto s = make_scene(rng, C, P, 0.5, cam);
+    for (int c = 2; c < C; ++c) {
+      RT& k = s.start.cameras[std::size_t(c)];
+      k.set_params(k.params() + A * Eigen::Vector3d(5 * u(rng), 0.01 * u(rng), 0.002 * u(rng)));
+    }
+    robust::Cauchy<double> cauchy;
+    cauchy.k = 2.0;
+    Problem problem(C, s.obs, s.fixed_cameras, s.fixed_points, cauchy, A);
+    Problem::System sys;
+    problem.structure(sys);
+    double grad_err = 0;
+    if (trial % 10 == 0) {
+      problem.linearize(s.start, sys);
+      const Eigen::VectorXd gr = sys.g();
+      // Central differences with one Richardson step (the distortion terms have large third derivatives).
+      auto central = [&](int k, double h) {
+        Eigen::VectorXd d = Eigen::VectorXd::Zero(sys.dim());
+        d[k] = h;
+        ba::BundleState<RT> xp = s.start, xm = s.start;
+        problem.retract(xp, d, sys);
+        problem.retract(xm, -d, sys);
+        return (problem.cost(xp) - problem.cost(xm)) / (2 * h);
+      };
+      for (int k = 0; k < sys.dim(); ++k) {
+        const double num = (4 * central(k, 1e-6) - central(k, 2e-6)) / 3;
+        grad_err = std::max(grad_err, std::abs(num - gr[k]) / std::max(1.0, std::abs(gr[k])));
+      }
+    }
+    solve::SchurSolver<Problem::camera_dof> solver;
+    solve::SolverOptions opt;
+    opt.method = solve::Method::levenberg_marquardt;
+    opt.max_iterations = 200;
+    ba::BundleState<RT> x = s.start;
+    const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
+    const double F_truth = problem.cost(s.truth), F = problem.cost(x);
+    const double worse = std::max(0.0, F - F_truth) / F_truth;
+    return Trial{std::max(worse / 1e-9, grad_err / 1e-5), 1.0,
+                 std::string("status ") + to_string(r.status) + " cost excess " + std::to_string(worse) + " gradient " +
+                     std::to_string(grad_err)};
+  });
 }

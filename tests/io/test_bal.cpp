@@ -1,6 +1,6 @@
 // BAL files (io/bal.hpp): reading, the projection's convention, an exact round trip through the atomic writer, and
 // every malformed input reported with a rayslam::Error; the gtsam wheel's dubrovnik-3-7-pre.txt where
-// RAYSLAM_GTSAM_DATA points at its Data folder (skipped otherwise).
+// the gtsam wheel is in the test venv or RAYSLAM_GTSAM_DATA points at its Data folder (skipped otherwise).
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -12,6 +12,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/io/bal.hpp"
+#include "support/gtsam_data.hpp"
 
 using namespace rayslam;
 
@@ -96,12 +97,12 @@ TEST_CASE("BAL: malformed files are errors naming the line") {
 }
 
 TEST_CASE("BAL: gtsam's dubrovnik-3-7-pre.txt") {
-  const char* dir = std::getenv("RAYSLAM_GTSAM_DATA");
-  if (!dir) {
-    MESSAGE("RAYSLAM_GTSAM_DATA is not set: skipped");
+  const std::string path = rayslam_test::gtsam_data_file("dubrovnik-3-7-pre.txt");
+  if (path.empty()) {
+    MESSAGE("the gtsam wheel's data is absent (scripts/test_venv.sh, or RAYSLAM_GTSAM_DATA): skipped");
     return;
   }
-  const io::BalProblem bp = io::read_bal(std::string(dir) + "/dubrovnik-3-7-pre.txt");
+  const io::BalProblem bp = io::read_bal(path);
   CHECK(bp.cameras.size() == 3);
   CHECK(bp.points.size() == 7);
   // The cost ½Σ‖π(X) − u‖² at the file's estimate equals GTSAM's (readBal, PinholeCamera<Cal3Bundler>::project):

@@ -1,13 +1,18 @@
 #pragma once
 /// \file bundle_problem.hpp
 /// Bundle adjustment as a problem for the one driver (solve/nonlinear_solver.hpp) on the Schur system
-/// (solve/schur_system.hpp): camera poses T_CW on SE(3) (left update, se3.hpp's tangent order: translation first) and
-/// Euclidean world points, each observation u = π(R·X + t) of an image camera with its weight and the robust loss:
+/// (solve/schur_system.hpp): camera poses T_CW on SE(3) (left update, se3.hpp's tangent order: translation first),
+/// optionally K intrinsic parameters per camera, and Euclidean world points; each observation u = π_θ(R·X + t) of an
+/// image camera (camera/camera.hpp) with its weight and the robust loss:
 ///   F = ½ Σ_k ρ(w_k·‖π_k(T_{c(k)}·X_{p(k)}) − u_k‖²).
-/// Per observation, with P = R·X + t and J_π = ∂π/∂P:  ∂r/∂δ_c = J_π·[I | −P^],  ∂r/∂X = J_π·R;  IRLS weight w·ρ'.
-/// Cameras and points can be pinned (the gauge, a local window's boundary); intrinsics are fixed here.
+/// Per observation, with P = R·X + t:  ∂r/∂δ_T = J_π·[I | −P^],  ∂r/∂X = J_π·R,  ∂r/∂δ_θ = (∂π/∂params)·A;
+/// IRLS weight w·ρ'. The free intrinsics θ move the camera's parameters along the columns of A (ParamDim × K):
+/// params ← params + A·δθ — a selection (fx, fy, cx, cy, ...), or a tied combination (one focal length for fx and fy,
+/// as BAL's cameras have). K = 0 keeps intrinsics fixed. The camera block is then 6 + K: translation, rotation, θ.
+/// Cameras and points can be pinned (the gauge, a local window's boundary).
 #include <cmath>
 #include <limits>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -29,40 +34,58 @@ struct Observation {
   double weight = 1.0;  ///< information (1/σ²)
 };
 
+/// The variables: one pose and one camera model per image, the world points. With K = 0 the models are constants.
+template <class Cam>
 struct BundleState {
   std::vector<lie::SE3d> T_CW;
+  std::vector<Cam> cameras;
   std::vector<Eigen::Vector3d> X;
 };
 
-/// `models[c]`: the image camera of pose c (copies; any camera of camera/ in double).
-template <class Cam, class Loss>
+/// How the K free intrinsics map onto a camera's parameters (the columns of A); K = 0: none.
+template <class Cam, int K>
+using IntrinsicsMap = Eigen::Matrix<double, Cam::ParamDim, K>;
+
+template <class Cam, class Loss, int K = 0>
 class BundleProblem {
   static_assert(camera::is_image_camera_v<Cam>, "BundleProblem: Cam must be an image camera (camera/camera.hpp)");
+  static_assert(std::is_same<typename Cam::Scalar, double>::value, "BundleProblem: Cam must be a double camera");
+  static_assert(K >= 0 && K <= Cam::ParamDim, "BundleProblem: K free intrinsics, 0 <= K <= Cam::ParamDim");
 
  public:
-  using State = BundleState;
-  using System = solve::SchurSystem<6>;
+  static constexpr int camera_dof = 6 + K;
+  using State = BundleState<Cam>;
+  using System = solve::SchurSystem<camera_dof>;
+  using Intrinsics = IntrinsicsMap<Cam, K>;
 
-  BundleProblem(std::vector<Cam> models, std::vector<Observation> obs, std::vector<bool> fixed_cameras,
-                std::vector<bool> fixed_points, const Loss& loss)
-      : cams_(std::move(models)), obs_(std::move(obs)), fixed_c_(std::move(fixed_cameras)),
-        fixed_p_(std::move(fixed_points)), loss_(loss) {
+  /// `num_cameras` poses (and models), `fixed_points.size()` points; `intrinsics`: A (ignored for K = 0).
+  BundleProblem(int num_cameras, std::vector<Observation> obs, std::vector<bool> fixed_cameras,
+                std::vector<bool> fixed_points, const Loss& loss, const Intrinsics& intrinsics = Intrinsics::Zero())
+      : C_(num_cameras), obs_(std::move(obs)), fixed_c_(std::move(fixed_cameras)), fixed_p_(std::move(fixed_points)),
+        loss_(loss), A_(intrinsics) {
+    RAYSLAM_CHECK(C_ >= 0, "BundleProblem: " << C_ << " cameras");
     for (const Observation& o : obs_) {
-      RAYSLAM_CHECK(o.camera >= 0 && o.camera < int(cams_.size()),
-                    "BundleProblem: observation of camera " << o.camera << " outside " << cams_.size());
+      RAYSLAM_CHECK(o.camera >= 0 && o.camera < C_, "BundleProblem: observation of camera " << o.camera << " outside "
+                                                                                           << C_);
       RAYSLAM_CHECK(o.point >= 0 && o.point < int(fixed_p_.size()),
                     "BundleProblem: observation of point " << o.point << " outside " << fixed_p_.size());
       RAYSLAM_CHECK(std::isfinite(o.weight) && o.weight > 0, "BundleProblem: weight " << o.weight);
+      RAYSLAM_CHECK(o.uv.allFinite(), "BundleProblem: observation (" << o.uv.transpose() << ") is not finite");
     }
-    RAYSLAM_CHECK(fixed_c_.size() == cams_.size(),
-                  "BundleProblem: " << fixed_c_.size() << " camera flags for " << cams_.size() << " cameras");
+    RAYSLAM_CHECK(int(fixed_c_.size()) == C_, "BundleProblem: " << fixed_c_.size() << " camera flags for " << C_
+                                                                << " cameras");
+    RAYSLAM_CHECK(A_.allFinite(), "BundleProblem: the intrinsics map is not finite");
   }
+
+  /// Points behind a camera or outside its model's valid region make the cost +∞ (the default), or are projected
+  /// anyway (false: the BAL/Ceres objective, where the projection divides by any non-zero depth).
+  bool check_validity = true;
 
   void structure(System& s) const {
     std::vector<std::pair<int, int>> links;
     links.reserve(obs_.size());
     for (const Observation& o : obs_) links.push_back({o.camera, o.point});
-    s.set_structure(int(cams_.size()), int(fixed_p_.size()), links, {}, fixed_c_, fixed_p_);
+    s.set_structure(C_, int(fixed_p_.size()), links, {}, fixed_c_, fixed_p_);
   }
   double linearize(const State& x, System& s) { return evaluate(x, &s); }
   double cost(const State& x) { return evaluate(x, nullptr); }
@@ -72,55 +95,73 @@ class BundleProblem {
       if (o < 0) continue;
       x.T_CW[c] = lie::SE3d::exp(d.segment<6>(o)) * x.T_CW[c];
       x.T_CW[c].normalize();
+      if constexpr (K > 0) x.cameras[c].set_params(x.cameras[c].params() + A_ * d.template segment<K>(o + 6));
     }
     for (std::size_t p = 0; p < x.X.size(); ++p) {
-      const int o = s.offset(int(cams_.size() + p));
+      const int o = s.offset(int(C_ + p));
       if (o >= 0) x.X[p] += d.segment<3>(o);
     }
   }
 
+  /// The weighted residual √w·(π − u) of observation k at x (NaN when invalid and checked).
+  Eigen::Vector2d residual(const State& x, int k) const {
+    const Observation& o = obs_[std::size_t(k)];
+    const Eigen::Vector3d P = x.T_CW[std::size_t(o.camera)].act(x.X[std::size_t(o.point)]);
+    const Cam& cam = x.cameras[std::size_t(o.camera)];
+    if (check_validity && !cam.valid_point(P)) return Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+    return std::sqrt(o.weight) * (cam.project(P) - o.uv);
+  }
+
+  int num_cameras() const { return C_; }
+  int num_points() const { return int(fixed_p_.size()); }
   const std::vector<Observation>& observations() const { return obs_; }
 
  private:
   double evaluate(const State& x, System* s) const {
-    RAYSLAM_CHECK(x.T_CW.size() == cams_.size() && x.X.size() == fixed_p_.size(),
-                  "BundleProblem: a state of " << x.T_CW.size() << " poses and " << x.X.size() << " points for "
-                                               << cams_.size() << " and " << fixed_p_.size());
+    RAYSLAM_CHECK(int(x.T_CW.size()) == C_ && int(x.cameras.size()) == C_ && x.X.size() == fixed_p_.size(),
+                  "BundleProblem: a state of " << x.T_CW.size() << " poses, " << x.cameras.size() << " cameras and "
+                                               << x.X.size() << " points for " << C_ << ", " << C_ << " and "
+                                               << fixed_p_.size());
     if (s) s->clear();
     double F = 0;
     typename Cam::ProjectJacobian Jpi;
+    typename Cam::ParamJacobian Jtheta;
     for (const Observation& o : obs_) {
       const lie::SE3d& T = x.T_CW[std::size_t(o.camera)];
       const Eigen::Matrix3d R = T.rotation_matrix();
       const Eigen::Vector3d P = R * x.X[std::size_t(o.point)] + T.translation();
-      const Cam& cam = cams_[std::size_t(o.camera)];
+      const Cam& cam = x.cameras[std::size_t(o.camera)];
       // A point that leaves a camera's valid region has no residual there: the cost is +∞ (the driver rejects the
       // step) rather than a silently dropped term.
-      if (!cam.valid_point(P)) return std::numeric_limits<double>::infinity();
-      const Eigen::Vector2d r = cam.project(P, s ? &Jpi : nullptr) - o.uv;
+      if (check_validity && !cam.valid_point(P)) return std::numeric_limits<double>::infinity();
+      const Eigen::Vector2d r = cam.project(P, s ? &Jpi : nullptr, s && K > 0 ? &Jtheta : nullptr) - o.uv;
       if (!r.allFinite()) return std::numeric_limits<double>::infinity();
       const auto l = loss_(o.weight * r.squaredNorm());
       F += 0.5 * l.rho;
       if (!s) continue;
       const Eigen::Matrix<double, 2, 3> J = Jpi;
-      Eigen::Matrix<double, 2, 6> Jc;
-      Jc.leftCols<3>() = J;
-      Jc.rightCols<3>() = J * -lie::details::hat3(P);
+      Eigen::Matrix<double, 2, camera_dof> Jc;
+      Jc.template leftCols<3>() = J;
+      Jc.template middleCols<3>(3) = J * -lie::details::hat3(P);
+      if constexpr (K > 0) Jc.template rightCols<K>() = Jtheta * A_;
       const Eigen::Matrix<double, 2, 3> Jx = J * R;
       const double w = o.weight * l.d1;
-      s->add_cameras(o.camera, o.camera, w * Jc.transpose() * Jc);
-      s->add_point(o.point, w * Jx.transpose() * Jx);
-      s->add_cross(o.camera, o.point, w * Jc.transpose() * Jx);
-      s->add_camera_gradient(o.camera, w * Jc.transpose() * r);
-      s->add_point_gradient(o.point, w * Jx.transpose() * r);
+      const Eigen::Matrix<double, camera_dof, 2> wJcT = w * Jc.transpose();
+      const Eigen::Matrix<double, 3, 2> wJxT = w * Jx.transpose();
+      s->add_cameras(o.camera, o.camera, wJcT.lazyProduct(Jc));  // (lazy: small fixed products without GEMM)
+      s->add_point(o.point, wJxT.lazyProduct(Jx));
+      s->add_cross(o.camera, o.point, wJcT.lazyProduct(Jx));
+      s->add_camera_gradient(o.camera, wJcT * r);
+      s->add_point_gradient(o.point, wJxT * r);
     }
     return F;
   }
 
-  std::vector<Cam> cams_;
+  int C_;
   std::vector<Observation> obs_;
   std::vector<bool> fixed_c_, fixed_p_;
   Loss loss_;
+  Intrinsics A_;
 };
 
 }  // namespace ba

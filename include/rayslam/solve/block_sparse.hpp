@@ -101,6 +101,21 @@ class BlockSparseSystem {
     for (int c = 0; c < D; ++c)
       for (int r = 0; r < D; ++r) H_.valuePtr()[e.offset[c] + r] += swap ? M(c, r) : M(r, c);
   }
+  /// For repeated assembly into one block without the lookup: the id of the block of free columns (a, b), a ≤ b,
+  /// which must be in the structure.
+  int block_id(int a, int b) const {
+    const auto it = block_index_.find((long long)a * (free_ + 1) + b);
+    RAYSLAM_CHECK(a <= b && it != block_index_.end(), "BlockSparseSystem: no block (" << a << ", " << b << ")");
+    return it->second;
+  }
+  /// The block of `id` += M (M: the lower column's rows, the higher column's columns; a diagonal block's upper
+  /// triangle is read).
+  void add_block(int id, const Block& M) {
+    const Entry& e = blocks_[std::size_t(id)];
+    for (int c = 0; c < D; ++c)
+      for (int r = 0; r < (e.bi == e.bj ? c + 1 : D); ++r) H_.valuePtr()[e.offset[c] + r] += M(r, c);
+  }
+
   void add_gradient(int i, const Vec& v) {
     const int a = column(i);
     if (a >= 0) g_.template segment<D>(a * D) += v;

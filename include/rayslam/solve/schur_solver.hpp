@@ -26,6 +26,7 @@ class SchurSolver {
 
   void analyze(const SchurSystem<Dc>& s) {
     fc_ = s.free_cameras();
+    term_block_.clear();
     if (fc_ == 0) return;
     std::vector<std::pair<int, int>> pairs;
     for (int k = 0; k < s.num_camera_pairs(); ++k) pairs.push_back(s.camera_pair(k));
@@ -33,6 +34,11 @@ class SchurSolver {
       for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1)
         for (int k2 = k1 + 1; k2 < s.cross_end(q); ++k2) pairs.push_back({s.cross_camera(k1), s.cross_camera(k2)});
     S_.set_structure(fc_, pairs, std::vector<bool>(std::size_t(fc_), false));
+    // The block of S each (point, camera pair) term lands in, in factorize()'s order.
+    for (int q = 0; q < s.free_points(); ++q)
+      for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1)
+        for (int k2 = k1; k2 < s.cross_end(q); ++k2)
+          term_block_.push_back(S_.block_id(s.cross_camera(k1), s.cross_camera(k2)));
     cameras_.analyze(S_);
   }
 
@@ -50,11 +56,13 @@ class SchurSolver {
     S_.clear();
     for (int a = 0; a < fc_; ++a) S_.add(a, a, s.U(a));
     for (int k = 0; k < s.num_camera_pairs(); ++k) S_.add(s.camera_pair(k).first, s.camera_pair(k).second, s.UU(k));
+    RAYSLAM_CHECK(term_block_.size() == expected_terms(s), "SchurSolver: factorize() on a structure analyze() did not see");
+    std::size_t t = 0;
     for (int q = 0; q < s.free_points(); ++q)
       for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1) {
-        const Eigen::Matrix<double, Dc, 3> Y = s.W(k1) * V_inv_[std::size_t(q)];
+        const Eigen::Matrix<double, Dc, 3> Y = s.W(k1).lazyProduct(V_inv_[std::size_t(q)]);
         for (int k2 = k1; k2 < s.cross_end(q); ++k2)  // cameras ascending: the upper triangle and the diagonal
-          S_.add(s.cross_camera(k1), s.cross_camera(k2), -Y * s.W(k2).transpose());
+          S_.add_block(term_block_[t++], -Y.lazyProduct(s.W(k2).transpose()));
       }
     return cameras_.factorize(S_);
   }
@@ -83,7 +91,17 @@ class SchurSolver {
   const BlockSparseSystem<Dc>& reduced() const { return S_; }
 
  private:
+  static std::size_t expected_terms(const SchurSystem<Dc>& s) {
+    std::size_t n = 0;
+    for (int q = 0; q < s.free_points(); ++q) {
+      const std::size_t m = std::size_t(s.cross_end(q) - s.cross_begin(q));
+      n += m * (m + 1) / 2;
+    }
+    return n;
+  }
+
   int fc_ = 0;
+  std::vector<int> term_block_;
   BlockSparseSystem<Dc> S_;
   LinearSolver cameras_;
   std::vector<Eigen::Matrix3d> V_inv_;
