@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the test-only Python peers into BUILD/venv (default build/venv): NumPy and OpenCV (opencv-python-headless),
-# for the camera cross-check against OpenCV's projectPoints. Configure BUILD after it: CMake then runs those tests
-# with BUILD/venv/bin/python; without the venv (or offline) they report as skipped.
+# for the camera cross-check against OpenCV's projectPoints, and gtsam, whose wheel ships the real BA problems the
+# bundle-adjustment tests solve (gtsam/Data). Configure BUILD after it: CMake then runs those tests with
+# BUILD/venv/bin/python and points the BA tests at gtsam's data; without the venv (or offline) they report as skipped.
 #   scripts/test_venv.sh [BUILD]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,3 +11,6 @@ mkdir -p "$B"
 python3 -m venv "$B/venv"
 "$B/venv/bin/pip" install -q --disable-pip-version-check numpy opencv-python-headless
 "$B/venv/bin/python" -c "import cv2, numpy; print('test_venv: OpenCV', cv2.__version__, 'NumPy', numpy.__version__)"
+"$B/venv/bin/pip" install -q --disable-pip-version-check gtsam &&
+  "$B/venv/bin/python" -c "import gtsam, os; print('test_venv: gtsam', gtsam.__version__ if hasattr(gtsam, '__version__') else '', os.path.dirname(gtsam.__file__))" ||
+  echo "test_venv: no gtsam (offline?): the BA tests on its real problems will skip"

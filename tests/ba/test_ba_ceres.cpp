@@ -1,7 +1,8 @@
 // Bundle adjustment against Ceres (the peer; tests and benchmarks only): on the same BAL problems, from the same
-// start, with the same objective (BAL's, optionally Huber) and the same stop rule (relative decrease 1e-10), rayslam's
-// Schur-complement LM (ba/bal_bundle.hpp) and Ceres's SPARSE_SCHUR / DENSE_SCHUR reach the same final cost to 1e-6.
-// Synthetic problems (synth/bal_scene.hpp) always; the gtsam wheel's real ones when its data is there.
+// start, with the same objective (BAL's, optionally Cauchy) and the same stop rule (relative decrease 1e-10), rayslam's
+// Schur-complement LM (ba/bal_bundle.hpp) and Ceres's SPARSE_SCHUR / DENSE_SCHUR / ITERATIVE_SCHUR reach the same
+// final cost to 1e-6. Synthetic problems (synth/bal_scene.hpp) always; the gtsam wheel's real ones (BAL and
+// Bundler) when its data is there.
 // Ceres first: glog's CHECK macros are then replaced by doctest's.
 #include "ba/ceres_bal.hpp"
 #undef CHECK
@@ -19,6 +20,7 @@
 
 #include "rayslam/ba/bal_bundle.hpp"
 #include "rayslam/io/bal.hpp"
+#include "rayslam/io/bundler.hpp"
 #include "rayslam/synth/bal_scene.hpp"
 #include "support/gtsam_data.hpp"
 
@@ -31,8 +33,9 @@ constexpr double kTolerance = 1e-10;  // the stop rule both solvers use: relativ
 /// Both solvers on `bp`; returns rayslam's final cost after checking it against Ceres's.
 template <class Loss>
 void compare(const io::BalProblem& bp, const std::string& what, ceres::LinearSolverType ceres_linear,
-             solve::LinearSolverKind ours, const Loss& loss, ceres::LossFunction* ceres_loss) {
+             solve::LinearSolverKind ours, const Loss& loss, ceres::LossFunction* ceres_loss, bool iterative = false) {
   ba::BalSolveOptions opt;
+  opt.iterative = iterative;
   opt.solver.relative_decrease = kTolerance;
   opt.solver.max_iterations = 200;
   opt.linear = ours;
@@ -53,7 +56,7 @@ void compare(const io::BalProblem& bp, const std::string& what, ceres::LinearSol
 
 }  // namespace
 
-TEST_CASE("BA vs Ceres: synthetic BAL problems, squared loss, sparse and dense Schur") {
+TEST_CASE("BA vs Ceres: synthetic BAL problems, squared loss, sparse, dense and iterative Schur") {
   for (std::uint64_t seed : {11u, 12u, 13u}) {
     synth::BalSceneParams prm;
     prm.cameras = 16 + 8 * int(seed % 3), prm.points = 300 + 100 * int(seed % 3), prm.seed = seed;
@@ -62,6 +65,8 @@ TEST_CASE("BA vs Ceres: synthetic BAL problems, squared loss, sparse and dense S
             solve::default_linear_solver(), robust::NoLoss<double>{}, nullptr);
     compare(bp, "synthetic seed " + std::to_string(seed) + " dense", ceres::DENSE_SCHUR, solve::LinearSolverKind::dense,
             robust::NoLoss<double>{}, nullptr);
+    compare(bp, "synthetic seed " + std::to_string(seed) + " iterative", ceres::ITERATIVE_SCHUR,
+            solve::default_linear_solver(), robust::NoLoss<double>{}, nullptr, true);
   }
 }
 
@@ -77,7 +82,7 @@ TEST_CASE("BA vs Ceres: synthetic BAL problems with 5 % outliers, Cauchy loss") 
   }
 }
 
-TEST_CASE("BA vs Ceres: gtsam's real BAL problems") {
+TEST_CASE("BA vs Ceres: gtsam's real problems (BAL and Bundler)") {
   for (const char* name : {"dubrovnik-3-7-pre.txt", "dubrovnik-3-7-18-pre.txt"}) {
     const std::string path = rayslam_test::gtsam_data_file(name);
     if (path.empty()) {
@@ -88,4 +93,8 @@ TEST_CASE("BA vs Ceres: gtsam's real BAL problems") {
     compare(io::read_bal(path), name, ceres::SPARSE_SCHUR, solve::default_linear_solver(), robust::NoLoss<double>{},
             nullptr);
   }
+  const std::string bundler = rayslam_test::gtsam_data_file("Balbianello.out");
+  if (!bundler.empty())
+    compare(io::bal_from_bundler(io::read_bundler(bundler)), "Balbianello.out", ceres::SPARSE_SCHUR,
+            solve::default_linear_solver(), robust::NoLoss<double>{}, nullptr);
 }

@@ -30,6 +30,37 @@ if(EXISTS ${DATA}/posegraph/tinyGrid3D.g2o)
                    "-DKEYS=poses;edges;iterations;initial_sesync;final_sesync;final_chi2;time_s;status"
                    "-DEXPECT=status=ok" -P ${RUN})
 endif()
+# rayslam-ba on a generated problem, its own output read back, gtsam's real problems (when the test venv has them),
+# and bad input.
+if(TARGET rayslam-ba)
+  set(BA_KEYS "cameras;points;observations;iterations;initial_cost;final_cost;time_s;status")
+  set(BA_OUT ${CMAKE_CURRENT_BINARY_DIR}/ba_out)
+  add_test(NAME "program: rayslam-ba solves a synthetic problem and writes BAL"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ba>
+                   "-DARGS=synthetic:16:300:5;--loss;cauchy:2;--out;${BA_OUT}/solved.txt"
+                   "-DKEYS=${BA_KEYS}" "-DEXPECT=cameras=16;status=ok" "-DFILES=${BA_OUT}/solved.txt"
+                   -DOUTDIR=${BA_OUT} -P ${RUN})
+  add_test(NAME "program: rayslam-ba reads its own output back (pcg solver)"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ba>
+                   "-DARGS=${BA_OUT}/solved.txt;--solver;pcg;--max-iters;20" "-DKEYS=${BA_KEYS}"
+                   "-DEXPECT=cameras=16;status=ok" -P ${RUN})
+  set_tests_properties("program: rayslam-ba reads its own output back (pcg solver)" PROPERTIES
+                       DEPENDS "program: rayslam-ba solves a synthetic problem and writes BAL")
+  add_test(NAME "program: rayslam-ba rejects a missing file"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ba> "-DARGS=/nonexistent/problem.txt" -DEXIT=1
+                   "-DKEYS=status;error" "-DEXPECT=status=error" -P ${RUN})
+  add_test(NAME "program: rayslam-ba rejects a bad loss before reading"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ba> "-DARGS=synthetic:4:20;--loss;tukey:1"
+                   -DEXIT=1 "-DKEYS=status" "-DEXPECT=status=error" -P ${RUN})
+  if(RAYSLAM_GTSAM_DATA_DIR AND EXISTS ${RAYSLAM_GTSAM_DATA_DIR}/Balbianello.out)
+    add_test(NAME "program: rayslam-ba on gtsam's Balbianello.out (Bundler)"
+             COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ba>
+                     "-DARGS=${RAYSLAM_GTSAM_DATA_DIR}/Balbianello.out;--format;bundler;--out;${BA_OUT}/balbianello.out"
+                     "-DKEYS=${BA_KEYS}" "-DEXPECT=cameras=5;points=544;status=ok" -P ${RUN})
+    set_tests_properties("program: rayslam-ba on gtsam's Balbianello.out (Bundler)" PROPERTIES
+                         DEPENDS "program: rayslam-ba solves a synthetic problem and writes BAL")
+  endif()
+endif()
 add_test(NAME "program: rayslam-ate rejects a missing file"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate> "-DARGS=/nonexistent.txt;/nonexistent2.txt"
                  -DEXIT=1 -DKEYS= -P ${RUN})

@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 
 #include "rayslam/solve/problem.hpp"
+#include "rayslam/solve/schur_pcg_solver.hpp"
 #include "rayslam/solve/schur_solver.hpp"
 #include "support/property.hpp"
 
@@ -144,6 +145,33 @@ TEST_CASE("Schur solver: the step equals the full normal equations' for every re
       return Trial{e, 1e-9, "dim " + std::to_string(n)};
     });
   }
+}
+
+TEST_CASE("Schur PCG: the implicit-Schur conjugate-gradient step equals the full normal equations' to its tolerance") {
+  static_assert(solve::detail::is_linear_solver_for<SchurPcgSolver<Dc>, SchurSystem<Dc>>::value,
+                "SchurPcgSolver solves a SchurSystem for the driver");
+  check_property("schur pcg", 1000, [&](std::mt19937_64& rng, int trial) {
+    RandomProblem rp = make_problem(rng);
+    const int n = rp.sys.dim();
+    if (n == 0) return Trial{0, 0, "nothing free"};
+    Eigen::MatrixXd H = rp.H;
+    if (trial % 2) {
+      const double lambda = 1e-3 * (1 + trial % 7);
+      rp.sys.damp(lambda);
+      for (int k = 0; k < n; ++k) H(k, k) += lambda * std::max(H(k, k), 1e-6);
+    }
+    SchurPcgOptions opt;
+    opt.tolerance = 1e-13;
+    SchurPcgSolver<Dc> solver(opt);
+    solver.analyze(rp.sys);
+    if (!solver.factorize(rp.sys)) return Trial{1e9, 0, "factorize failed"};
+    const Eigen::VectorXd b = -rp.g;
+    const Eigen::VectorXd x = solver.solve(rp.sys, b), x_ref = H.ldlt().solve(b);
+    // CG's residual tolerance bounds the error by the condition number: compare the residuals of the full system.
+    const double e = (H * x - b).norm() / std::max(1e-300, b.norm());
+    return Trial{e, 1e-9, "dim " + std::to_string(n) + ", " + std::to_string(solver.last_iterations()) +
+                              " CG iterations, step error " + std::to_string((x - x_ref).norm() / x_ref.norm())};
+  });
 }
 
 TEST_CASE("Schur solver: all cameras pinned, an indefinite point block, links outside the structure") {

@@ -7,6 +7,7 @@
 /// and its free intrinsics are K = 3 parameters tied by bal_intrinsics(): f moves fx and fy together.
 /// The objective is BAL's (and Ceres's BAL example's): ½Σ‖π − u‖² in pixels, projecting through any non-zero depth
 /// (BundleProblem::check_validity = false).
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <type_traits>
@@ -22,6 +23,7 @@
 #include "rayslam/lie/so3.hpp"
 #include "rayslam/robust/loss.hpp"
 #include "rayslam/solve/nonlinear_solver.hpp"
+#include "rayslam/solve/schur_pcg_solver.hpp"
 #include "rayslam/solve/schur_solver.hpp"
 
 namespace rayslam {
@@ -114,14 +116,20 @@ struct BalSolveOptions {
     o.method = solve::Method::levenberg_marquardt;
     return o;
   }();
-  solve::LinearSolverKind linear = solve::default_linear_solver();  ///< for the reduced camera system
+  solve::LinearSolverKind linear = solve::default_linear_solver();  ///< factorises the reduced camera system, or
+  bool iterative = false;                                            ///< PCG on it (solve/schur_pcg_solver.hpp)
+  solve::SchurPcgOptions pcg;
   bool optimize_intrinsics = true;                                   ///< f, k₁, k₂ per camera (BAL's problem)
+  /// Pin what the data cannot determine — a camera with no observations, a point seen by fewer than two — instead
+  /// of leaving it to the damping (Gauss–Newton would find H singular).
+  bool pin_unconstrained = true;
 };
 
 struct BalSolution {
   io::BalProblem problem;  ///< the input with the solved cameras and points
   solve::SolveSummary summary;
   double time_s = 0;  ///< structure, analysis and the solve (the conversions excluded)
+  int pinned_cameras = 0, pinned_points = 0;  ///< by pin_unconstrained
 };
 
 /// Solves a BAL problem as Ceres's BAL example does (every camera and point free, the gauge left to the damping),
@@ -129,15 +137,34 @@ struct BalSolution {
 template <class Loss = robust::NoLoss<double>>
 BalSolution solve_bal(const io::BalProblem& bp, const BalSolveOptions& opt = {}, const Loss& loss = {}) {
   BalBundle b = bundle_from_bal(bp);
-  const std::vector<bool> fixed_c(bp.cameras.size(), false), fixed_p(bp.points.size(), false);
+  std::vector<bool> fixed_c(bp.cameras.size(), false), fixed_p(bp.points.size(), false);
   BalSolution out;
+  if (opt.pin_unconstrained) {
+    std::vector<int> cam_obs(bp.cameras.size(), 0);
+    std::vector<std::vector<int>> point_cams(bp.points.size());
+    for (const auto& o : bp.observations) {
+      ++cam_obs[std::size_t(o.camera)];
+      auto& pc = point_cams[std::size_t(o.point)];
+      if (std::find(pc.begin(), pc.end(), o.camera) == pc.end()) pc.push_back(o.camera);
+    }
+    for (std::size_t i = 0; i < fixed_c.size(); ++i)
+      if (cam_obs[i] == 0) fixed_c[i] = true, ++out.pinned_cameras;
+    for (std::size_t p = 0; p < fixed_p.size(); ++p)
+      if (point_cams[p].size() < 2) fixed_p[p] = true, ++out.pinned_points;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   auto run = [&](auto& problem) {
     problem.check_validity = false;
     typename std::decay_t<decltype(problem)>::System sys;
     problem.structure(sys);
-    solve::SchurSolver<std::decay_t<decltype(problem)>::camera_dof> solver(opt.linear);
-    out.summary = solve::minimize(problem, b.state, sys, solver, opt.solver);
+    constexpr int Dc = std::decay_t<decltype(problem)>::camera_dof;
+    if (opt.iterative) {
+      solve::SchurPcgSolver<Dc> solver(opt.pcg);
+      out.summary = solve::minimize(problem, b.state, sys, solver, opt.solver);
+    } else {
+      solve::SchurSolver<Dc> solver(opt.linear);
+      out.summary = solve::minimize(problem, b.state, sys, solver, opt.solver);
+    }
   };
   if (opt.optimize_intrinsics) {
     BundleProblem<BalCameraModel, Loss, 3> problem(int(bp.cameras.size()), b.observations, fixed_c, fixed_p, loss,

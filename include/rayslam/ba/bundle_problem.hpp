@@ -86,6 +86,7 @@ class BundleProblem {
     links.reserve(obs_.size());
     for (const Observation& o : obs_) links.push_back({o.camera, o.point});
     s.set_structure(C_, int(fixed_p_.size()), links, {}, fixed_c_, fixed_p_);
+    cross_ids_for_ = nullptr;  // a new structure: look the W blocks up again
   }
   double linearize(const State& x, System& s) { return evaluate(x, &s); }
   double cost(const State& x) { return evaluate(x, nullptr); }
@@ -122,14 +123,23 @@ class BundleProblem {
                   "BundleProblem: a state of " << x.T_CW.size() << " poses, " << x.cameras.size() << " cameras and "
                                                << x.X.size() << " points for " << C_ << ", " << C_ << " and "
                                                << fixed_p_.size());
-    if (s) s->clear();
+    if (s) {
+      s->clear();
+      if (cross_ids_for_ != s) {  // each observation's W block, looked up once per system
+        cross_ids_.resize(obs_.size());
+        for (std::size_t k = 0; k < obs_.size(); ++k) cross_ids_[k] = s->cross_id(obs_[k].camera, obs_[k].point);
+        cross_ids_for_ = s;
+      }
+    }
+    R_.resize(std::size_t(C_));
+    for (int c = 0; c < C_; ++c) R_[std::size_t(c)] = x.T_CW[std::size_t(c)].rotation_matrix();
     double F = 0;
     typename Cam::ProjectJacobian Jpi;
     typename Cam::ParamJacobian Jtheta;
-    for (const Observation& o : obs_) {
-      const lie::SE3d& T = x.T_CW[std::size_t(o.camera)];
-      const Eigen::Matrix3d R = T.rotation_matrix();
-      const Eigen::Vector3d P = R * x.X[std::size_t(o.point)] + T.translation();
+    for (std::size_t k = 0; k < obs_.size(); ++k) {
+      const Observation& o = obs_[k];
+      const Eigen::Matrix3d& R = R_[std::size_t(o.camera)];
+      const Eigen::Vector3d P = R * x.X[std::size_t(o.point)] + x.T_CW[std::size_t(o.camera)].translation();
       const Cam& cam = x.cameras[std::size_t(o.camera)];
       // A point that leaves a camera's valid region has no residual there: the cost is +∞ (the driver rejects the
       // step) rather than a silently dropped term.
@@ -150,7 +160,7 @@ class BundleProblem {
       const Eigen::Matrix<double, 3, 2> wJxT = w * Jx.transpose();
       s->add_cameras(o.camera, o.camera, wJcT.lazyProduct(Jc));  // (lazy: small fixed products without GEMM)
       s->add_point(o.point, wJxT.lazyProduct(Jx));
-      s->add_cross(o.camera, o.point, wJcT.lazyProduct(Jx));
+      s->add_cross_at(cross_ids_[k], wJcT.lazyProduct(Jx));
       s->add_camera_gradient(o.camera, wJcT * r);
       s->add_point_gradient(o.point, wJxT * r);
     }
@@ -159,6 +169,9 @@ class BundleProblem {
 
   int C_;
   std::vector<Observation> obs_;
+  mutable std::vector<Eigen::Matrix3d> R_;  // scratch: each camera's rotation at the state being evaluated
+  mutable std::vector<int> cross_ids_;
+  mutable const System* cross_ids_for_ = nullptr;
   std::vector<bool> fixed_c_, fixed_p_;
   Loss loss_;
   Intrinsics A_;

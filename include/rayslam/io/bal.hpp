@@ -54,46 +54,6 @@ inline Eigen::Vector2d bal_project(const BalCamera& c, const Eigen::Vector3d& X)
   return c.f * (1 + c.k1 * r2 + c.k2 * r2 * r2) * p;
 }
 
-namespace detail {
-
-/// The numbers of a file one at a time across lines, with the line each came from.
-class NumberCursor {
- public:
-  NumberCursor(std::istream& in, const std::string& name) : lines_(in, name) {}
-  double next(const char* what) {
-    while (pos_ == buf_.size()) {
-      std::string line;
-      RAYSLAM_CHECK(lines_.next(line), lines_.name() << ": ends early, expected " << what);
-      buf_ = parse_numbers(line, lines_.where());
-      pos_ = 0;
-    }
-    return buf_[pos_++];
-  }
-  /// A non-negative integer no larger than `max`.
-  int next_index(const char* what, long long max) {
-    const double x = next(what);
-    RAYSLAM_CHECK(x == std::floor(x) && x >= 0 && x <= double(max),
-                  lines_.where() << ": " << what << " " << x << " is not an integer in [0, " << max << "]");
-    return int(x);
-  }
-  bool at_end() {
-    std::string line;
-    while (pos_ == buf_.size()) {
-      if (!lines_.next(line)) return true;
-      buf_ = parse_numbers(line, lines_.where());
-      pos_ = 0;
-    }
-    return false;
-  }
-  std::string where() const { return lines_.where(); }
-
- private:
-  LineReader lines_;
-  std::vector<double> buf_;
-  std::size_t pos_ = 0;
-};
-
-}  // namespace detail
 
 inline BalProblem read_bal(std::istream& in, const std::string& name = "BAL") {
   detail::NumberCursor cur(in, name);

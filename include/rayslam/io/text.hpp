@@ -114,6 +114,48 @@ inline Eigen::Vector3d position(double x, double y, double z, const std::string&
   return Eigen::Vector3d(x, y, z);
 }
 
+/// The numbers of a file one at a time across lines, with the line each came from.
+class NumberCursor {
+ public:
+  NumberCursor(std::istream& in, const std::string& name) : lines_(in, name) {}
+  double next(const char* what) {
+    while (pos_ == buf_.size()) {
+      std::string line;
+      RAYSLAM_CHECK(lines_.next(line), lines_.name() << ": ends early, expected " << what);
+      buf_ = parse_numbers(line, lines_.where());
+      pos_ = 0;
+    }
+    return buf_[pos_++];
+  }
+  /// A non-negative integer no larger than `max`.
+  int next_index(const char* what, long long max) {
+    const double x = next(what);
+    RAYSLAM_CHECK(x == std::floor(x) && x >= 0 && x <= double(max),
+                  lines_.where() << ": " << what << " " << x << " is not an integer in [0, " << max << "]");
+    return int(x);
+  }
+  bool at_end() {
+    std::string line;
+    while (pos_ == buf_.size()) {
+      if (!lines_.next(line)) return true;
+      buf_ = parse_numbers(line, lines_.where());
+      pos_ = 0;
+    }
+    return false;
+  }
+  std::string where() const { return lines_.where(); }
+  /// The next whole line, unparsed (a header), when no numbers of the current line are left; false at the end.
+  bool next_line(std::string& line) {
+    RAYSLAM_CHECK(pos_ == buf_.size(), lines_.where() << ": a line read in the middle of a line's numbers");
+    return lines_.next(line);
+  }
+
+ private:
+  LineReader lines_;
+  std::vector<double> buf_;
+  std::size_t pos_ = 0;
+};
+
 }  // namespace detail
 }  // namespace io
 }  // namespace rayslam

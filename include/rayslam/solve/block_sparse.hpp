@@ -101,6 +101,7 @@ class BlockSparseSystem {
     for (int c = 0; c < D; ++c)
       for (int r = 0; r < D; ++r) H_.valuePtr()[e.offset[c] + r] += swap ? M(c, r) : M(r, c);
   }
+  int num_blocks() const { return int(blocks_.size()); }
   /// For repeated assembly into one block without the lookup: the id of the block of free columns (a, b), a ≤ b,
   /// which must be in the structure.
   int block_id(int a, int b) const {

@@ -45,45 +45,33 @@ class SchurSolver {
   /// Forms and factorises S; false when a point block V_p or S is not positive definite (an unobservable point, a
   /// gauge left free).
   bool factorize(const SchurSystem<Dc>& s) {
-    V_inv_.resize(std::size_t(s.free_points()));
-    for (int q = 0; q < s.free_points(); ++q) {
-      const Eigen::LDLT<Eigen::Matrix3d> ldlt(s.V(q));
-      if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || !(ldlt.vectorD().array() > 0).all()) return false;
-      V_inv_[std::size_t(q)] = ldlt.solve(Eigen::Matrix3d::Identity());
-      if (!V_inv_[std::size_t(q)].allFinite()) return false;
-    }
+    if (!invert_point_blocks(s, V_inv_)) return false;
     if (fc_ == 0) return true;
-    S_.clear();
-    for (int a = 0; a < fc_; ++a) S_.add(a, a, s.U(a));
-    for (int k = 0; k < s.num_camera_pairs(); ++k) S_.add(s.camera_pair(k).first, s.camera_pair(k).second, s.UU(k));
+    // S is accumulated in contiguous Dc×Dc blocks (each term touches one cache-friendly block), then copied into the
+    // sparse matrix once per block.
+    blocks_.assign(std::size_t(S_.num_blocks()), Block::Zero());
+    for (int a = 0; a < fc_; ++a) blocks_[std::size_t(S_.block_id(a, a))] += s.U(a);
+    for (int k = 0; k < s.num_camera_pairs(); ++k)
+      blocks_[std::size_t(S_.block_id(s.camera_pair(k).first, s.camera_pair(k).second))] += s.UU(k);
     RAYSLAM_CHECK(term_block_.size() == expected_terms(s), "SchurSolver: factorize() on a structure analyze() did not see");
     std::size_t t = 0;
     for (int q = 0; q < s.free_points(); ++q)
       for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1) {
         const Eigen::Matrix<double, Dc, 3> Y = s.W(k1).lazyProduct(V_inv_[std::size_t(q)]);
         for (int k2 = k1; k2 < s.cross_end(q); ++k2)  // cameras ascending: the upper triangle and the diagonal
-          S_.add_block(term_block_[t++], -Y.lazyProduct(s.W(k2).transpose()));
+          blocks_[std::size_t(term_block_[t++])].noalias() -= Y.lazyProduct(s.W(k2).transpose());
       }
+    S_.clear();
+    for (std::size_t id = 0; id < blocks_.size(); ++id) S_.add_block(int(id), blocks_[id]);
     return cameras_.factorize(S_);
   }
 
   /// δ with H·δ = b (b stacked as the system's δ: free cameras, then free points).
   Eigen::VectorXd solve(const SchurSystem<Dc>& s, const Eigen::VectorXd& b) const {
-    const int nc = fc_ * Dc, np = s.free_points() * 3;
-    Eigen::VectorXd x(nc + np);
-    Eigen::VectorXd rc = b.head(nc);
-    for (int q = 0; q < s.free_points(); ++q) {
-      const Eigen::Vector3d vb = V_inv_[std::size_t(q)] * b.template segment<3>(nc + 3 * q);
-      for (int k = s.cross_begin(q); k < s.cross_end(q); ++k)
-        rc.template segment<Dc>(Dc * s.cross_camera(k)) -= s.W(k) * vb;
-    }
-    if (fc_ > 0) x.head(nc) = cameras_.solve(S_, rc);
-    for (int q = 0; q < s.free_points(); ++q) {
-      Eigen::Vector3d r = b.template segment<3>(nc + 3 * q);
-      for (int k = s.cross_begin(q); k < s.cross_end(q); ++k)
-        r -= s.W(k).transpose() * x.template segment<Dc>(Dc * s.cross_camera(k));
-      x.template segment<3>(nc + 3 * q) = V_inv_[std::size_t(q)] * r;
-    }
+    const int nc = fc_ * Dc;
+    Eigen::VectorXd x(nc + s.free_points() * 3);
+    if (fc_ > 0) x.head(nc) = cameras_.solve(S_, reduced_rhs(s, V_inv_, b));
+    back_substitute_points(s, V_inv_, b, x);
     return x;
   }
 
@@ -100,8 +88,10 @@ class SchurSolver {
     return n;
   }
 
+  using Block = Eigen::Matrix<double, Dc, Dc>;
   int fc_ = 0;
   std::vector<int> term_block_;
+  std::vector<Block> blocks_;
   BlockSparseSystem<Dc> S_;
   LinearSolver cameras_;
   std::vector<Eigen::Matrix3d> V_inv_;

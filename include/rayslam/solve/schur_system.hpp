@@ -13,6 +13,7 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include "rayslam/core/error.hpp"
@@ -132,6 +133,14 @@ class SchurSystem {
     if (a < 0 || q < 0) return;
     W_[std::size_t(cross_index(a, q))] += M;
   }
+  /// The index of W_ip for repeated assembly (−1 when camera i or point p is pinned); add_cross_at(k, M): W_k += M.
+  int cross_id(int i, int p) const {
+    const int a = camera_column(i), q = point_column(p);
+    return a < 0 || q < 0 ? -1 : cross_index(a, q);
+  }
+  void add_cross_at(int k, const CrossBlock& M) {
+    if (k >= 0) W_[std::size_t(k)] += M;
+  }
   void add_camera_gradient(int i, const CameraVec& v) {
     const int a = camera_column(i);
     if (a >= 0) g_.template segment<Dc>(a * Dc) += v;
@@ -217,6 +226,46 @@ class SchurSystem {
   std::vector<CrossBlock> W_;
   Eigen::VectorXd g_;
 };
+
+/// The Schur complement's point-side steps, shared by the direct and the iterative solvers:
+/// V_p⁻¹ per free point (false when a block is not positive definite: an unobservable point), the reduced right-hand
+/// side b_c − W·V⁻¹·b_p, and the back-substitution δp = V⁻¹·(b_p − Wᵀ·δc) into x (whose camera part is set).
+template <int Dc>
+bool invert_point_blocks(const SchurSystem<Dc>& s, std::vector<Eigen::Matrix3d>& V_inv) {
+  V_inv.resize(std::size_t(s.free_points()));
+  for (int q = 0; q < s.free_points(); ++q) {
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(s.V(q));
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || !(ldlt.vectorD().array() > 0).all()) return false;
+    V_inv[std::size_t(q)] = ldlt.solve(Eigen::Matrix3d::Identity());
+    if (!V_inv[std::size_t(q)].allFinite()) return false;
+  }
+  return true;
+}
+
+template <int Dc>
+Eigen::VectorXd reduced_rhs(const SchurSystem<Dc>& s, const std::vector<Eigen::Matrix3d>& V_inv,
+                            const Eigen::VectorXd& b) {
+  const int nc = s.free_cameras() * Dc;
+  Eigen::VectorXd rc = b.head(nc);
+  for (int q = 0; q < s.free_points(); ++q) {
+    const Eigen::Vector3d vb = V_inv[std::size_t(q)] * b.template segment<3>(nc + 3 * q);
+    for (int k = s.cross_begin(q); k < s.cross_end(q); ++k)
+      rc.template segment<Dc>(Dc * s.cross_camera(k)) -= s.W(k) * vb;
+  }
+  return rc;
+}
+
+template <int Dc>
+void back_substitute_points(const SchurSystem<Dc>& s, const std::vector<Eigen::Matrix3d>& V_inv,
+                            const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+  const int nc = s.free_cameras() * Dc;
+  for (int q = 0; q < s.free_points(); ++q) {
+    Eigen::Vector3d r = b.template segment<3>(nc + 3 * q);
+    for (int k = s.cross_begin(q); k < s.cross_end(q); ++k)
+      r -= s.W(k).transpose() * x.template segment<Dc>(Dc * s.cross_camera(k));
+    x.template segment<3>(nc + 3 * q) = V_inv[std::size_t(q)] * r;
+  }
+}
 
 }  // namespace solve
 }  // namespace rayslam

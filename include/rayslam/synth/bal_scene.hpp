@@ -32,6 +32,9 @@ struct BalSceneParams {
   double noise_px = 0.5;          ///< σ of the pixel noise
   double outlier_fraction = 0.0;  ///< share of observations replaced by a uniform random pixel
   int min_track = 2, max_track = 12;  ///< views kept per landmark (min_track … max_track, uniformly; fewer: dropped)
+  /// Keep a run of consecutive views (a feature tracker's track along the ring, so each camera shares points with
+  /// its neighbours only and the reduced camera system is banded) instead of a random subset of them.
+  bool consecutive_tracks = false;
   double f = 500, k1 = -0.05, k2 = 0.005;
   int width = 640, height = 480;
   double pose_sigma = 0.01;   ///< start: rad and m on each pose
@@ -90,9 +93,14 @@ inline BalScene make_bal_scene(const BalSceneParams& prm) {
       v.clear();
       continue;
     }
-    std::shuffle(v.begin(), v.end(), rng);
     const int keep =
         std::min<int>(int(v.size()), std::uniform_int_distribution<int>(prm.min_track, prm.max_track)(rng));
+    if (prm.consecutive_tracks) {  // v is in frame order: a window of it, wrapping around the ring
+      const int start = std::uniform_int_distribution<int>(0, int(v.size()) - 1)(rng);
+      std::rotate(v.begin(), v.begin() + start, v.end());
+    } else {
+      std::shuffle(v.begin(), v.end(), rng);
+    }
     v.resize(std::size_t(keep));
     std::sort(v.begin(), v.end());
     index[p] = int(s.truth.points.size());
