@@ -61,6 +61,18 @@ if(TARGET rayslam-ba)
                          DEPENDS "program: rayslam-ba solves a synthetic problem and writes BAL")
   endif()
 endif()
+# Stereo VO with local BA along EuRoC V1_02: every frame tracked, centimetre accuracy over 8 s (bench/RESULTS.md has
+# the full run and the comparison without bundle adjustment).
+if(TARGET rayslam-stereo-vo AND EXISTS ${DATA}/trajectories/euroc/full_csv/V1_02_medium_state_groundtruth_estimate0.csv)
+  add_test(NAME "program: rayslam-stereo-vo tracks EuRoC V1_02 with local BA to under 2 cm ATE"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-stereo-vo> "-DARGS=--frames;160;--landmarks;800"
+                   "-DKEYS=frames;keyframes;points;observations;outlier_observations;lost_frames;ate_rmse_m;ate_keyframes_rmse_m;ate_keyframes_before_ba_rmse_m;local_ba_ms;ms_per_frame;status"
+                   "-DEXPECT=frames=160;lost_frames=0;status=ok" "-DBELOW=ate_rmse_m=0.02;ate_keyframes_rmse_m=0.02"
+                   -P ${RUN})
+  add_test(NAME "program: rayslam-stereo-vo rejects bad arguments"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-stereo-vo> "-DARGS=--outliers;0.9" -DEXIT=1
+                   -DKEYS= -P ${RUN})
+endif()
 add_test(NAME "program: rayslam-ate rejects a missing file"
          COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-ate> "-DARGS=/nonexistent.txt;/nonexistent2.txt"
                  -DEXIT=1 -DKEYS= -P ${RUN})

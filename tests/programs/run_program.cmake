@@ -1,7 +1,8 @@
 # Runs one of the example programs and checks its contract: exit code, the last stdout line is a JSON object with
 # the listed keys, listed output files exist. Invoked by CTest:
-#   cmake -DPROGRAM=... -DARGS="a;b" -DKEYS="k1;k2" [-DFILES="f1;f2"] [-DEXPECT="key=value;..."] [-DOUTDIR=dir]
-#         [-DEXIT=0] -P run_program.cmake
+#   cmake -DPROGRAM=... -DARGS="a;b" -DKEYS="k1;k2" [-DFILES="f1;f2"] [-DEXPECT="key=value;..."]
+#         [-DBELOW="key=bound;..."] [-DOUTDIR=dir] [-DEXIT=0] -P run_program.cmake
+# (BELOW: a numeric key's value must not exceed its bound.)
 if(DEFINED OUTDIR)
   file(REMOVE_RECURSE "${OUTDIR}")
   file(MAKE_DIRECTORY "${OUTDIR}")
@@ -28,6 +29,18 @@ foreach(kv IN LISTS EXPECT)
   string(JSON v GET "${last}" "${k}")
   if(NOT v STREQUAL want)
     message(FATAL_ERROR "${PROGRAM}: ${k} = ${v}, expected ${want}\n${last}")
+  endif()
+endforeach()
+foreach(kv IN LISTS BELOW)
+  string(REPLACE "=" ";" kv "${kv}")
+  list(GET kv 0 k)
+  list(GET kv 1 bound)
+  string(JSON v GET "${last}" "${k}")
+  if(NOT v MATCHES "^-?[0-9.]+([eE][-+]?[0-9]+)?$")
+    message(FATAL_ERROR "${PROGRAM}: ${k} = ${v} is not a number\n${last}")
+  endif()
+  if(v GREATER bound)  # if() compares numbers as doubles
+    message(FATAL_ERROR "${PROGRAM}: ${k} = ${v} exceeds ${bound}\n${last}")
   endif()
 endforeach()
 foreach(f IN LISTS FILES)

@@ -10,6 +10,10 @@
 /// params ← params + A·δθ — a selection (fx, fy, cx, cy, ...), or a tied combination (one focal length for fx and fy,
 /// as BAL's cameras have). K = 0 keeps intrinsics fixed. The camera block is then 6 + K: translation, rotation, θ.
 /// Cameras and points can be pinned (the gauge, a local window's boundary).
+///
+/// Rigs: with S sensors of extrinsics T_CB (body → camera; the default is one identity sensor), each pose is the rig
+/// body's T_BW and observation k is seen by sensor s(k): P_c = T_CB,s·T_BW·X, so ∂P_c/∂δ_T = R_CB,s·[I | −P_b^] with
+/// P_b = T_BW·X. The models are then one per image, state.cameras[pose·S + sensor].
 #include <cmath>
 #include <limits>
 #include <type_traits>
@@ -32,9 +36,11 @@ struct Observation {
   int point = 0;   ///< index into the points
   Eigen::Vector2d uv = Eigen::Vector2d::Zero();
   double weight = 1.0;  ///< information (1/σ²)
+  int sensor = 0;       ///< the rig camera that saw it (0 without a rig)
 };
 
-/// The variables: one pose and one camera model per image, the world points. With K = 0 the models are constants.
+/// The variables: one pose per image (T_CW; a rig's body pose T_BW) and one camera model per image (pose·S + sensor
+/// for S rig sensors), the world points. With K = 0 the models are constants.
 template <class Cam>
 struct BundleState {
   std::vector<lie::SE3d> T_CW;
@@ -58,13 +64,22 @@ class BundleProblem {
   using System = solve::SchurSystem<camera_dof>;
   using Intrinsics = IntrinsicsMap<Cam, K>;
 
-  /// `num_cameras` poses (and models), `fixed_points.size()` points; `intrinsics`: A (ignored for K = 0).
+  /// `num_cameras` poses, `fixed_points.size()` points; `intrinsics`: A (ignored for K = 0); `T_CB`: the rig's
+  /// sensor extrinsics (empty: one sensor, the pose's own camera).
   BundleProblem(int num_cameras, std::vector<Observation> obs, std::vector<bool> fixed_cameras,
-                std::vector<bool> fixed_points, const Loss& loss, const Intrinsics& intrinsics = Intrinsics::Zero())
+                std::vector<bool> fixed_points, const Loss& loss, const Intrinsics& intrinsics = Intrinsics::Zero(),
+                std::vector<lie::SE3d> T_CB = {})
       : C_(num_cameras), obs_(std::move(obs)), fixed_c_(std::move(fixed_cameras)), fixed_p_(std::move(fixed_points)),
-        loss_(loss), A_(intrinsics) {
+        loss_(loss), A_(intrinsics), T_CB_(std::move(T_CB)) {
     RAYSLAM_CHECK(C_ >= 0, "BundleProblem: " << C_ << " cameras");
+    if (T_CB_.empty()) T_CB_.push_back(lie::SE3d());
+    rig_ = T_CB_.size() > 1 || T_CB_[0].log().norm() > 0;
+    RAYSLAM_CHECK(K == 0 || T_CB_.size() == 1,
+                  "BundleProblem: free intrinsics need one sensor per pose (the camera block holds one set)");
+    for (const auto& T : T_CB_) RAYSLAM_CHECK(T.params().allFinite(), "BundleProblem: a non-finite extrinsic");
     for (const Observation& o : obs_) {
+      RAYSLAM_CHECK(o.sensor >= 0 && o.sensor < int(T_CB_.size()),
+                    "BundleProblem: observation by sensor " << o.sensor << " of " << T_CB_.size());
       RAYSLAM_CHECK(o.camera >= 0 && o.camera < C_, "BundleProblem: observation of camera " << o.camera << " outside "
                                                                                            << C_);
       RAYSLAM_CHECK(o.point >= 0 && o.point < int(fixed_p_.size()),
@@ -107,8 +122,9 @@ class BundleProblem {
   /// The weighted residual √w·(π − u) of observation k at x (NaN when invalid and checked).
   Eigen::Vector2d residual(const State& x, int k) const {
     const Observation& o = obs_[std::size_t(k)];
-    const Eigen::Vector3d P = x.T_CW[std::size_t(o.camera)].act(x.X[std::size_t(o.point)]);
-    const Cam& cam = x.cameras[std::size_t(o.camera)];
+    const Eigen::Vector3d P =
+        T_CB_[std::size_t(o.sensor)].act(x.T_CW[std::size_t(o.camera)].act(x.X[std::size_t(o.point)]));
+    const Cam& cam = x.cameras[model_index(o)];
     if (check_validity && !cam.valid_point(P)) return Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
     return std::sqrt(o.weight) * (cam.project(P) - o.uv);
   }
@@ -119,9 +135,10 @@ class BundleProblem {
 
  private:
   double evaluate(const State& x, System* s) const {
-    RAYSLAM_CHECK(int(x.T_CW.size()) == C_ && int(x.cameras.size()) == C_ && x.X.size() == fixed_p_.size(),
+    const std::size_t models = std::size_t(C_) * T_CB_.size();
+    RAYSLAM_CHECK(int(x.T_CW.size()) == C_ && x.cameras.size() == models && x.X.size() == fixed_p_.size(),
                   "BundleProblem: a state of " << x.T_CW.size() << " poses, " << x.cameras.size() << " cameras and "
-                                               << x.X.size() << " points for " << C_ << ", " << C_ << " and "
+                                               << x.X.size() << " points for " << C_ << ", " << models << " and "
                                                << fixed_p_.size());
     if (s) {
       s->clear();
@@ -131,6 +148,8 @@ class BundleProblem {
         cross_ids_for_ = s;
       }
     }
+    R_CB_.resize(T_CB_.size());
+    for (std::size_t c = 0; c < T_CB_.size(); ++c) R_CB_[c] = T_CB_[c].rotation_matrix();
     R_.resize(std::size_t(C_));
     for (int c = 0; c < C_; ++c) R_[std::size_t(c)] = x.T_CW[std::size_t(c)].rotation_matrix();
     double F = 0;
@@ -139,8 +158,12 @@ class BundleProblem {
     for (std::size_t k = 0; k < obs_.size(); ++k) {
       const Observation& o = obs_[k];
       const Eigen::Matrix3d& R = R_[std::size_t(o.camera)];
-      const Eigen::Vector3d P = R * x.X[std::size_t(o.point)] + x.T_CW[std::size_t(o.camera)].translation();
-      const Cam& cam = x.cameras[std::size_t(o.camera)];
+      // P_b in the pose's frame; P in the sensor's (the same without a rig).
+      const Eigen::Vector3d Pb = R * x.X[std::size_t(o.point)] + x.T_CW[std::size_t(o.camera)].translation();
+      const Eigen::Vector3d P = rig_ ? Eigen::Vector3d(R_CB_[std::size_t(o.sensor)] * Pb +
+                                                       T_CB_[std::size_t(o.sensor)].translation())
+                                     : Pb;
+      const Cam& cam = x.cameras[model_index(o)];
       // A point that leaves a camera's valid region has no residual there: the cost is +∞ (the driver rejects the
       // step) rather than a silently dropped term.
       if (check_validity && !cam.valid_point(P)) return std::numeric_limits<double>::infinity();
@@ -149,10 +172,11 @@ class BundleProblem {
       const auto l = loss_(o.weight * r.squaredNorm());
       F += 0.5 * l.rho;
       if (!s) continue;
-      const Eigen::Matrix<double, 2, 3> J = Jpi;
+      const Eigen::Matrix<double, 2, 3> J = rig_ ? Eigen::Matrix<double, 2, 3>(Jpi * R_CB_[std::size_t(o.sensor)])
+                                                 : Eigen::Matrix<double, 2, 3>(Jpi);  // ∂π/∂P_b
       Eigen::Matrix<double, 2, camera_dof> Jc;
       Jc.template leftCols<3>() = J;
-      Jc.template middleCols<3>(3) = J * -lie::details::hat3(P);
+      Jc.template middleCols<3>(3) = J * -lie::details::hat3(Pb);
       if constexpr (K > 0) Jc.template rightCols<K>() = Jtheta * A_;
       const Eigen::Matrix<double, 2, 3> Jx = J * R;
       const double w = o.weight * l.d1;
@@ -167,6 +191,10 @@ class BundleProblem {
     return F;
   }
 
+  std::size_t model_index(const Observation& o) const {
+    return std::size_t(o.camera) * T_CB_.size() + std::size_t(o.sensor);
+  }
+
   int C_;
   std::vector<Observation> obs_;
   mutable std::vector<Eigen::Matrix3d> R_;  // scratch: each camera's rotation at the state being evaluated
@@ -175,6 +203,9 @@ class BundleProblem {
   std::vector<bool> fixed_c_, fixed_p_;
   Loss loss_;
   Intrinsics A_;
+  std::vector<lie::SE3d> T_CB_;
+  bool rig_ = false;                           // extrinsics other than one identity
+  mutable std::vector<Eigen::Matrix3d> R_CB_;  // scratch: the extrinsics' rotations
 };
 
 }  // namespace ba
