@@ -19,7 +19,10 @@ namespace solve {
 
 struct SchurPcgOptions {
   int max_iterations = 500;
-  double tolerance = 1e-8;  ///< relative residual of the reduced system
+  /// Relative residual of the reduced system. Levenberg–Marquardt needs only a descent step of the right size, not the
+  /// exact one: 1e-3 reaches the same optimum as a direct solve in the same number of steps on the benchmark problems
+  /// (bench/RESULTS.md), 4× faster than 1e-8.
+  double tolerance = 1e-3;
 };
 
 template <int Dc>
