@@ -1,13 +1,14 @@
 // rayslam-ba — bundle adjustment of a BAL problem or a Bundler bundle file.
 // rayslam-ba FILE|synthetic:CAMERAS:POINTS[:SEED] [--format bal|bundler] [--loss none|huber:K|cauchy:K] [--solver cholmod|cholmod-simplicial|eigen|
-//            dense|pcg] [--max-iters N] [--tolerance T] [--fixed-intrinsics] [--out FILE]
+//            dense|pcg] [--max-iters N] [--tolerance T] [--fixed-intrinsics] [--out FILE] [--save-input FILE]
 // synthetic:C:P[:S] solves a generated problem (synth/bal_scene.hpp: a ring of C cameras in a furnished room, P
 // landmarks, 0.5 px noise, the start perturbed) instead of a file.
 // Every camera (pose, f, k1, k2) and point is free, as in Ceres's BAL example; cameras without observations and
 // points seen by fewer than two cameras are pinned. Progress on stderr; the last line of stdout is one JSON object:
 // cameras, points, observations, iterations, initial_cost, final_cost, time_s, status (also when the run fails:
 // status "error" and the message). --out writes the solved problem in the input's format, atomically; only the file
-// named there is written (naming the input itself replaces it).
+// named there is written (naming the input itself replaces it). --save-input writes the problem as read or generated,
+// in BAL form, before solving (a synthetic problem for another solver).
 // Exit codes: 0 converged; 1 bad arguments, unreadable input or an output that could not be written; 2 the solver
 // did not converge (status stalled, max_iterations, singular, diverged or invalid_input; --out is still written).
 #include <cmath>
@@ -59,14 +60,14 @@ ba::BalSolution solve_with_loss(const io::BalProblem& bp, const ba::BalSolveOpti
 
 int main(int argc, char** argv) {
   try {
-    std::string file, format = "bal", loss = "none", solver = "default", out;
+    std::string file, format = "bal", loss = "none", solver = "default", out, save_input;
     int max_iters = 100;
     double tolerance = 1e-6;
     bool fixed_intrinsics = false;
     io::CommandLine cl("rayslam-ba",
                        "rayslam-ba FILE [--format bal|bundler] [--loss none|huber:K|cauchy:K] "
                        "[--solver cholmod|cholmod-simplicial|eigen|dense|pcg] [--max-iters N] [--tolerance T] "
-                       "[--fixed-intrinsics] [--out FILE]\n");
+                       "[--fixed-intrinsics] [--out FILE] [--save-input FILE]\n");
     cl.choice("--format", &format, {"bal", "bundler"})
         .text("--loss", &loss)
         .choice("--solver", &solver, {"default", "cholmod", "cholmod-simplicial", "eigen", "dense", "pcg"})
@@ -74,6 +75,7 @@ int main(int argc, char** argv) {
         .real("--tolerance", &tolerance, 0.0, 1.0)
         .flag("--fixed-intrinsics", &fixed_intrinsics)
         .text("--out", &out)
+        .text("--save-input", &save_input)
         .positional("input file", &file);
     if (!cl.parse(argc, argv)) return 0;
     const io::LossSpec l = io::parse_loss(loss, "--loss");  // checked before the input is read
@@ -99,6 +101,7 @@ int main(int argc, char** argv) {
     } else {
       bp = io::read_bal(file);
     }
+    if (!save_input.empty()) io::write_bal(save_input, bp);
     std::fprintf(stderr, "rayslam-ba: %zu cameras, %zu points, %zu observations, loss %s, solver %s\n",
                  bp.cameras.size(), bp.points.size(), bp.observations.size(), loss.c_str(),
                  opt.iterative ? "pcg (implicit Schur, block Jacobi)" : solve::to_string(opt.linear));
