@@ -13,8 +13,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
-#include <fstream>
 #include <map>
 #include <string>
 #include <vector>
@@ -24,6 +22,7 @@
 #include "rayslam/io/bundler.hpp"
 #include "rayslam/solve/openmp_serial.hpp"
 #include "rayslam/synth/bal_scene.hpp"
+#include "support/gtsam_data.hpp"
 
 using namespace rayslam;
 
@@ -46,13 +45,6 @@ double median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
-std::string gtsam_file(const std::string& name) {
-  const char* d = std::getenv("RAYSLAM_GTSAM_DATA");
-  if (!d) return "";
-  const std::string p = std::string(d) + "/" + name;
-  return std::ifstream(p).good() ? p : "";
-}
-
 /// The problems by name, generated or read once.
 const io::BalProblem* problem(const std::string& name) {
   static std::map<std::string, io::BalProblem> cache;
@@ -68,11 +60,11 @@ const io::BalProblem* problem(const std::string& name) {
     prm.seed = 7;
     bp = synth::make_bal_scene(prm).start;
   } else if (name == "dubrovnik-3-7") {
-    const std::string f = gtsam_file("dubrovnik-3-7-pre.txt");
+    const std::string f = rayslam_test::gtsam_data_file("dubrovnik-3-7-pre.txt");
     if (f.empty()) return nullptr;
     bp = io::read_bal(f);
   } else if (name == "balbianello") {
-    const std::string f = gtsam_file("Balbianello.out");
+    const std::string f = rayslam_test::gtsam_data_file("Balbianello.out");
     if (f.empty()) return nullptr;
     bp = io::bal_from_bundler(io::read_bundler(f));
   }
@@ -84,7 +76,7 @@ enum class Ours { sparse, dense, pcg };
 void BM_rayslam(benchmark::State& st, const std::string& name, Ours kind) {
   const io::BalProblem* bp = problem(name);
   if (!bp) {
-    st.SkipWithError("RAYSLAM_GTSAM_DATA is not set");
+    st.SkipWithError("the gtsam wheel's data is absent (RAYSLAM_GTSAM_DATA)");
     return;
   }
   ba::BalSolveOptions opt;
@@ -112,7 +104,7 @@ void BM_rayslam(benchmark::State& st, const std::string& name, Ours kind) {
 void BM_ceres(benchmark::State& st, const std::string& name, ceres::LinearSolverType linear) {
   const io::BalProblem* bp = problem(name);
   if (!bp) {
-    st.SkipWithError("RAYSLAM_GTSAM_DATA is not set");
+    st.SkipWithError("the gtsam wheel's data is absent (RAYSLAM_GTSAM_DATA)");
     return;
   }
   const char* label = linear == ceres::SPARSE_SCHUR  ? "Ceres SPARSE_SCHUR"

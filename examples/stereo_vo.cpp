@@ -116,11 +116,18 @@ int main(int argc, char** argv) {
     double ba_s = 0;
     int ba_runs = 0;
 
+    // The adjusted keyframes move their frames.
+    auto sync_keyframe_frames = [&] {
+      for (int g = 0; g < F; ++g)
+        if (frame_keyframe[std::size_t(g)] >= 0) T_WB[std::size_t(g)] = map.T_WB[std::size_t(frame_keyframe[std::size_t(g)])];
+    };
+    int last_kf_frame = 0;
     // A keyframe at frame f with pose T: its observations of mapped landmarks (the PnP inliers for the left camera,
     // within 3σ + 1 px for the right), and new landmarks triangulated from the stereo pair.
     auto make_keyframe = [&](int f, const std::vector<std::uint8_t>* left_inlier, const std::vector<int>& left_obs) {
       const int kf = map.add_keyframe(T_WB[std::size_t(f)]);
       frame_keyframe[std::size_t(f)] = kf;
+      last_kf_frame = f;
       keyframe_before_ba.push_back(T_WB[std::size_t(f)]);
       std::vector<std::uint8_t> ok_left(lm.points.size(), 0);
       for (std::size_t i = 0; i < left_obs.size(); ++i)
@@ -166,9 +173,7 @@ int main(int argc, char** argv) {
         ba_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         ++ba_runs;
         (void)r;
-        // The adjusted keyframes move their frames.
-        for (int g = 0; g <= f; ++g)
-          if (frame_keyframe[std::size_t(g)] >= 0) T_WB[std::size_t(g)] = map.T_WB[std::size_t(frame_keyframe[std::size_t(g)])];
+        sync_keyframe_frames();
       }
     };
 
@@ -201,12 +206,7 @@ int main(int argc, char** argv) {
         T_WB[std::size_t(f)] = prior_WB;
         ++lost;
       }
-      const int since = f - [&] {
-        int g = f - 1;
-        while (frame_keyframe[std::size_t(g)] < 0) --g;
-        return g;
-      }();
-      if (since >= keyframe_every || !tracked || pose.num_inliers < last_kf_tracked / 2) {
+      if (f - last_kf_frame >= keyframe_every || !tracked || pose.num_inliers < last_kf_tracked / 2) {
         make_keyframe(f, tracked ? &pose.inliers : nullptr, tracked ? left_obs : std::vector<int>{});
         last_kf_tracked = tracked ? pose.num_inliers : 0;
       }
@@ -215,8 +215,7 @@ int main(int argc, char** argv) {
       const auto t0 = std::chrono::steady_clock::now();
       ba::global_bundle_adjustment(map, huber);
       ba_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      for (int g = 0; g < F; ++g)
-        if (frame_keyframe[std::size_t(g)] >= 0) T_WB[std::size_t(g)] = map.T_WB[std::size_t(frame_keyframe[std::size_t(g)])];
+      sync_keyframe_frames();
     }
     const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 

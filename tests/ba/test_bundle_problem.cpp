@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "rayslam/ba/bal_bundle.hpp"
 #include "rayslam/ba/bundle_problem.hpp"
 #include "rayslam/camera/pinhole.hpp"
 #include "rayslam/camera/radial_tangential.hpp"
@@ -78,6 +79,16 @@ double state_error(const ba::BundleState<CamT>& a, const ba::BundleState<CamT>& 
   return e;
 }
 
+/// A point seen by fewer than two cameras keeps its start (no depth information): put the truth there, so that the
+/// error covers the points seen twice or more.
+template <class CamT>
+void restore_unobservable(ba::BundleState<CamT>& x, const SceneOf<CamT>& s) {
+  std::vector<int> seen(s.truth.X.size(), 0);
+  for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
+  for (std::size_t p = 0; p < seen.size(); ++p)
+    if (seen[p] < 2) x.X[p] = s.truth.X[p];
+}
+
 }  // namespace
 
 TEST_CASE("Bundle adjustment: noise-free problems are solved exactly from perturbed starts") {
@@ -93,11 +104,7 @@ TEST_CASE("Bundle adjustment: noise-free problems are solved exactly from pertur
     opt.absolute_cost = 1e-24;
     ba::BundleState<Cam> x = s.start;
     const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
-    // A point seen by no camera keeps its start (no information); the check covers points seen twice or more.
-    std::vector<int> seen(std::size_t(P), 0);
-    for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
-    for (int p = 0; p < P; ++p)
-      if (seen[std::size_t(p)] < 2) x.X[std::size_t(p)] = s.truth.X[std::size_t(p)];
+    restore_unobservable(x, s);
     return Trial{state_error(x, s.truth), 1e-8, std::string("status ") + to_string(r.status)};
   });
 }
@@ -194,10 +201,7 @@ TEST_CASE("Bundle adjustment with free intrinsics: noise-free problems are solve
     opt.max_iterations = 200;
     ba::BundleState<Cam> x = s.start;
     const solve::SolveSummary r = solve::minimize(problem, x, sys, solver, opt);
-    std::vector<int> seen(std::size_t(P), 0);
-    for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
-    for (int p = 0; p < P; ++p)
-      if (seen[std::size_t(p)] < 2) x.X[std::size_t(p)] = s.truth.X[std::size_t(p)];
+    restore_unobservable(x, s);
     return Trial{state_error(x, s.truth), 1e-7, std::string("status ") + to_string(r.status)};
   });
 }
@@ -205,9 +209,7 @@ TEST_CASE("Bundle adjustment with free intrinsics: noise-free problems are solve
 TEST_CASE("Bundle adjustment with tied intrinsics (BAL's f, k1, k2 on a radial camera): exact gradient, cost <= truth") {
   using RT = camera::RadialTangential<double>;
   using Problem = ba::BundleProblem<RT, robust::Cauchy<double>, 3>;
-  // One focal length drives fx and fy; k1 and k2 move alone.
-  Problem::Intrinsics A = Problem::Intrinsics::Zero();
-  A(0, 0) = A(1, 0) = 1, A(4, 1) = 1, A(5, 2) = 1;
+  const Problem::Intrinsics A = ba::bal_intrinsics();  // one focal length drives fx and fy; k1 and k2 move alone
   check_property("ba tied intrinsics", 1000, [&](std::mt19937_64& rng, int trial) {
     const int C = std::uniform_int_distribution<int>(4, 7)(rng), P = std::uniform_int_distribution<int>(40, 80)(rng);
     std::uniform_real_distribution<double> u(-1, 1);
