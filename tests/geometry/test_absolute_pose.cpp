@@ -185,7 +185,8 @@ void make_pixels(const Cam& cam, const PnPCase& c, double sigma, double outliers
   std::normal_distribution<double> g(0, 1);
   std::uniform_real_distribution<double> u(0, 1);
   uv->clear(), is_out->clear();
-  // Exactly round(outliers·n) outliers, at random places.
+  // Exactly round(outliers·n) outliers, at random places at least 10 px (above every threshold used here) from the
+  // true projection: a random pixel that lands within the threshold is an inlier of the true pose, not an outlier.
   const std::size_t n = c.X.size(), n_out = std::size_t(std::lround(outliers * double(n)));
   std::vector<std::uint8_t> flag(n, 0);
   std::fill(flag.begin(), flag.begin() + long(n_out), 1);
@@ -193,8 +194,13 @@ void make_pixels(const Cam& cam, const PnPCase& c, double sigma, double outliers
   for (std::size_t i = 0; i < n; ++i) {
     const bool o = flag[i];
     is_out->push_back(o);
-    uv->push_back(o ? Vector2d(u(rng) * cam.width, u(rng) * cam.height)
-                    : Vector2d(cam.project(c.T_CW.act(c.X[i])) + sigma * Vector2d(g(rng), g(rng))));
+    const Vector2d truth = cam.project(c.T_CW.act(c.X[i]));
+    Vector2d p = truth + sigma * Vector2d(g(rng), g(rng));
+    while (o && (p - truth).norm() < 10.0) {
+      const double x = u(rng) * cam.width;
+      p = Vector2d(x, u(rng) * cam.height);
+    }
+    uv->push_back(p);
   }
 }
 
@@ -304,4 +310,9 @@ TEST_CASE("RANSAC PnP on bearings, with a prior, and on bad input") {
   AbsolutePoseParams neg;
   neg.ransac.threshold = -1;
   CHECK(estimate_pose(cam, uv, c.X, neg).status == Status::invalid_input);
+  AbsolutePoseParams no_rounds;
+  no_rounds.refine_rounds = 0;
+  CHECK(estimate_pose(cam, uv, c.X, no_rounds).status == Status::invalid_input);
+  no_rounds.refine = false;  // no refinement asked for: the rounds do not matter
+  CHECK(estimate_pose(cam, uv, c.X, no_rounds).status == Status::ok);
 }

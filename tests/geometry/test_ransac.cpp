@@ -94,8 +94,21 @@ TEST_CASE("ransac: a 2D line through 50 % outliers, plain and MSAC scoring") {
                      const double th = ang(rng), d = u(rng);
                      const Eigen::Vector2d n(std::cos(th), std::sin(th)), dir(-n.y(), n.x());
                      std::vector<Eigen::Vector2d> p;
-                     for (int k = 0; k < 100; ++k)
-                       p.push_back(k % 2 ? Eigen::Vector2d(u(rng), u(rng)) : Eigen::Vector2d(d * n + u(rng) * dir + g(rng) * n));
+                     // Half inliers (σ = 0.01 about the line), half outliers at least 0.25 (5 thresholds) from it:
+                     // a random point that lands within the threshold is an inlier of the true line.
+                     for (int k = 0; k < 100; ++k) {
+                       Eigen::Vector2d q;
+                       if (k % 2) {
+                         do {
+                           const double x = u(rng);
+                           q = Eigen::Vector2d(x, u(rng));
+                         } while (std::abs(n.dot(q) - d) < 0.25);
+                       } else {
+                         const double s = u(rng);
+                         q = d * n + s * dir + g(rng) * n;
+                       }
+                       p.push_back(q);
+                     }
                      RansacParams prm;
                      prm.threshold = 0.05;
                      prm.scoring = scoring;

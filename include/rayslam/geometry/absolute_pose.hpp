@@ -5,11 +5,13 @@
 /// camera works; both run inside the one RANSAC (ransac.hpp), scored by a residual model of pose_refinement.hpp —
 /// pixels through an image camera (the threshold in px, as OpenCV's reprojectionError) or bearings (the threshold in
 /// tangent-plane units, ≈ radians). The RANSAC pose is then refined on its inliers by robust Levenberg–Marquardt on
-/// SE(3) with a loss of robust/loss.hpp (Huber at the inlier threshold unless another is given), and the inliers
-/// are recounted at the refined pose.
+/// SE(3) with a loss of robust/loss.hpp (Huber at the inlier threshold unless another is given), the inliers are
+/// recounted at the refined pose, and refinement and recount repeat (AbsolutePoseParams::refine_rounds at most) until
+/// the inlier set holds.
 /// Status: ok; too_few_matches (fewer than 4 observations, or fewer than 4 inliers); degenerate (no sample gave a
 /// pose: all points colinear or coincident); invalid_input (mismatched sizes are a rayslam::Error; bad parameters);
-/// a refinement that fails keeps the RANSAC pose, and its status is in `refinement`.
+/// a refinement that fails keeps the last pose before it (the RANSAC pose in the first round), and its status is in
+/// `refinement`.
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -93,6 +95,7 @@ class AbsolutePoseEstimator {
 struct AbsolutePoseParams {
   RansacParams ransac{};    ///< threshold: px for estimate_pose, tangent units (≈ rad) for estimate_pose_bearings
   bool refine = true;       ///< robust refinement on the inliers after RANSAC
+  int refine_rounds = 4;    ///< refine–recount rounds at most (each stops early when the inlier set holds)
   solve::SolverOptions solver{};
 };
 
@@ -104,7 +107,7 @@ struct AbsolutePose {
   int iterations = 0;                 ///< RANSAC samples
   double rms_error = std::numeric_limits<double>::quiet_NaN();  ///< over the inliers, in the threshold's units
   Status refinement = Status::ok;     ///< the refinement's status (ok when it was not asked for)
-  int refinement_iterations = 0;      ///< the refinement's accepted steps
+  int refinement_iterations = 0;      ///< the refinement's accepted steps, over every round
 };
 
 namespace detail {
@@ -114,6 +117,7 @@ AbsolutePose estimate_pose_with(const std::vector<Eigen::Vector3d>& f, const std
                                 const Residual& res, const AbsolutePoseParams& prm, const lie::SE3d* prior,
                                 const Loss& loss) {
   AbsolutePose out;
+  if (prm.refine && prm.refine_rounds < 1) return out;  // invalid_input: a refinement of no rounds
   const AbsolutePoseEstimator<Residual> est(f, X, res);
   RansacParams rp = prm.ransac;
   if (prm.refine) rp.final_fit = false;  // the robust refinement below fits every inlier
@@ -138,19 +142,30 @@ AbsolutePose estimate_pose_with(const std::vector<Eigen::Vector3d>& f, const std
   };
   double sum = 0;
   bool counted = false;
-  if (prm.refine && rr.num_inliers >= 4) {
+  // Refine on the inliers, recount at the refined pose, and refine again while that changes the set (a minimal
+  // sample's pose misses inliers near the threshold that the refined pose takes in): the result is then the optimum
+  // on the very set it reports.
+  std::vector<std::uint8_t> set = rr.inliers;
+  int in_set = rr.num_inliers;
+  lie::SE3d T = rr.model;
+  for (int round = 0; prm.refine && round < prm.refine_rounds && in_set >= 4; ++round) {
     std::vector<int> idx;
     for (int i = 0; i < est.num_data(); ++i)
-      if (rr.inliers[std::size_t(i)]) idx.push_back(i);
-    const RefinedPose rp = refine_pose(res, X.data(), idx.data(), int(idx.size()), rr.model, loss, prm.solver);
+      if (set[std::size_t(i)]) idx.push_back(i);
+    const RefinedPose rp = refine_pose(res, X.data(), idx.data(), int(idx.size()), T, loss, prm.solver);
     out.refinement = rp.status;
-    out.refinement_iterations = rp.summary.iterations;
-    if (std::isfinite(rp.summary.final_cost) && rp.T_CW.params().allFinite()) {
-      std::vector<std::uint8_t> inl(out.inliers.size());
-      double s2 = 0;
-      const int c = recount(rp.T_CW, &inl, &s2);
-      if (c >= 4) out.T_CW = rp.T_CW, out.inliers = std::move(inl), out.num_inliers = c, sum = s2, counted = true;
-    }
+    out.refinement_iterations += rp.summary.iterations;
+    if (!(std::isfinite(rp.summary.final_cost) && rp.T_CW.params().allFinite())) break;
+    std::vector<std::uint8_t> inl(set.size());
+    double s2 = 0;
+    const int c = recount(rp.T_CW, &inl, &s2);
+    if (c < 4) break;
+    out.T_CW = T = rp.T_CW, out.num_inliers = c, sum = s2, counted = true;
+    const bool same = inl == set;
+    out.inliers = inl;
+    set = std::move(inl);
+    in_set = c;
+    if (same) break;
   }
   if (!counted) out.num_inliers = recount(out.T_CW, &out.inliers, &sum);
   out.rms_error = out.num_inliers > 0 ? std::sqrt(sum / out.num_inliers) : out.rms_error;
