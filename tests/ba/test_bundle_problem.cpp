@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "rayslam/ba/bal_bundle.hpp"
+#include "rayslam/ba/bundle_covariance.hpp"
 #include "rayslam/ba/bundle_problem.hpp"
 #include "rayslam/camera/pinhole.hpp"
 #include "rayslam/camera/radial_tangential.hpp"
@@ -254,4 +255,69 @@ TEST_CASE("Bundle adjustment with tied intrinsics (BAL's f, k1, k2 on a radial c
                  std::string("status ") + to_string(r.status) + " cost excess " + std::to_string(worse) + " gradient " +
                      std::to_string(grad_err)};
   });
+}
+
+TEST_CASE("Bundle covariances: the blocks of the inverse information, pinned variables zero, 1/weight scaling") {
+  check_property("ba covariances", 1000, [](std::mt19937_64& rng, int) {
+    const int C = std::uniform_int_distribution<int>(3, 5)(rng), P = std::uniform_int_distribution<int>(15, 30)(rng);
+    Scene s = make_scene(rng, C, P, 0.0);
+    for (std::size_t p = 0; p < s.fixed_points.size(); p += 7) s.fixed_points[p] = true;
+    // Points seen once have no depth information: pin them, or H is singular.
+    std::vector<int> seen(std::size_t(P), 0);
+    for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
+    for (int p = 0; p < P; ++p)
+      if (seen[std::size_t(p)] < 2) s.fixed_points[std::size_t(p)] = true;
+    std::uniform_real_distribution<double> w(0.5, 2.0);
+    for (auto& o : s.obs) o.weight = w(rng);
+    ba::BundleProblem<Cam, robust::NoLoss<double>> problem(C, s.obs, s.fixed_cameras, s.fixed_points, {});
+    std::vector<int> poses, points;
+    for (int c = 0; c < C; ++c) poses.push_back(c);
+    for (int p = 0; p < P; p += 3) points.push_back(p);
+    const auto cov = ba::bundle_covariances(problem, s.truth, poses, points);
+    // The reference: H column by column from the system's product, inverted densely.
+    solve::SchurSystem<6> sys;
+    problem.structure(sys);
+    problem.linearize(s.truth, sys);
+    Eigen::MatrixXd H(sys.dim(), sys.dim());
+    for (int k = 0; k < sys.dim(); ++k) H.col(k) = sys.multiply(Eigen::VectorXd::Unit(sys.dim(), k));
+    const Eigen::MatrixXd Hinv = H.inverse();
+    double err = 0, scale = 0;
+    auto compare = [&](int var, const Eigen::MatrixXd& got) {
+      const int o = sys.offset(var), d = int(got.rows());
+      const Eigen::MatrixXd want = o < 0 ? Eigen::MatrixXd::Zero(d, d) : Eigen::MatrixXd(Hinv.block(o, o, d, d));
+      err = std::max(err, (got - want).cwiseAbs().maxCoeff());
+      scale = std::max(scale, want.cwiseAbs().maxCoeff());
+    };
+    for (std::size_t i = 0; i < poses.size(); ++i) compare(poses[i], cov.poses[i]);
+    for (std::size_t i = 0; i < points.size(); ++i) compare(C + points[i], cov.points[i]);
+    // Four times the information: a quarter of the covariance.
+    std::vector<ba::Observation> obs4 = s.obs;
+    for (auto& o : obs4) o.weight *= 4;
+    ba::BundleProblem<Cam, robust::NoLoss<double>> problem4(C, obs4, s.fixed_cameras, s.fixed_points, {});
+    const auto cov4 = ba::bundle_covariances(problem4, s.truth, {C - 1}, {points.back()});
+    const double quarter = std::max((4 * cov4.poses[0] - cov.poses.back()).cwiseAbs().maxCoeff(),
+                                    (4 * cov4.points[0] - cov.points.back()).cwiseAbs().maxCoeff());
+    return Trial{std::max(err, quarter) / scale, 1e-9, "C " + std::to_string(C) + " P " + std::to_string(P)};
+  });
+}
+
+TEST_CASE("Bundle covariances: an open gauge, a bad index and a non-finite state are errors") {
+  std::mt19937_64 rng(7);
+  Scene s = make_scene(rng, 3, 20, 0.0);
+  std::vector<int> seen(20, 0);
+  for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
+  for (int p = 0; p < 20; ++p)
+    if (seen[std::size_t(p)] < 2) s.fixed_points[std::size_t(p)] = true;
+  const std::vector<bool> none(3, false);
+  ba::BundleProblem<Cam, robust::NoLoss<double>> open(3, s.obs, none, s.fixed_points, {});
+  CHECK_THROWS_AS(ba::bundle_covariances(open, s.truth, {0}, {}), rayslam::Error);  // 7 gauge freedoms
+  ba::BundleProblem<Cam, robust::NoLoss<double>> problem(3, s.obs, s.fixed_cameras, s.fixed_points, {});
+  CHECK_THROWS_AS(ba::bundle_covariances(problem, s.truth, {3}, {}), rayslam::Error);
+  CHECK_THROWS_AS(ba::bundle_covariances(problem, s.truth, {}, {-1}), rayslam::Error);
+  ba::BundleState<Cam> bad = s.truth;
+  bad.X[std::size_t(s.obs[0].point)] = Eigen::Vector3d(0, 0, -5);  // behind the camera
+  CHECK_THROWS_AS(ba::bundle_covariances(problem, bad, {2}, {}), rayslam::Error);
+  const auto pinned = ba::bundle_covariances(problem, s.truth, {0, 1}, {});
+  CHECK(pinned.poses[0].isZero(0.0));
+  CHECK(pinned.poses[1].isZero(0.0));
 }
