@@ -94,7 +94,7 @@ add_test(NAME "program: rayslam-demo rejects a keyframe cap without the windowed
 # circuit, 128x96, the first RAYSLAM_SWEEP_FRAMES frames at stride 10 and 20 — none may end lost at stride 10, none
 # take more than 10 frames at stride 20 to relocalise once the view and a keyframe's overlap again (both ways,
 # synth/overlap.hpp). bench/RESULTS.md has the full-length sweep.
-set(RAYSLAM_SWEEP_FRAMES 80 CACHE STRING "frames per run of the trajectory sweep test")
+set(RAYSLAM_SWEEP_FRAMES 120 CACHE STRING "frames per run of the trajectory sweep test")
 if(Python3_Interpreter_FOUND AND EXISTS ${DATA}/trajectories)
   add_test(NAME "program: trajectory sweep at 128x96, stride 10 and 20: never ends lost, relocalises within 10 frames of overlap"
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/trajectory_sweep.py
