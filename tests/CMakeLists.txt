@@ -76,6 +76,7 @@ rayslam_add_test(test_bundle_map ba/test_bundle_map.cpp)
 rayslam_add_test(test_bal io/test_bal.cpp)
 rayslam_add_test(test_bundler io/test_bundler.cpp)
 rayslam_add_test(test_bal_bundle ba/test_bal_bundle.cpp)
+rayslam_add_test(test_preintegration inertial/test_preintegration.cpp)
 # Bundle adjustment against Ceres (a test-only peer: Ceres is never a dependency of the library).
 if(Ceres_FOUND)
   rayslam_add_test(test_ba_ceres ba/test_ba_ceres.cpp)

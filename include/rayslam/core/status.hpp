@@ -15,6 +15,9 @@ enum class Status : int {
   behind_camera,  ///< the solution lies behind a camera that observes it (cheirality)
   low_parallax,   ///< the rays are too close to parallel (or the disparity too small) for a reliable point
   degenerate,     ///< the configuration does not determine the answer: zero baseline, coincident or colinear points
+  // Sensor streams (inertial/):
+  data_gap,   ///< the samples do not cover the interval: none at all, or a gap longer than the allowed one
+  saturated,  ///< a sample reached the sensor's range, so the reading is clipped
 };
 
 inline const char* to_string(Status s) {
@@ -29,6 +32,8 @@ inline const char* to_string(Status s) {
     case Status::behind_camera: return "behind_camera";
     case Status::low_parallax: return "low_parallax";
     case Status::degenerate: return "degenerate";
+    case Status::data_gap: return "data_gap";
+    case Status::saturated: return "saturated";
   }
   return "unknown";
 }

@@ -1,0 +1,310 @@
+#pragma once
+/// \file preintegration.hpp
+/// On-manifold IMU preintegration between two keyframes (Forster, Carlone, Dellaert, Scaramuzza, "On-Manifold
+/// Preintegration for Real-Time Visual-Inertial Odometry", T-RO 2017).
+///
+/// With ω = ω̃ − b̂_g and a = ã − b̂_a over a step of length δt (the bias estimate b̂ fixed while integrating):
+///   ΔR ← ΔR·Exp(ω δt),   Δv ← Δv + ΔR·a δt,   Δp ← Δp + Δv δt + ½ ΔR·a δt²                       (eq. 35)
+/// The error state [δθ, δp, δv] (imu_types.hpp) moves through the step as x ← A x + B η_a + C η_g, with
+///   A = [[Eᵀ, 0, 0], [−½δt² ΔR a^, I, δt I], [−δt ΔR a^, 0, I]],  E = Exp(ω δt),
+///   B = [0; ½δt² ΔR; δt ΔR],  C = [J_r(ω δt) δt; 0; 0],
+/// so the covariance is Σ ← A Σ Aᵀ + (σ_a²/δt) B Bᵀ + (σ_g²/δt) C Cᵀ (continuous densities made discrete), and the
+/// bias Jacobians ∂Δ/∂b follow the same recursion, J ← A J − [B, C] (eqs. 62-63 and Appendix B). A bias change δb
+/// then corrects the deltas to first order without re-integration (eq. 44):
+///   ΔR(b) = ΔR·Exp(J_θ,bg δb_g),   Δp(b) = Δp + J_p,b δb,   Δv(b) = Δv + J_v,b δb.
+///
+/// GTSAM's ManifoldPreintegration integrates the same means; it keeps the covariance of the position and velocity
+/// rows in the frame of ΔR instead of the first keyframe's, Σ_gtsam = D Σ Dᵀ with D = diag(I, ΔRᵀ, ΔRᵀ).
+#include <algorithm>
+#include <cstddef>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
+#include "rayslam/core/hd.hpp"
+#include "rayslam/core/scalar.hpp"
+#include "rayslam/core/status.hpp"
+#include "rayslam/inertial/imu_types.hpp"
+#include "rayslam/lie/so3.hpp"
+
+namespace rayslam {
+namespace inertial {
+
+/// How an interval's samples become per-step measurements.
+enum class ImuIntegration {
+  euler,     ///< zero-order hold: a sample's reading holds until the next sample (GTSAM's integrateMeasurement)
+  midpoint,  ///< each step uses the reading at its middle, the mean of its two ends (second order in δt)
+};
+
+struct ImuIntervalOptions {
+  ImuIntegration integration = ImuIntegration::euler;
+  double max_gap = 0.1;  ///< s: longest allowed time between two samples, or between an interval end and a sample
+  double gyro_range = std::numeric_limits<double>::infinity();   ///< rad/s: |reading| at or above this is clipped
+  double accel_range = std::numeric_limits<double>::infinity();  ///< m/s²
+};
+
+/// The bias-corrected deltas: ΔR(b), Δp(b), Δv(b) over dt seconds.
+template <class S>
+struct ImuDelta {
+  lie::SO3<S> R;
+  Eigen::Matrix<S, 3, 1> p = Eigen::Matrix<S, 3, 1>::Zero();
+  Eigen::Matrix<S, 3, 1> v = Eigen::Matrix<S, 3, 1>::Zero();
+  S dt = S(0);
+};
+
+namespace detail {
+/// Exp(φ) and J_r(φ) from one sin/cos pair: J_r = I − b φ^ + c φ^², b = (1−cos θ)/θ² = 2(sin(θ/2)/θ)²,
+/// c = (θ − sin θ)/θ³ (its Taylor series below θ = 0.5, where the closed form would cancel).
+template <class S>
+RAYSLAM_HD inline lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1>& phi, Eigen::Matrix<S, 3, 3>* Jr) {
+  const S t2 = phi.squaredNorm();
+  S hs, ch;  // sin(θ/2)/θ, cos(θ/2)
+  if (t2 < sm::sqrt(sm::epsilon<S>())) {
+    hs = S(0.5) - t2 / S(48) + t2 * t2 / S(3840);
+    ch = S(1) - t2 / S(8) + t2 * t2 / S(384);
+  } else {
+    const S t = sm::sqrt(t2);
+    hs = sm::sin(t / S(2)) / t;
+    ch = sm::cos(t / S(2));
+  }
+  const S b = S(2) * hs * hs;
+  S c;
+  if (t2 < S(0.25)) {  // Σ (−1)^k θ^{2k}/(2k+3)!, 8 terms: < 1e-19 relative at θ = 0.5
+    const S k[8] = {S(1.0 / 6.0),           S(-1.0 / 120.0),          S(1.0 / 5040.0),
+                    S(-1.0 / 362880.0),     S(1.0 / 39916800.0),      S(-1.0 / 6227020800.0),
+                    S(1.0 / 1307674368000.0), S(-1.0 / 355687428096000.0)};
+    c = k[7];
+    for (int i = 6; i >= 0; --i) c = k[i] + t2 * c;
+  } else {
+    c = (S(1) - S(2) * hs * ch) / t2;  // sin θ/θ = 2 hs ch
+  }
+  const Eigen::Matrix<S, 3, 3> P = lie::details::hat3(phi);
+  *Jr = Eigen::Matrix<S, 3, 3>::Identity() - b * P + c * (P * P);
+  return lie::SO3<S>::from_params_unchecked(hs * phi.x(), hs * phi.y(), hs * phi.z(), ch);
+}
+}  // namespace detail
+
+/// Preintegrated IMU measurements between two keyframes, with their covariance and bias Jacobians.
+template <class S>
+class ImuPreintegration {
+ public:
+  using Scalar = S;
+  using Vec3 = Eigen::Matrix<S, 3, 1>;
+  using Mat3 = Eigen::Matrix<S, 3, 3>;
+  using Mat9 = Eigen::Matrix<S, 9, 9>;
+  using Mat96 = Eigen::Matrix<S, 9, 6>;
+
+  ImuPreintegration() = default;
+  /// Throws rayslam::Error for non-positive or non-finite noise densities or a non-finite bias.
+  explicit ImuPreintegration(const ImuNoise& noise, const ImuBias<S>& bias_hat = {}) : noise_(noise) {
+    noise_.check("ImuPreintegration");
+    reset(bias_hat);
+  }
+
+  /// Empties the deltas and sets the bias they are integrated with (re-integration at a new linearisation point).
+  void reset(const ImuBias<S>& bias_hat) {
+    RAYSLAM_CHECK(sm::all_finite(bias_hat.vector()), "ImuPreintegration::reset: non-finite bias");
+    bias_hat_ = bias_hat;
+    dt_ = S(0);
+    R_ = lie::SO3<S>();
+    p_.setZero();
+    v_.setZero();
+    cov_.setZero();
+    J_.setZero();
+    steps_ = 0;
+  }
+
+  /// One step: the readings held for dt seconds. Throws rayslam::Error for non-finite readings or dt ≤ 0.
+  void integrate(const Vec3& gyro, const Vec3& accel, S dt) {
+    RAYSLAM_CHECK(sm::isfinite(dt) && dt > S(0), "ImuPreintegration::integrate: dt must be finite and > 0, got " << dt);
+    RAYSLAM_CHECK(sm::all_finite(gyro) && sm::all_finite(accel),
+                  "ImuPreintegration::integrate: non-finite reading (gyro " << gyro.transpose() << ", accel "
+                                                                           << accel.transpose() << ")");
+    step(gyro, accel, dt);
+  }
+
+  /// Integrates the samples over [t_begin, t_end]: readings are linear between samples and held beyond the first and
+  /// last, the ends are knots beside the samples strictly inside (ImuIntegration says how a step's reading is
+  /// formed). Samples must be strictly increasing in time and finite; t_end > t_begin (else rayslam::Error, naming
+  /// the sample). Returns data_gap (no samples, or two knots further apart than max_gap with no sample between, or
+  /// an end further than max_gap from every sample) or saturated (a used sample at its sensor's range); on any
+  /// status but ok the deltas are left as they were.
+  Status integrate(const ImuSample<S>* samples, std::size_t n, double t_begin, double t_end,
+                   const ImuIntervalOptions& opt = {}) {
+    RAYSLAM_CHECK(std::isfinite(t_begin) && std::isfinite(t_end) && t_end > t_begin,
+                  "ImuPreintegration::integrate: need finite t_begin < t_end, got [" << t_begin << ", " << t_end
+                                                                                      << "]");
+    RAYSLAM_CHECK(opt.max_gap > 0.0 && opt.gyro_range > 0.0 && opt.accel_range > 0.0,
+                  "ImuPreintegration::integrate: max_gap and the sensor ranges must be > 0");
+    RAYSLAM_CHECK(n == 0 || samples, "ImuPreintegration::integrate: null samples");
+    for (std::size_t k = 0; k < n; ++k) {
+      const ImuSample<S>& s = samples[k];
+      RAYSLAM_CHECK(std::isfinite(s.t) && sm::all_finite(s.gyro) && sm::all_finite(s.accel),
+                    "ImuPreintegration::integrate: IMU sample " << k << " (t = " << s.t << ") is not finite");
+      RAYSLAM_CHECK(k == 0 || s.t > samples[k - 1].t,
+                    "ImuPreintegration::integrate: IMU sample " << k << " at t = " << s.t
+                                                                << " is not after sample " << k - 1 << " at t = "
+                                                                << samples[k - 1].t << " (non-monotonic or duplicated)");
+    }
+    if (n == 0) return Status::data_gap;
+    // The samples that shape the readings on [t_begin, t_end]: from the last at or before t_begin to the first at
+    // or after t_end.
+    std::size_t lo = 0, hi = n - 1;
+    while (lo + 1 < n && samples[lo + 1].t <= t_begin) ++lo;
+    while (hi > 0 && samples[hi - 1].t >= t_end) --hi;
+    if (samples[lo].t > t_begin && samples[lo].t - t_begin > opt.max_gap) return Status::data_gap;
+    if (samples[hi].t < t_end && t_end - samples[hi].t > opt.max_gap) return Status::data_gap;
+    for (std::size_t k = lo; k < hi; ++k)
+      if (samples[k + 1].t - samples[k].t > opt.max_gap) return Status::data_gap;
+    for (std::size_t k = lo; k <= hi; ++k)
+      if (samples[k].gyro.cwiseAbs().maxCoeff() >= S(opt.gyro_range) ||
+          samples[k].accel.cwiseAbs().maxCoeff() >= S(opt.accel_range))
+        return Status::saturated;
+
+    auto reading = [&](double t, Vec3& g, Vec3& a) {  // linear between samples, held outside them
+      if (t <= samples[lo].t) {
+        g = samples[lo].gyro, a = samples[lo].accel;
+        return;
+      }
+      std::size_t k = lo;
+      while (k < hi && samples[k + 1].t < t) ++k;
+      if (k == hi) {
+        g = samples[hi].gyro, a = samples[hi].accel;
+        return;
+      }
+      const S u = S((t - samples[k].t) / (samples[k + 1].t - samples[k].t));
+      g = samples[k].gyro + u * (samples[k + 1].gyro - samples[k].gyro);
+      a = samples[k].accel + u * (samples[k + 1].accel - samples[k].accel);
+    };
+    ImuPreintegration next = *this;
+    double t0 = t_begin;
+    Vec3 g0, a0;
+    reading(t0, g0, a0);
+    std::size_t k = lo;
+    while (k <= hi && samples[k].t <= t_begin) ++k;
+    while (t0 < t_end) {
+      const bool inner = k <= hi && samples[k].t < t_end;
+      const double t1 = inner ? samples[k].t : t_end;
+      Vec3 g1, a1;
+      if (inner) {
+        g1 = samples[k].gyro, a1 = samples[k].accel;
+        ++k;
+      } else {
+        reading(t1, g1, a1);
+      }
+      if (opt.integration == ImuIntegration::euler)
+        next.step(g0, a0, S(t1 - t0));
+      else
+        next.step(S(0.5) * (g0 + g1), S(0.5) * (a0 + a1), S(t1 - t0));
+      t0 = t1, g0 = g1, a0 = a1;
+    }
+    *this = next;
+    return Status::ok;
+  }
+  Status integrate(const std::vector<ImuSample<S>>& samples, double t_begin, double t_end,
+                   const ImuIntervalOptions& opt = {}) {
+    return integrate(samples.data(), samples.size(), t_begin, t_end, opt);
+  }
+
+  /// One step without the argument checks (device-callable; the readings must be finite and dt > 0).
+  RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt) {
+    const Vec3 a = accel - bias_hat_.accel;
+    const Vec3 w = gyro - bias_hat_.gyro;
+    Mat3 Jr;
+    const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(w * dt, &Jr);
+    const Mat3 E = dR.matrix();
+    const Mat3 R = R_.matrix();
+    const Vec3 Ra = R * a;
+    const Mat3 M = R * lie::details::hat3(a);  // ΔR a^
+    const S h = S(0.5) * dt * dt;
+    // x ← A x for the columns of X (rows [θ, p, v]); the p and v rows use the old θ rows.
+    auto apply_A = [&](auto& X) {
+      const auto Xt = X.template topRows<3>().eval();
+      X.template middleRows<3>(3) += dt * X.template bottomRows<3>() - h * (M * Xt);
+      X.template bottomRows<3>() -= dt * (M * Xt);
+      X.template topRows<3>() = E.transpose() * Xt;
+    };
+    apply_A(J_);
+    J_.template block<3, 3>(3, 0) -= h * R;   // −B, the accelerometer-bias columns
+    J_.template block<3, 3>(6, 0) -= dt * R;
+    J_.template block<3, 3>(0, 3) -= dt * Jr;  // −C, the gyroscope-bias columns
+    apply_A(cov_);
+    cov_.transposeInPlace();
+    apply_A(cov_);  // A (A Σ)ᵀ = A Σ Aᵀ for symmetric Σ
+    // (σ²/δt)·B Bᵀ with ΔR ΔRᵀ = I, and (σ²/δt)·C Cᵀ, written as σ²·δt·(…) so a tiny δt cannot overflow.
+    const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
+    const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
+    cov_.template block<3, 3>(0, 0) += qg * (Jr * Jr.transpose());
+    cov_.template block<3, 3>(3, 3).diagonal().array() += qa * S(0.25) * dt * dt;
+    cov_.template block<3, 3>(3, 6).diagonal().array() += qa * S(0.5) * dt;
+    cov_.template block<3, 3>(6, 3).diagonal().array() += qa * S(0.5) * dt;
+    cov_.template block<3, 3>(6, 6).diagonal().array() += qa;
+    cov_ = (S(0.5) * (cov_ + cov_.transpose())).eval();
+    // The means (eq. 35).
+    p_ += dt * v_ + h * Ra;
+    v_ += dt * Ra;
+    R_ = R_.compose(dR);
+    if ((++steps_ & 63) == 0) R_.normalize();
+    dt_ += dt;
+  }
+
+  /// The deltas corrected to first order for the bias b (eq. 44). J_delta_b (optional) is their Jacobian with
+  /// respect to b, rows [θ, p, v] with the rotation row a left perturbation of ΔR(b) (the library's convention),
+  /// columns [accel, gyro].
+  RAYSLAM_HD ImuDelta<S> corrected(const ImuBias<S>& b, Mat96* J_delta_b = nullptr) const {
+    const Vec3 dba = b.accel - bias_hat_.accel, dbg = b.gyro - bias_hat_.gyro;
+    ImuDelta<S> d;
+    Mat3 Jr;
+    const Mat3 Jtg = J_.template block<3, 3>(0, 3);
+    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Jtg * dbg, &Jr));
+    d.p = p_ + J_.template block<3, 3>(3, 0) * dba + J_.template block<3, 3>(3, 3) * dbg;
+    d.v = v_ + J_.template block<3, 3>(6, 0) * dba + J_.template block<3, 3>(6, 3) * dbg;
+    d.dt = dt_;
+    if (J_delta_b) {
+      *J_delta_b = J_;
+      // ΔR(b + ε) = ΔR(b)·Exp(J_r J_θ,bg ε) = Exp(ΔR(b) J_r J_θ,bg ε)·ΔR(b).
+      J_delta_b->template block<3, 3>(0, 3) = d.R.matrix() * Jr * Jtg;
+    }
+    return d;
+  }
+
+  /// The state at the second keyframe that the deltas predict from x_i for bias b and world gravity g (eq. 38).
+  RAYSLAM_HD NavState<S> predict(const NavState<S>& x_i, const ImuBias<S>& b, const Vec3& gravity) const {
+    const ImuDelta<S> d = corrected(b);
+    const Mat3 Ri = x_i.pose.rotation_matrix();
+    const Vec3 pi = x_i.pose.translation();
+    NavState<S> x_j;
+    x_j.pose = lie::SE3<S>(x_i.pose.so3().compose(d.R), pi + d.dt * x_i.velocity + S(0.5) * d.dt * d.dt * gravity +
+                                                            Ri * d.p);
+    x_j.velocity = x_i.velocity + d.dt * gravity + Ri * d.v;
+    return x_j;
+  }
+
+  RAYSLAM_HD S dt() const { return dt_; }
+  RAYSLAM_HD int steps() const { return steps_; }
+  RAYSLAM_HD const lie::SO3<S>& delta_R() const { return R_; }
+  RAYSLAM_HD const Vec3& delta_p() const { return p_; }
+  RAYSLAM_HD const Vec3& delta_v() const { return v_; }
+  /// Covariance of the deltas' error [δθ, δp, δv] (9×9).
+  RAYSLAM_HD const Mat9& covariance() const { return cov_; }
+  /// ∂[θ, p, v]/∂[b_a, b_g] at the integration bias (the θ row a right perturbation of ΔR, as in eq. 44).
+  RAYSLAM_HD const Mat96& bias_jacobian() const { return J_; }
+  RAYSLAM_HD const ImuBias<S>& bias_hat() const { return bias_hat_; }
+  const ImuNoise& noise() const { return noise_; }
+
+ private:
+  ImuNoise noise_;
+  ImuBias<S> bias_hat_;
+  S dt_ = S(0);
+  lie::SO3<S> R_;
+  Vec3 p_ = Vec3::Zero();
+  Vec3 v_ = Vec3::Zero();
+  Mat9 cov_ = Mat9::Zero();
+  Mat96 J_ = Mat96::Zero();
+  int steps_ = 0;
+};
+
+}  // namespace inertial
+}  // namespace rayslam
