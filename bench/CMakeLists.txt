@@ -3,6 +3,9 @@ add_executable(bench_frontend bench_frontend.cpp)
 target_link_libraries(bench_frontend PRIVATE rayslam::rayslam benchmark::benchmark)
 target_include_directories(bench_frontend PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 set_target_properties(bench_frontend PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+add_executable(bench_inertial bench_inertial.cpp)
+target_link_libraries(bench_inertial PRIVATE rayslam::rayslam benchmark::benchmark)
+set_target_properties(bench_inertial PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 if(Ceres_FOUND)  # found by the top-level CMakeLists, before CHOLMOD
   add_executable(bench_pose_graph bench_pose_graph.cpp)

@@ -76,7 +76,17 @@ rayslam_add_test(test_bundle_map ba/test_bundle_map.cpp)
 rayslam_add_test(test_bal io/test_bal.cpp)
 rayslam_add_test(test_bundler io/test_bundler.cpp)
 rayslam_add_test(test_bal_bundle ba/test_bal_bundle.cpp)
-rayslam_add_test(test_preintegration inertial/test_preintegration.cpp)
+rayslam_add_test(test_preintegration inertial/test_preintegration.cpp inertial/test_imu_factor.cpp)
+# Cross-check against GTSAM's preintegration and ImuFactor (test-only peer, Python; skipped without the wheel).
+add_executable(imu_preintegrate inertial/imu_preintegrate.cpp)
+target_link_libraries(imu_preintegrate PRIVATE rayslam::rayslam)
+if(RAYSLAM_TEST_PYTHON)
+  set(RAYSLAM_IMU_CROSSCHECK "inertial: preintegration, covariance, bias Jacobians and IMU factor equal GTSAM's to 1e-9")
+  add_test(NAME "${RAYSLAM_IMU_CROSSCHECK}"
+           COMMAND ${RAYSLAM_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/inertial/gtsam_imu_crosscheck.py
+                   $<TARGET_FILE:imu_preintegrate>)
+  set_tests_properties("${RAYSLAM_IMU_CROSSCHECK}" PROPERTIES SKIP_RETURN_CODE 77)
+endif()
 # Bundle adjustment against Ceres (a test-only peer: Ceres is never a dependency of the library).
 if(Ceres_FOUND)
   rayslam_add_test(test_ba_ceres ba/test_ba_ceres.cpp)

@@ -40,7 +40,7 @@ RAYSLAM_HD inline Eigen::Matrix<S, 9, 1> imu_residual(const ImuPreintegration<S>
                                                      const ImuFactorJacobians<S>& J = {}) {
   using Vec3 = Eigen::Matrix<S, 3, 1>;
   using Mat3 = Eigen::Matrix<S, 3, 3>;
-  Eigen::Matrix<S, 9, 6> J_delta_b;
+  Eigen::Matrix<S, 9, 6> J_delta_b = Eigen::Matrix<S, 9, 6>::Zero();
   const ImuDelta<S> d = pre.corrected(b_i, J.J_r_bi ? &J_delta_b : nullptr);
   const S T = d.dt;
   const Mat3 Ri = x_i.pose.rotation_matrix(), Rj = x_j.pose.rotation_matrix();

@@ -84,6 +84,15 @@ RAYSLAM_HD inline lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1
   *Jr = Eigen::Matrix<S, 3, 3>::Identity() - b * P + c * (P * P);
   return lie::SO3<S>::from_params_unchecked(hs * phi.x(), hs * phi.y(), hs * phi.z(), ch);
 }
+/// A·B for 3×3 matrices, written out so that it inlines (Eigen's product kernel is an out-of-line call at -O3 here,
+/// and the step is a dozen of them).
+template <class S>
+RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> mul3(const Eigen::Matrix<S, 3, 3>& A, const Eigen::Matrix<S, 3, 3>& B) {
+  Eigen::Matrix<S, 3, 3> C;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) C(i, j) = A(i, 0) * B(0, j) + A(i, 1) * B(1, j) + A(i, 2) * B(2, j);
+  return C;
+}
 }  // namespace detail
 
 /// Preintegrated IMU measurements between two keyframes, with their covariance and bias Jacobians.
@@ -210,38 +219,63 @@ class ImuPreintegration {
 
   /// One step without the argument checks (device-callable; the readings must be finite and dt > 0).
   RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt) {
+    const auto mul = [](const Mat3& A, const Mat3& B) { return detail::mul3<S>(A, B); };
     const Vec3 a = accel - bias_hat_.accel;
     const Vec3 w = gyro - bias_hat_.gyro;
     Mat3 Jr;
     const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(w * dt, &Jr);
-    const Mat3 E = dR.matrix();
+    const Mat3 E = dR.matrix(), Et = E.transpose();
     const Mat3 R = R_.matrix();
     const Vec3 Ra = R * a;
-    const Mat3 M = R * lie::details::hat3(a);  // ΔR a^
+    const Mat3 M = mul(R, lie::details::hat3(a));  // ΔR a^
     const S h = S(0.5) * dt * dt;
-    // x ← A x for the columns of X (rows [θ, p, v]); the p and v rows use the old θ rows.
-    auto apply_A = [&](auto& X) {
-      const auto Xt = X.template topRows<3>().eval();
-      X.template middleRows<3>(3) += dt * X.template bottomRows<3>() - h * (M * Xt);
-      X.template bottomRows<3>() -= dt * (M * Xt);
-      X.template topRows<3>() = E.transpose() * Xt;
-    };
-    apply_A(J_);
-    J_.template block<3, 3>(3, 0) -= h * R;   // −B, the accelerometer-bias columns
-    J_.template block<3, 3>(6, 0) -= dt * R;
-    J_.template block<3, 3>(0, 3) -= dt * Jr;  // −C, the gyroscope-bias columns
-    apply_A(cov_);
-    cov_.transposeInPlace();
-    apply_A(cov_);  // A (A Σ)ᵀ = A Σ Aᵀ for symmetric Σ
-    // (σ²/δt)·B Bᵀ with ΔR ΔRᵀ = I, and (σ²/δt)·C Cᵀ, written as σ²·δt·(…) so a tiny δt cannot overflow.
-    const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
-    const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
-    cov_.template block<3, 3>(0, 0) += qg * (Jr * Jr.transpose());
-    cov_.template block<3, 3>(3, 3).diagonal().array() += qa * S(0.25) * dt * dt;
-    cov_.template block<3, 3>(3, 6).diagonal().array() += qa * S(0.5) * dt;
-    cov_.template block<3, 3>(6, 3).diagonal().array() += qa * S(0.5) * dt;
-    cov_.template block<3, 3>(6, 6).diagonal().array() += qa;
-    cov_ = (S(0.5) * (cov_ + cov_.transpose())).eval();
+    // J ← A J − [B, C]; the accelerometer columns have no θ rows. The p and v rows use the old θ rows.
+    {
+      const Mat3 Jtg = J_.template block<3, 3>(0, 3);
+      const Mat3 MJ = mul(M, Jtg);
+      J_.template block<3, 3>(3, 0) += dt * J_.template block<3, 3>(6, 0) - h * R;
+      J_.template block<3, 3>(6, 0) -= dt * R;
+      J_.template block<3, 3>(3, 3) += dt * J_.template block<3, 3>(6, 3) - h * MJ;
+      J_.template block<3, 3>(6, 3) -= dt * MJ;
+      J_.template block<3, 3>(0, 3) = mul(Et, Jtg) - dt * Jr;
+    }
+    // Σ ← A Σ Aᵀ on the 3×3 blocks of the upper triangle: Y = A Σ, then Σ' = Y Aᵀ.
+    {
+      const Mat3 Ptt = cov_.template block<3, 3>(0, 0), Ptp = cov_.template block<3, 3>(0, 3),
+                 Ptv = cov_.template block<3, 3>(0, 6), Ppp = cov_.template block<3, 3>(3, 3),
+                 Ppv = cov_.template block<3, 3>(3, 6), Pvv = cov_.template block<3, 3>(6, 6);
+      const Mat3 MPtt = mul(M, Ptt), MPtp = mul(M, Ptp), MPtv = mul(M, Ptv);
+      const Mat3 Ytt = mul(Et, Ptt), Ytp = mul(Et, Ptp), Ytv = mul(Et, Ptv);
+      const Mat3 Ypt = Ptp.transpose() + dt * Ptv.transpose() - h * MPtt;
+      const Mat3 Ypp = Ppp + dt * Ppv.transpose() - h * MPtp;
+      const Mat3 Ypv = Ppv + dt * Pvv - h * MPtv;
+      const Mat3 Yvt = Ptv.transpose() - dt * MPtt;
+      const Mat3 Yvv = Pvv - dt * MPtv;
+      const Mat3 Mt = M.transpose();
+      const Mat3 YttMt = mul(Ytt, Mt);
+      Mat3 Ntt = mul(Ytt, E), Ntp = Ytp + dt * Ytv - h * YttMt, Ntv = Ytv - dt * YttMt;
+      const Mat3 YptMt = mul(Ypt, Mt);
+      Mat3 Npp = Ypp + dt * Ypv - h * YptMt, Npv = Ypv - dt * YptMt;
+      Mat3 Nvv = Yvv - dt * mul(Yvt, Mt);
+      // (σ²/δt)·B Bᵀ with ΔR ΔRᵀ = I, and (σ²/δt)·C Cᵀ, written as σ²·δt·(…) so a tiny δt cannot overflow.
+      const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
+      const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
+      Ntt += qg * mul(Jr, Mat3(Jr.transpose()));
+      Npp.diagonal().array() += qa * S(0.25) * dt * dt;
+      Npv.diagonal().array() += qa * S(0.5) * dt;
+      Nvv.diagonal().array() += qa;
+      const Mat3 Stt = S(0.5) * (Ntt + Ntt.transpose()), Spp = S(0.5) * (Npp + Npp.transpose()),
+                 Svv = S(0.5) * (Nvv + Nvv.transpose());
+      cov_.template block<3, 3>(0, 0) = Stt;
+      cov_.template block<3, 3>(0, 3) = Ntp;
+      cov_.template block<3, 3>(0, 6) = Ntv;
+      cov_.template block<3, 3>(3, 3) = Spp;
+      cov_.template block<3, 3>(3, 6) = Npv;
+      cov_.template block<3, 3>(6, 6) = Svv;
+      cov_.template block<3, 3>(3, 0) = Ntp.transpose();
+      cov_.template block<3, 3>(6, 0) = Ntv.transpose();
+      cov_.template block<3, 3>(6, 3) = Npv.transpose();
+    }
     // The means (eq. 35).
     p_ += dt * v_ + h * Ra;
     v_ += dt * Ra;
