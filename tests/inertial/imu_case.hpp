@@ -6,16 +6,18 @@
 
 #include <Eigen/Core>
 
-#include "rayslam/inertial/imu_types.hpp"
+#include "rayslam/inertial/preintegration.hpp"
 
 namespace rayslam_test {
 namespace imu {
 
-/// Readings held for dt[k] each: rates of about 1 rad/s, specific force about gravity plus 3 m/s².
+/// Readings for steps of dt[k] each (euler or midpoint): rates of about 1 rad/s, specific force about gravity plus
+/// 3 m/s².
 template <class S>
 struct Steps {
   std::vector<Eigen::Matrix<S, 3, 1>> gyro, accel;
   std::vector<S> dt;
+  rayslam::inertial::ImuIntegration mode = rayslam::inertial::ImuIntegration::euler;
 };
 
 template <class S>
@@ -24,6 +26,7 @@ Steps<S> random_steps(std::mt19937_64& rng, int min_steps, int max_steps) {
   std::uniform_real_distribution<double> u(0.002, 0.02);
   const int n = min_steps + int(rng() % std::uint64_t(max_steps - min_steps + 1));
   Steps<S> st;
+  st.mode = rng() % 2 ? rayslam::inertial::ImuIntegration::midpoint : rayslam::inertial::ImuIntegration::euler;
   for (int k = 0; k < n; ++k) {
     st.gyro.emplace_back(S(g(rng)), S(g(rng)), S(g(rng)));
     st.accel.emplace_back(S(3 * g(rng)), S(3 * g(rng)), S(9.81 + 3 * g(rng)));

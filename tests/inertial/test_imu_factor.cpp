@@ -38,7 +38,7 @@ template <class S>
 ImuPreintegration<S> random_preintegration(std::mt19937_64& rng, const ImuBias<S>& bias) {
   const Steps<S> st = random_steps<S>(rng, 2, 30);
   ImuPreintegration<S> pre(test_noise(), bias);
-  for (std::size_t k = 0; k < st.dt.size(); ++k) pre.integrate(st.gyro[k], st.accel[k], st.dt[k]);
+  for (std::size_t k = 0; k < st.dt.size(); ++k) pre.integrate(st.gyro[k], st.accel[k], st.dt[k], st.mode);
   return pre;
 }
 

@@ -30,7 +30,7 @@ using Vec9 = Eigen::Matrix<S, 9, 1>;
 template <class S>
 ImuPreintegration<S> integrate_steps(const Steps<S>& st, const ImuBias<S>& bias) {
   ImuPreintegration<S> pre(test_noise(), bias);
-  for (std::size_t k = 0; k < st.dt.size(); ++k) pre.integrate(st.gyro[k], st.accel[k], st.dt[k]);
+  for (std::size_t k = 0; k < st.dt.size(); ++k) pre.integrate(st.gyro[k], st.accel[k], st.dt[k], st.mode);
   return pre;
 }
 
@@ -81,7 +81,7 @@ TEST_CASE_TEMPLATE("preintegration: the bias Jacobians equal central differences
                    }
                    const double scale = std::max(1.0, double(pre.bias_jacobian().cwiseAbs().maxCoeff()));
                    return Trial{double(relative((num - pre.bias_jacobian()).eval(), scale)),
-                                tol<S>(1e-7, 1e-3), "steps " + std::to_string(st.dt.size())};
+                                tol<S>(1e-7, 1e-3), "steps " + std::to_string(st.dt.size()) + (st.mode == ImuIntegration::midpoint ? " midpoint" : " euler")};
                  });
 }
 
@@ -115,7 +115,7 @@ TEST_CASE_TEMPLATE("preintegration: the covariance is the sum of the readings' n
                    }
                    const double scale = double(pre.covariance().cwiseAbs().maxCoeff());
                    return Trial{double(relative((cov - pre.covariance()).eval(), scale)), tol<S>(1e-7, 3e-3),
-                                "steps " + std::to_string(st.dt.size())};
+                                "steps " + std::to_string(st.dt.size()) + (st.mode == ImuIntegration::midpoint ? " midpoint" : " euler")};
                  });
 }
 

@@ -13,7 +13,11 @@
 /// then corrects the deltas to first order without re-integration (eq. 44):
 ///   ΔR(b) = ΔR·Exp(J_θ,bg δb_g),   Δp(b) = Δp + J_p,b δb,   Δv(b) = Δv + J_v,b δb.
 ///
-/// GTSAM's ManifoldPreintegration integrates the same means; it keeps the covariance of the position and velocity
+/// Midpoint steps (ImuIntegration::midpoint) take the reading at the step's middle and rotate it by the rotation
+/// there, ΔR·E_m with E_m = Exp(½ω δt) (second order in δt for a turning body): a becomes E_m a in A and in the means,
+/// B gains the factor E_m, and C gains position and velocity rows −(¼δt³, ½δt²)·ΔR E_m a^ J_r(½ω δt).
+///
+/// GTSAM's ManifoldPreintegration integrates the same means (euler steps); it keeps the covariance of the position and velocity
 /// rows in the frame of ΔR instead of the first keyframe's, Σ_gtsam = D Σ Dᵀ with D = diag(I, ΔRᵀ, ΔRᵀ).
 #include <algorithm>
 #include <cstddef>
@@ -35,7 +39,7 @@ namespace inertial {
 /// How an interval's samples become per-step measurements.
 enum class ImuIntegration {
   euler,     ///< zero-order hold: a sample's reading holds until the next sample (GTSAM's integrateMeasurement)
-  midpoint,  ///< each step uses the reading at its middle, the mean of its two ends (second order in δt)
+  midpoint,  ///< each step uses the reading at its middle (the mean of its two ends) at the rotation there
 };
 
 struct ImuIntervalOptions {
@@ -125,13 +129,14 @@ class ImuPreintegration {
     steps_ = 0;
   }
 
-  /// One step: the readings held for dt seconds. Throws rayslam::Error for non-finite readings or dt ≤ 0.
-  void integrate(const Vec3& gyro, const Vec3& accel, S dt) {
+  /// One step of dt seconds: euler holds the readings over it, midpoint takes them as the readings at its middle.
+  /// Throws rayslam::Error for non-finite readings or dt ≤ 0.
+  void integrate(const Vec3& gyro, const Vec3& accel, S dt, ImuIntegration mode = ImuIntegration::euler) {
     RAYSLAM_CHECK(sm::isfinite(dt) && dt > S(0), "ImuPreintegration::integrate: dt must be finite and > 0, got " << dt);
     RAYSLAM_CHECK(sm::all_finite(gyro) && sm::all_finite(accel),
                   "ImuPreintegration::integrate: non-finite reading (gyro " << gyro.transpose() << ", accel "
                                                                            << accel.transpose() << ")");
-    step(gyro, accel, dt);
+    step(gyro, accel, dt, mode);
   }
 
   /// Integrates the samples over [t_begin, t_end]: readings are linear between samples and held beyond the first and
@@ -204,9 +209,9 @@ class ImuPreintegration {
         reading(t1, g1, a1);
       }
       if (opt.integration == ImuIntegration::euler)
-        next.step(g0, a0, S(t1 - t0));
+        next.step(g0, a0, S(t1 - t0), ImuIntegration::euler);
       else
-        next.step(S(0.5) * (g0 + g1), S(0.5) * (a0 + a1), S(t1 - t0));
+        next.step(S(0.5) * (g0 + g1), S(0.5) * (a0 + a1), S(t1 - t0), ImuIntegration::midpoint);
       t0 = t1, g0 = g1, a0 = a1;
     }
     *this = next;
@@ -218,7 +223,7 @@ class ImuPreintegration {
   }
 
   /// One step without the argument checks (device-callable; the readings must be finite and dt > 0).
-  RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt) {
+  RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt, ImuIntegration mode) {
     const auto mul = [](const Mat3& A, const Mat3& B) { return detail::mul3<S>(A, B); };
     const Vec3 a = accel - bias_hat_.accel;
     const Vec3 w = gyro - bias_hat_.gyro;
@@ -226,17 +231,27 @@ class ImuPreintegration {
     const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(w * dt, &Jr);
     const Mat3 E = dR.matrix(), Et = E.transpose();
     const Mat3 R = R_.matrix();
-    const Vec3 Ra = R * a;
-    const Mat3 M = mul(R, lie::details::hat3(a));  // ΔR a^
+    const bool mid = mode == ImuIntegration::midpoint;
+    Mat3 Jrm = Mat3::Identity(), Em = Mat3::Identity();
+    if (mid) Em = detail::exp_and_right_jacobian<S>(S(0.5) * dt * w, &Jrm).matrix();
+    const Vec3 am = mid ? Vec3(Em * a) : a;        // the reading in the frame it acts in
+    const Vec3 Ra = R * am;
+    const Mat3 M = mul(R, lie::details::hat3(am));  // ΔR (E_m a)^ = ΔR E_m a^ E_mᵀ
+    const Mat3 RE = mid ? mul(R, Em) : R;           // B's rotation
+    const Mat3 G = mid ? mul(mul(M, Em), Jrm) : Mat3::Zero();  // ΔR E_m a^ J_r(½ω δt): the midpoint's C rows
     const S h = S(0.5) * dt * dt;
     // J ← A J − [B, C]; the accelerometer columns have no θ rows. The p and v rows use the old θ rows.
     {
       const Mat3 Jtg = J_.template block<3, 3>(0, 3);
       const Mat3 MJ = mul(M, Jtg);
-      J_.template block<3, 3>(3, 0) += dt * J_.template block<3, 3>(6, 0) - h * R;
-      J_.template block<3, 3>(6, 0) -= dt * R;
+      J_.template block<3, 3>(3, 0) += dt * J_.template block<3, 3>(6, 0) - h * RE;
+      J_.template block<3, 3>(6, 0) -= dt * RE;
       J_.template block<3, 3>(3, 3) += dt * J_.template block<3, 3>(6, 3) - h * MJ;
       J_.template block<3, 3>(6, 3) -= dt * MJ;
+      if (mid) {
+        J_.template block<3, 3>(3, 3) += S(0.5) * h * dt * G;
+        J_.template block<3, 3>(6, 3) += h * G;
+      }
       J_.template block<3, 3>(0, 3) = mul(Et, Jtg) - dt * Jr;
     }
     // Σ ← A Σ Aᵀ on the 3×3 blocks of the upper triangle: Y = A Σ, then Σ' = Y Aᵀ.
@@ -261,6 +276,15 @@ class ImuPreintegration {
       const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
       const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
       Ntt += qg * mul(Jr, Mat3(Jr.transpose()));
+      if (mid) {  // (σ²/δt) C Cᵀ = σ² δt c cᵀ with c = C/δt = [J_r; −¼δt² G; −½δt G]
+        const Mat3 cp = -S(0.5) * h * G, cv = -S(0.5) * dt * G;
+        const Mat3 cpT = cp.transpose(), cvT = cv.transpose();
+        Ntp += qg * mul(Jr, cpT);
+        Ntv += qg * mul(Jr, cvT);
+        Npp += qg * mul(cp, cpT);
+        Npv += qg * mul(cp, cvT);
+        Nvv += qg * mul(cv, cvT);
+      }
       Npp.diagonal().array() += qa * S(0.25) * dt * dt;
       Npv.diagonal().array() += qa * S(0.5) * dt;
       Nvv.diagonal().array() += qa;
