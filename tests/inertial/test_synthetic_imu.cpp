@@ -4,13 +4,12 @@
 // noisy they give whitened IMU costs with the χ²(9) mean.
 #include <doctest/doctest.h>
 
-#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "rayslam/inertial/imu_factor.hpp"
-#include "rayslam/io/trajectory.hpp"
+#include "inertial/euroc_splines.hpp"
 #include "rayslam/synth/imu.hpp"
 #include "support/property.hpp"
 
@@ -19,10 +18,6 @@ using rayslam_test::check_property;
 using rayslam_test::Trial;
 
 namespace {
-
-std::string shared_data(const std::string& rel) {
-  return std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/" + rel;
-}
 
 synth::SplineTrajectory random_spline(std::mt19937_64& rng) {
   std::normal_distribution<double> g(0, 1);
@@ -78,13 +73,7 @@ TEST_CASE("synthetic imu: the spline's derivatives equal central differences of 
 }
 
 TEST_CASE("synthetic imu: EuRoC readings preintegrate to the spline's motion, and noisy ones to a chi-square cost") {
-  for (const std::string name : {"MH_01_easy", "V1_01_easy"}) {
-    const std::string path = shared_data("trajectories/euroc/droid_slam_20hz/" + name + ".txt");
-    if (!std::ifstream(path).good()) {
-      MESSAGE(path << " not present: skipped");
-      continue;
-    }
-    const synth::SplineTrajectory tr = synth::SplineTrajectory::fit(io::read_trajectory(path), 0.1);
+  for (const auto& [name, tr] : rayslam_test::imu::euroc_splines()) {
     const inertial::ImuNoise noise = inertial::ImuNoise::adis16448();
     inertial::ImuBias<double> zero;
     // Noise-free at 200 Hz: the deltas over 0.1 s keyframe intervals against the spline's states.

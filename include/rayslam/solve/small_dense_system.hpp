@@ -3,6 +3,8 @@
 /// A linear system of N variables held dense, and its Cholesky solver: what the driver (nonlinear_solver.hpp) needs
 /// for the small problems of multi-view geometry (a landmark's 3 coordinates, a pose's 6, a similarity's 7), where a
 /// sparse matrix would cost more than the solve. The same damping and H·v as block_sparse.hpp's system.
+/// N = Eigen::Dynamic holds a size chosen at run time (resize(n) in the problem's structure()), for small problems of
+/// varying size such as a visual–inertial alignment over a handful of keyframes.
 #include <algorithm>
 
 #include <Eigen/Cholesky>
@@ -20,7 +22,15 @@ class SmallDenseSystem {
   using Vector = Eigen::Matrix<double, N, 1>;
   static constexpr int size = N;
 
-  SmallDenseSystem() : g_(Eigen::VectorXd::Zero(N)) { H_.setZero(); }
+  SmallDenseSystem() { resize(N == Eigen::Dynamic ? 0 : N); }
+  explicit SmallDenseSystem(int n) { resize(n); }
+
+  /// Sets the size (fixed-size systems only to N) and zeroes H and g.
+  void resize(int n) {
+    RAYSLAM_CHECK(n >= 0 && (N == Eigen::Dynamic || n == N), "SmallDenseSystem: size " << n << " for N = " << N);
+    H_ = Matrix::Zero(n, n);
+    g_ = Eigen::VectorXd::Zero(n);
+  }
 
   void clear() {
     H_.setZero();
@@ -34,14 +44,14 @@ class SmallDenseSystem {
     g_.noalias() += wJt * r;
   }
 
-  int dim() const { return N; }
+  int dim() const { return int(g_.size()); }
   const Eigen::VectorXd& g() const { return g_; }
   const Matrix& H() const { return H_; }
   int offset(int variable) const { return variable == 0 ? 0 : -1; }
 
   Eigen::VectorXd damp(double lambda, double floor = 1e-6) {
     Eigen::VectorXd old = H_.diagonal();
-    for (int k = 0; k < N; ++k) H_(k, k) += lambda * std::max(H_(k, k), floor);
+    for (int k = 0; k < dim(); ++k) H_(k, k) += lambda * std::max(H_(k, k), floor);
     return old;
   }
   void undo_damping(const Eigen::VectorXd& old) { H_.diagonal() = old; }
