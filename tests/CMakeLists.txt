@@ -77,7 +77,7 @@ rayslam_add_test(test_bal io/test_bal.cpp)
 rayslam_add_test(test_bundler io/test_bundler.cpp)
 rayslam_add_test(test_bal_bundle ba/test_bal_bundle.cpp)
 rayslam_add_test(test_inertial inertial/test_preintegration.cpp inertial/test_imu_factor.cpp inertial/test_synthetic_imu.cpp
-               inertial/test_vi_alignment.cpp)
+               inertial/test_vi_alignment.cpp inertial/test_vi_smoother.cpp)
 # Cross-check against GTSAM's preintegration and ImuFactor (test-only peer, Python; skipped without the wheel).
 add_executable(imu_preintegrate inertial/imu_preintegrate.cpp)
 target_link_libraries(imu_preintegrate PRIVATE rayslam::rayslam)

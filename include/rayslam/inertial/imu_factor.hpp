@@ -13,7 +13,10 @@
 ///
 /// GTSAM's ImuFactor (ImuFactorErrorMode::Legacy) returns e = −diag(I, R_jᵀR_i, R_jᵀR_i)·r, the same error in the
 /// frame of the second state with the opposite sign.
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
+
+#include "rayslam/core/error.hpp"
 
 #include "rayslam/core/hd.hpp"
 #include "rayslam/inertial/imu_types.hpp"
@@ -92,6 +95,22 @@ RAYSLAM_HD inline Eigen::Matrix<S, 9, 1> imu_residual(const ImuPreintegration<S>
         -lie::SO3<S>::left_jacobian_inverse(rt) * d.R.matrix().transpose() * J_delta_b.template topRows<3>();
   }
   return r;
+}
+
+/// W = L⁻¹ with Σ = L Lᵀ the preintegrated covariance, so that ‖W r‖² = rᵀ Σ⁻¹ r (host). One step alone leaves Σ
+/// singular in position and velocity (one noise drives both); a floor of 1e-12 of Σ's largest diagonal entry then
+/// makes it definite. Throws rayslam::Error for a non-finite or empty Σ (no readings integrated).
+inline Eigen::Matrix<double, 9, 9> imu_whitener(const ImuPreintegration<double>& pre) {
+  Eigen::Matrix<double, 9, 9> S = pre.covariance();
+  const double top = S.diagonal().maxCoeff();
+  RAYSLAM_CHECK(S.allFinite() && top > 0, "imu_whitener: the preintegrated covariance is empty or not finite");
+  Eigen::LLT<Eigen::Matrix<double, 9, 9>> llt(S);
+  if (llt.info() != Eigen::Success) {
+    S.diagonal().array() += 1e-12 * top;
+    llt.compute(S);
+    RAYSLAM_CHECK(llt.info() == Eigen::Success, "imu_whitener: the preintegrated covariance is not positive definite");
+  }
+  return llt.matrixL().solve(Eigen::Matrix<double, 9, 9>::Identity());
 }
 
 /// The bias random walk between keyframes: r = b_j − b_i ([accel, gyro]), covariance

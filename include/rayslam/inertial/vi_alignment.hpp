@@ -123,13 +123,7 @@ class ViAlignmentProblem {
     o_ba_ = o_g_ + 2;
     o_bg_ = o_ba_ + (opt.estimate_accel_bias ? 3 : 0);
     dim_ = o_bg_ + 3;
-    for (const auto& p : in.imu) {
-      // Whitening: LᵀL = Σ⁻¹ from Σ = L_Σ L_Σᵀ, so ‖L_Σ⁻¹ r‖² = rᵀΣ⁻¹r.
-      Eigen::LLT<Eigen::Matrix<double, 9, 9>> llt(p.covariance());
-      RAYSLAM_CHECK(llt.info() == Eigen::Success, "align_visual_inertial: a preintegration's covariance is not "
-                                                  "positive definite (no readings integrated?)");
-      whiten_.push_back(llt.matrixL().solve(Eigen::Matrix<double, 9, 9>::Identity()));
-    }
+    for (const auto& p : in.imu) whiten_.push_back(imu_whitener(p));
   }
 
   int dim() const { return dim_; }
