@@ -26,35 +26,12 @@
 #include "rayslam/io/json.hpp"
 #include "rayslam/io/trajectory.hpp"
 #include "rayslam/io/tum.hpp"
+#include "rayslam/synth/euroc_rig.hpp"
 #include "rayslam/synth/landmarks.hpp"
 #include "rayslam/synth/scene.hpp"
 
 using namespace rayslam;
 using Cam = camera::RadialTangential<double>;
-
-namespace {
-
-/// EuRoC's stereo rig (MAV sensor.yaml of cam0 and cam1: intrinsics, radial-tangential distortion, T_BS).
-std::vector<synth::RigCamera<Cam>> euroc_rig() {
-  Eigen::Matrix4d T0, T1;
-  T0 << 0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975, 0.999557249008, 0.0149672133247,
-      0.025715529948, -0.064676986768, -0.0257744366974, 0.00375618835797, 0.999660727178, 0.00981073058949, 0, 0, 0,
-      1;
-  T1 << 0.0125552670891, -0.999755099723, 0.0182237714554, -0.0198435579556, 0.999598781151, 0.0130119051815,
-      0.0251588363115, 0.0453689425024, -0.0253898008918, 0.0179005838253, 0.999517347078, 0.00786212447038, 0, 0, 0,
-      1;
-  auto pose = [](const Eigen::Matrix4d& T) {
-    return lie::SE3d(lie::SO3d::from_matrix(T.topLeftCorner<3, 3>()), T.topRightCorner<3, 1>());
-  };
-  return {{Cam::make(458.654, 457.296, 367.215, 248.375, -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0, 752,
-                     480),
-           pose(T0)},
-          {Cam::make(457.587, 456.134, 379.999, 255.238, -0.28368365, 0.07451284, -0.00010473, -3.55590700e-05, 0, 752,
-                     480),
-           pose(T1)}};
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   try {
@@ -93,7 +70,7 @@ int main(int argc, char** argv) {
     for (const auto& p : gt) T_WB_true.push_back(p.T_WC), centres.push_back(p.T_WC.translation());
 
     // The world: a furnished room around the path, landmarks on it, every visible observation (noisy, some outliers).
-    const auto rig = euroc_rig();
+    const auto rig = synth::euroc_rig();
     const synth::Scene scene = synth::Scene::around(centres, std::uint64_t(seed), 2.5);
     const synth::Landmarks lm = synth::sample_landmarks(scene, T_WB_true, rig, landmarks, std::uint64_t(seed) + 1);
     synth::ObservationParams op;

@@ -12,20 +12,13 @@
 
 #include "rayslam/inertial/vi_alignment.hpp"
 #include "inertial/euroc_splines.hpp"
+#include "rayslam/synth/euroc_rig.hpp"
 #include "rayslam/synth/imu.hpp"
 
 using namespace rayslam;
 using namespace rayslam::inertial;
 
 namespace {
-
-/// EuRoC's cam0 in the IMU body frame (T_BS of the dataset's cam0/sensor.yaml).
-lie::SE3d euroc_T_BC() {
-  Eigen::Matrix3d R;
-  R << 0.0148655429818, -0.999880929698, 0.00414029679422, 0.999557249008, 0.0149672133247, 0.025715529948,
-      -0.0257744366974, 0.00375618835797, 0.999660727178;
-  return lie::SE3d(lie::SO3d::from_matrix(R), Eigen::Vector3d(-0.0216401454975, -0.064676986768, 0.00981073058949));
-}
 
 const Eigen::Vector3d kGravity(0, 0, -9.81);
 
@@ -51,7 +44,7 @@ Case make_case(const synth::SplineTrajectory& tr, double t0, double span, double
   c.bias0.gyro = Eigen::Vector3d(0.003, -0.002, 0.004);
   const ImuNoise noise = ImuNoise::adis16448();
   const auto samples = synth::imu_samples(tr, 200.0, noise, c.bias0, kGravity, seed);
-  const lie::SE3d T_BC = euroc_T_BC();
+  const lie::SE3d T_BC = synth::euroc_T_BC(0);
   c.in.T_CB = T_BC.inverse();
   ImuIntervalOptions mid;
   mid.integration = ImuIntegration::midpoint;
