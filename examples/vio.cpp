@@ -9,7 +9,8 @@
 //             [--rot-noise DEG] [--pos-noise M] [--window K] [--seed S]
 // The last stdout line is JSON: keyframes, init_keyframes, scale_error (|s/s_true − 1|), gravity_error_deg (against
 // the odometry world at its first keyframe; the odometry drifts from it), accel_bias_error,
-// gyro_bias_error, ate_vio_se3_m, ate_vo_sim3_m, smoother_ms, status.
+// gyro_bias_error, tilt_rms_deg (the VIO's roll/pitch error: gravity's direction in the body frame), ate_vio_se3_m,
+// ate_vo_sim3_m, smoother_ms, status.
 // Exit codes: 0 initialised and run; 1 bad arguments or input; 2 the motion did not determine scale and gravity.
 #include <chrono>
 #include <cmath>
@@ -152,6 +153,12 @@ int main(int argc, char** argv) {
     sm.start(k0, info);
     std::vector<Eigen::Vector3d> vio, vio_true, vo, vo_true;
     vio.push_back(k0.x.pose.translation()), vio_true.push_back(T_WB[std::size_t(M - 1)].translation());
+    // Tilt: the angle between the estimated and the true "up" in the body frame (gravity's direction as the VIO
+    // sees it; yaw is unobservable and not in it).
+    auto tilt_deg = [&](const lie::SE3d& est, const lie::SE3d& truth) {
+      return angle_deg(est.so3().inverse().act(Eigen::Vector3d::UnitZ()), truth.so3().inverse().act(Eigen::Vector3d::UnitZ()));
+    };
+    double tilt2 = 0;
     Eigen::Matrix<double, 6, 1> w;  // the edges' information: the odometry's noise, metric
     w << Eigen::Vector3d::Constant(1 / std::max(pos_m, 1e-4)), Eigen::Vector3d::Constant(180 / (M_PI * std::max(rot_deg, 0.01)));
     double smoother_s = 0;
@@ -167,6 +174,7 @@ int main(int argc, char** argv) {
       smoother_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
       vio.push_back(sm.newest().x.pose.translation());
       vio_true.push_back(T_WB[std::size_t(k)].translation());
+      tilt2 += std::pow(tilt_deg(sm.newest().x.pose, T_WB[std::size_t(k)]), 2);
     }
     for (int k = M - 1; k < K; ++k) {
       vo.push_back(V[std::size_t(k)].translation());
@@ -180,6 +188,7 @@ int main(int argc, char** argv) {
                  K - M + 1, seconds - init_seconds, ate_vio.rmse, ate_vo.rmse, 1e3 * smoother_s / (K - M));
     j.fixed("accel_bias_error", (last.b.accel - bt.accel).norm(), 5)
         .fixed("gyro_bias_error", (last.b.gyro - bt.gyro).norm(), 6)
+        .fixed("tilt_rms_deg", std::sqrt(tilt2 / (K - M)), 4)
         .fixed("ate_vio_se3_m", ate_vio.rmse, 5)
         .fixed("ate_vo_sim3_m", ate_vo.rmse, 5)
         .fixed("smoother_ms", 1e3 * smoother_s / (K - M), 3)

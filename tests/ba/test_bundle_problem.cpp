@@ -80,14 +80,31 @@ double state_error(const ba::BundleState<CamT>& a, const ba::BundleState<CamT>& 
   return e;
 }
 
+/// Per point: seen by fewer than two cameras.
+template <class CamT>
+std::vector<bool> seen_once(const SceneOf<CamT>& s) {
+  std::vector<int> seen(s.truth.X.size(), 0);
+  for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
+  std::vector<bool> once(seen.size());
+  for (std::size_t p = 0; p < seen.size(); ++p) once[p] = seen[p] < 2;
+  return once;
+}
+
 /// A point seen by fewer than two cameras keeps its start (no depth information): put the truth there, so that the
 /// error covers the points seen twice or more.
 template <class CamT>
 void restore_unobservable(ba::BundleState<CamT>& x, const SceneOf<CamT>& s) {
-  std::vector<int> seen(s.truth.X.size(), 0);
-  for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
-  for (std::size_t p = 0; p < seen.size(); ++p)
-    if (seen[p] < 2) x.X[p] = s.truth.X[p];
+  const std::vector<bool> once = seen_once(s);
+  for (std::size_t p = 0; p < once.size(); ++p)
+    if (once[p]) x.X[p] = s.truth.X[p];
+}
+
+/// Pins the points seen by fewer than two cameras (no depth information: H would be singular).
+template <class CamT>
+void pin_unobservable(SceneOf<CamT>& s) {
+  const std::vector<bool> once = seen_once(s);
+  for (std::size_t p = 0; p < once.size(); ++p)
+    if (once[p]) s.fixed_points[p] = true;
 }
 
 }  // namespace
@@ -262,11 +279,7 @@ TEST_CASE("Bundle covariances: the blocks of the inverse information, pinned var
     const int C = std::uniform_int_distribution<int>(3, 5)(rng), P = std::uniform_int_distribution<int>(15, 30)(rng);
     Scene s = make_scene(rng, C, P, 0.0);
     for (std::size_t p = 0; p < s.fixed_points.size(); p += 7) s.fixed_points[p] = true;
-    // Points seen once have no depth information: pin them, or H is singular.
-    std::vector<int> seen(std::size_t(P), 0);
-    for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
-    for (int p = 0; p < P; ++p)
-      if (seen[std::size_t(p)] < 2) s.fixed_points[std::size_t(p)] = true;
+    pin_unobservable(s);
     std::uniform_real_distribution<double> w(0.5, 2.0);
     for (auto& o : s.obs) o.weight = w(rng);
     ba::BundleProblem<Cam, robust::NoLoss<double>> problem(C, s.obs, s.fixed_cameras, s.fixed_points, {});
@@ -304,10 +317,7 @@ TEST_CASE("Bundle covariances: the blocks of the inverse information, pinned var
 TEST_CASE("Bundle covariances: an open gauge, a bad index and a non-finite state are errors") {
   std::mt19937_64 rng(7);
   Scene s = make_scene(rng, 3, 20, 0.0);
-  std::vector<int> seen(20, 0);
-  for (const auto& o : s.obs) ++seen[std::size_t(o.point)];
-  for (int p = 0; p < 20; ++p)
-    if (seen[std::size_t(p)] < 2) s.fixed_points[std::size_t(p)] = true;
+  pin_unobservable(s);
   const std::vector<bool> none(3, false);
   ba::BundleProblem<Cam, robust::NoLoss<double>> open(3, s.obs, none, s.fixed_points, {});
   CHECK_THROWS_AS(ba::bundle_covariances(open, s.truth, {0}, {}), rayslam::Error);  // 7 gauge freedoms

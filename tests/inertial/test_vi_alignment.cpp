@@ -131,7 +131,7 @@ TEST_CASE("vi alignment: scale, gravity, velocities and biases along EuRoC from 
   }
 }
 
-TEST_CASE("vi alignment: metric poses keep scale 1; no acceleration and no rotation is degenerate; bad input") {
+TEST_CASE("vi alignment: metric poses keep scale 1, no acceleration and no rotation is degenerate, bad input is an error") {
   // A slow S-curve with turns: metric visual poses (stereo), scale not estimated.
   std::vector<lie::SE3d> ctrl;
   for (int k = 0; k < 80; ++k) {

@@ -77,9 +77,9 @@ endif()
 if(TARGET rayslam-vio AND EXISTS ${DATA}/trajectories/euroc/droid_slam_20hz/MH_01_easy.txt)
   add_test(NAME "program: rayslam-vio initialises scale and gravity on EuRoC MH_01 and tracks it"
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-vio> "-DARGS=--seconds;40"
-                   "-DKEYS=keyframes;init_keyframes;scale_error;gravity_error_deg;accel_bias_error;gyro_bias_error;ate_vio_se3_m;ate_vo_sim3_m;smoother_ms;status"
+                   "-DKEYS=keyframes;init_keyframes;scale_error;gravity_error_deg;accel_bias_error;gyro_bias_error;tilt_rms_deg;ate_vio_se3_m;ate_vo_sim3_m;smoother_ms;status"
                    "-DEXPECT=keyframes=161;init_keyframes=41;status=ok"
-                   "-DBELOW=scale_error=0.01;gravity_error_deg=1.5;gyro_bias_error=0.001;ate_vio_se3_m=0.05"
+                   "-DBELOW=scale_error=0.01;gravity_error_deg=1.5;gyro_bias_error=0.001;tilt_rms_deg=0.5;ate_vio_se3_m=0.05"
                    -P ${RUN})
   add_test(NAME "program: rayslam-vio rejects bad arguments"
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-vio> "-DARGS=--init-seconds;20;--seconds;10"

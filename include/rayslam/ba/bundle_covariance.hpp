@@ -46,12 +46,14 @@ BundleCovariances<Problem::camera_dof> bundle_covariances(
                                   "camera or outside its model?)");
   solve::SchurSolver<Dc> solver(kind);
   solver.analyze(sys);
-  BundleCovariances<Dc> out;
-  out.poses = solve::marginal_covariances<Dc>(sys, solver, poses, "ba::bundle_covariances");
+  RAYSLAM_CHECK(solver.factorize(sys), "ba::bundle_covariances: the information matrix is singular (a variable "
+                                       "without usable measurements, or the gauge left free?)");
+  BundleCovariances<Dc> out;  // poses and points from the one factorisation
+  out.poses = solve::marginal_covariances<Dc>(sys, solver, poses, "ba::bundle_covariances", true);
   std::vector<int> point_vars;
   point_vars.reserve(points.size());
   for (int p : points) point_vars.push_back(C + p);  // the system's variables: cameras, then points
-  out.points = solve::marginal_covariances<3>(sys, solver, point_vars, "ba::bundle_covariances");
+  out.points = solve::marginal_covariances<3>(sys, solver, point_vars, "ba::bundle_covariances", true);
   return out;
 }
 

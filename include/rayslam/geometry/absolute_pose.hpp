@@ -145,26 +145,21 @@ AbsolutePose estimate_pose_with(const std::vector<Eigen::Vector3d>& f, const std
   // Refine on the inliers, recount at the refined pose, and refine again while that changes the set (a minimal
   // sample's pose misses inliers near the threshold that the refined pose takes in): the result is then the optimum
   // on the very set it reports.
-  std::vector<std::uint8_t> set = rr.inliers;
-  int in_set = rr.num_inliers;
-  lie::SE3d T = rr.model;
-  for (int round = 0; prm.refine && round < prm.refine_rounds && in_set >= 4; ++round) {
+  out.num_inliers = rr.num_inliers;
+  for (int round = 0; prm.refine && round < prm.refine_rounds && out.num_inliers >= 4; ++round) {
     std::vector<int> idx;
     for (int i = 0; i < est.num_data(); ++i)
-      if (set[std::size_t(i)]) idx.push_back(i);
-    const RefinedPose rp = refine_pose(res, X.data(), idx.data(), int(idx.size()), T, loss, prm.solver);
+      if (out.inliers[std::size_t(i)]) idx.push_back(i);
+    const RefinedPose rp = refine_pose(res, X.data(), idx.data(), int(idx.size()), out.T_CW, loss, prm.solver);
     out.refinement = rp.status;
     out.refinement_iterations += rp.summary.iterations;
     if (!(std::isfinite(rp.summary.final_cost) && rp.T_CW.params().allFinite())) break;
-    std::vector<std::uint8_t> inl(set.size());
+    std::vector<std::uint8_t> inl(out.inliers.size());
     double s2 = 0;
     const int c = recount(rp.T_CW, &inl, &s2);
     if (c < 4) break;
-    out.T_CW = T = rp.T_CW, out.num_inliers = c, sum = s2, counted = true;
-    const bool same = inl == set;
-    out.inliers = inl;
-    set = std::move(inl);
-    in_set = c;
+    const bool same = inl == out.inliers;
+    out.T_CW = rp.T_CW, out.inliers = std::move(inl), out.num_inliers = c, sum = s2, counted = true;
     if (same) break;
   }
   if (!counted) out.num_inliers = recount(out.T_CW, &out.inliers, &sum);

@@ -141,8 +141,8 @@ class ImuPreintegration {
 
   /// Integrates the samples over [t_begin, t_end]: readings are linear between samples and held beyond the first and
   /// last, the ends are knots beside the samples strictly inside (ImuIntegration says how a step's reading is
-  /// formed). Samples must be strictly increasing in time and finite; t_end > t_begin (else rayslam::Error, naming
-  /// the sample). Returns data_gap (no samples, or two knots further apart than max_gap with no sample between, or
+  /// formed). The samples may be a whole recording (they are found by bisection); those around the interval must be
+  /// finite and strictly increasing in time, and t_end > t_begin (else rayslam::Error, naming the sample). Returns data_gap (no samples, or two knots further apart than max_gap with no sample between, or
   /// an end further than max_gap from every sample) or saturated (a used sample at its sensor's range); on any
   /// status but ok the deltas are left as they were.
   Status integrate(const ImuSample<S>* samples, std::size_t n, double t_begin, double t_end,
@@ -153,7 +153,18 @@ class ImuPreintegration {
     RAYSLAM_CHECK(opt.max_gap > 0.0 && opt.gyro_range > 0.0 && opt.accel_range > 0.0,
                   "ImuPreintegration::integrate: max_gap and the sensor ranges must be > 0");
     RAYSLAM_CHECK(n == 0 || samples, "ImuPreintegration::integrate: null samples");
-    for (std::size_t k = 0; k < n; ++k) {
+    if (n == 0) return Status::data_gap;
+    // The samples that shape the readings on [t_begin, t_end]: from the last at or before t_begin to the first at
+    // or after t_end, found by bisection (a long buffer costs log n per interval); those and one either side are
+    // checked for finite values and increasing times.
+    const ImuSample<S>* first_after = std::upper_bound(samples, samples + n, t_begin,
+                                                       [](double t, const ImuSample<S>& x) { return t < x.t; });
+    const ImuSample<S>* first_at_end = std::lower_bound(samples, samples + n, t_end,
+                                                        [](const ImuSample<S>& x, double t) { return x.t < t; });
+    std::size_t lo = first_after == samples ? 0 : std::size_t(first_after - samples) - 1;
+    std::size_t hi = first_at_end == samples + n ? n - 1 : std::size_t(first_at_end - samples);
+    lo = std::min(lo, hi);
+    for (std::size_t k = lo == 0 ? 0 : lo - 1; k < std::min(n, hi + 2); ++k) {
       const ImuSample<S>& s = samples[k];
       RAYSLAM_CHECK(std::isfinite(s.t) && sm::all_finite(s.gyro) && sm::all_finite(s.accel),
                     "ImuPreintegration::integrate: IMU sample " << k << " (t = " << s.t << ") is not finite");
@@ -162,12 +173,6 @@ class ImuPreintegration {
                                                                 << " is not after sample " << k - 1 << " at t = "
                                                                 << samples[k - 1].t << " (non-monotonic or duplicated)");
     }
-    if (n == 0) return Status::data_gap;
-    // The samples that shape the readings on [t_begin, t_end]: from the last at or before t_begin to the first at
-    // or after t_end.
-    std::size_t lo = 0, hi = n - 1;
-    while (lo + 1 < n && samples[lo + 1].t <= t_begin) ++lo;
-    while (hi > 0 && samples[hi - 1].t >= t_end) --hi;
     if (samples[lo].t > t_begin && samples[lo].t - t_begin > opt.max_gap) return Status::data_gap;
     if (samples[hi].t < t_end && t_end - samples[hi].t > opt.max_gap) return Status::data_gap;
     for (std::size_t k = lo; k < hi; ++k)

@@ -225,15 +225,16 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
 
 /// The marginal covariances of the free variables `which` (blocks of H⁻¹ at the system's linearisation point, in
 /// the tangent order and perturbation side of the problem's retraction), by unit-vector solves with `solver`
-/// refactorised on H (no damping). A pinned variable gets zero; a singular H throws rayslam::Error.
+/// refactorised on H (no damping) — or, with `factorized`, as it already is (one factorisation for several calls).
+/// A pinned variable gets zero; a singular H throws rayslam::Error.
 template <int D, class System, class LinearSolverT>
 std::vector<Eigen::Matrix<double, D, D>> marginal_covariances(const System& sys, LinearSolverT& solver,
-                                                               const std::vector<int>& which, const char* who) {
+                                                               const std::vector<int>& which, const char* who,
+                                                               bool factorized = false) {
   static_assert(is_linear_system<System>::value && is_linear_solver_for<LinearSolverT, System>::value,
                 "solve::marginal_covariances: needs a linear system and a solver for it (solve/problem.hpp)");
   std::vector<Eigen::Matrix<double, D, D>> out;
   out.reserve(which.size());
-  bool factorized = false;
   for (int v : which) {
     Eigen::Matrix<double, D, D> cov = Eigen::Matrix<double, D, D>::Zero();
     const int o = sys.offset(v);
