@@ -9,7 +9,7 @@
 // rayslam-demo [--trajectory FILE] [--format auto|tum|euroc|kitti|index] [--frames N] [--stride K] [--calibrated]
 //              [--noise none|default|heavy] [--camera pinhole|fisheye] [--policy seq|par|cuda] [--seed S]
 //              [--width W --height H] [--window K] [--backend-iters N] [--async] [--reuse-keyframes]
-//              [--max-keyframes N] [--host-predictions] [--reference] [--out DIR]
+//              [--max-keyframes N] [--host-predictions] [--reference] [--imu [--map-units U]] [--out DIR]
 // (--backend-iters 0 keeps the edges but skips the optimisation: the front end alone, for comparison;
 //  --memory-every N samples the resident set size every N frames into report.json's memory_curve and stderr;
 //  --max-keyframes N caps the keyframes held, culling redundant ones, and needs --window;
@@ -18,7 +18,10 @@
 //  take host predictions and upload them itself instead; --reference runs MASt3R-SLAM's configuration as it is, without
 //  the three departures the demo makes by default: the range-relative occlusion test (matching.dist_thresh_rel 0.05)
 //  and relocalisation that also tries the keyframe it was lost from and accepts a candidate as tracking would
-//  (reloc_last_keyframe, reloc_accept_tracked).)
+//  (reloc_last_keyframe, reloc_accept_tracked); --imu makes it visual–inertial (demo_imu.hpp): the trajectory's
+//  poses are the IMU body's, the camera sits at EuRoC's extrinsics, ADIS16448 readings at 200 Hz come with each
+//  frame and the network predicts in units of 1/U metres (--map-units, 0.5 by default with --imu); the default
+//  trajectory is then EuRoC MH_01 at 150 frames of stride 4, and the JSON adds the inertial scores.)
 // Progress on stderr; the last line of stdout is one JSON object, in every outcome (status "error" and the message
 // when the run could not be made). `--trajectory synthetic:circuit` drives laps of a 1 m circle instead of a file
 // (long runs), `synthetic:loop` a slow quarter turn; without --trajectory the TUM fr1_xyz ground truth of
@@ -35,6 +38,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -48,6 +52,7 @@
 #include "rayslam/slam/system.hpp"
 #include "rayslam/synth/network.hpp"
 #include "rayslam/synth/overlap.hpp"
+#include "demo_imu.hpp"
 #include "demo_report.hpp"
 #ifdef RAYSLAM_DEMO_CUDA
 #include "rayslam/cuda.cuh"  // this build compiles the demo as CUDA: --policy cuda is available
@@ -63,9 +68,11 @@ namespace {
 struct Options {
   std::string trajectory;  ///< empty: the default (fr1_xyz, or synthetic:loop without ../shared/data)
   std::string format = "auto", noise = "default", camera = "pinhole", policy = "par", out;
-  int frames = 80, stride = 10, width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
+  int frames = 0, stride = 0;  ///< 0: the default (80 at stride 10; --imu: 150 at stride 4)
+  int width = 512, height = 384, window = 0, backend_iters = 10, memory_every = 0;
   int max_keyframes = 0;
-  bool calibrated = false, async = false, reuse = false, host_predictions = false, reference = false;
+  bool calibrated = false, async = false, reuse = false, host_predictions = false, reference = false, imu = false;
+  double map_units = 0;  ///< 0: the default (1; --imu: 0.5)
   unsigned seed = 1;
 };
 
@@ -73,7 +80,8 @@ const char* kUsage =
     "rayslam-demo [--trajectory FILE|synthetic:circuit|synthetic:loop] [--format auto|tum|euroc|kitti|index] "
     "[--frames N] [--stride K] [--calibrated] [--noise none|default|heavy] [--camera pinhole|fisheye] "
     "[--policy seq|par|cuda] [--seed S] [--width W --height H] [--window K] [--backend-iters N] [--memory-every N] "
-    "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--reference] [--out DIR]\n";
+    "[--async] [--reuse-keyframes] [--max-keyframes N] [--host-predictions] [--reference] [--imu] [--map-units U] "
+    "[--out DIR]\n";
 
 /// A lost frame whose view shares this fraction with an earlier keyframe's (ground truth) could be relocalised: the
 /// tracker holds frames at true overlaps down to about 0.45 (KITTI at stride 10).
@@ -104,8 +112,13 @@ bool parse(int argc, char** argv, Options& o) {
       .flag("--async", &o.async)
       .flag("--reuse-keyframes", &o.reuse)
       .flag("--host-predictions", &o.host_predictions)
-      .flag("--reference", &o.reference);
+      .flag("--reference", &o.reference)
+      .flag("--imu", &o.imu)
+      .real("--map-units", &o.map_units, 1e-3, 1e3);
   if (!cl.parse(argc, argv)) return false;
+  if (o.frames == 0) o.frames = o.imu ? 150 : 80;
+  if (o.stride == 0) o.stride = o.imu ? 4 : 10;
+  if (o.map_units == 0) o.map_units = o.imu ? 0.5 : 1.0;
   check_image_size(o.width, o.height, "--width x --height");
   RAYSLAM_CHECK((long long)o.frames * o.stride <= kMaxFramesTimesStride,
                 "--frames x --stride is " << (long long)o.frames * o.stride << ", above the limit of "
@@ -160,7 +173,7 @@ std::vector<io::StampedPose> synthetic_loop(int n) {
 
 template <class Predictor, class Model, class Policy>
 Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, const std::vector<io::StampedPose>& gt,
-            Model model, Policy policy, const std::string& source) {
+            Model model, Policy policy, const std::string& source, const ImuRun* imu) {
   slam::SystemConfig cfg;
   cfg.width = opt.width;
   cfg.height = opt.height;
@@ -170,11 +183,15 @@ Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, c
   cfg.max_keyframes = opt.max_keyframes;
   cfg.backend.max_iters = opt.backend_iters;
   if (!opt.reference) slam::use_tracking_departures(cfg);
+  if (imu) {
+    cfg.inertial.noise = imu->noise;
+    cfg.inertial.T_BC = imu->T_BC;
+  }
   slam::System<Predictor, Model, Policy> sys(net, cfg, model, policy);
   std::vector<std::array<double, 3>> memory;
   std::vector<std::string> frame_log;  ///< report.json's "frame_log": one object per frame, the reasons included
   for (std::size_t f = 0; f < gt.size(); ++f) {
-    const auto r = sys.process(int(f), gt[f].timestamp);
+    const auto r = imu ? sys.process(int(f), gt[f].timestamp, imu->per_frame[f]) : sys.process(int(f), gt[f].timestamp);
     if (!opt.out.empty()) frame_log.push_back(frame_json(int(f), r));
     if (opt.memory_every > 0 && (f % std::size_t(opt.memory_every) == 0 || f + 1 == gt.size())) {
       memory.push_back({double(f), double(sys.num_live_keyframes()), rss_mib()});
@@ -256,6 +273,18 @@ Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, c
                      double(std::max(1, st.timings.frames));
   s.check_ms = 1e3 * st.timings.check_s / double(std::max(1, st.timings.frames));
   s.status = sys.mode() == slam::Mode::relocalizing ? "lost" : (s.lost > 0 ? "relocalized" : "ok");
+  if (imu) {
+    s.inertial = score_inertial(sys, *imu, gt, est_all);
+    s.inertial_ms = 1e3 * st.timings.inertial_s / double(std::max(1, st.timings.frames));
+    std::fprintf(stderr, "inertial: %s (%d alignments, %d chain breaks), visual-inertial from %.1f s: map scale %.4f "
+                         "m/unit (error %.2f %% against the map's frames then), gravity error %.3f deg, tilt %.3f deg "
+                         "RMS, velocity %.3f m/s RMS, VIO ATE %.4f m (SE(3)) next to the map's %.4f m (Sim(3)), "
+                         "scale error of the metric trajectory %.2f %%, %.2f ms per frame\n",
+                 s.inertial.mode.c_str(), s.inertial.alignments, s.inertial.chain_breaks, s.inertial.init_after_s,
+                 s.inertial.map_scale, 100 * s.inertial.scale_error, s.inertial.gravity_error_deg,
+                 s.inertial.tilt_rms_deg, s.inertial.velocity_rms, s.inertial.ate_vio_se3, s.ate_all,
+                 100 * s.inertial.vio_scale_error, s.inertial_ms);
+  }
 
   if (!opt.out.empty()) {
     io::write_tum(opt.out + "/frames.tum", est_all);
@@ -318,6 +347,11 @@ int main(int argc, char** argv) {
     if (!parse(argc, argv, opt)) return 0;
     if (!opt.out.empty()) prepare_out(opt.out);
     std::string trajectory = opt.trajectory;
+    if (trajectory.empty() && opt.imu) {
+      trajectory = std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/euroc/droid_slam_20hz/MH_01_easy.txt";
+      RAYSLAM_CHECK(std::ifstream(trajectory).good(), "--imu: " << trajectory << " is absent; name a trajectory (its "
+                                                                "poses are read as the IMU body's)");
+    }
     if (trajectory.empty()) {  // the default: the shared data's fr1_xyz, or a synthetic loop where it is absent
       trajectory = std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/trajectories/tum_rgbd/fr1_xyz_groundtruth.txt";
       if (!std::ifstream(trajectory).good()) {
@@ -345,7 +379,10 @@ int main(int argc, char** argv) {
       if (info.dropped) std::fprintf(stderr, "rayslam-demo: dropped %d duplicate timestamps\n", info.dropped);
     }
     std::vector<io::StampedPose> gt;
-    for (size_t i = 0; i < traj.size() && int(gt.size()) < opt.frames; i += size_t(opt.stride)) gt.push_back(traj[i]);
+    std::unique_ptr<ImuRun> imu;
+    if (opt.imu) imu = std::make_unique<ImuRun>(make_imu_run(traj, opt.frames, opt.stride, opt.seed, gt));
+    else
+      for (size_t i = 0; i < traj.size() && int(gt.size()) < opt.frames; i += size_t(opt.stride)) gt.push_back(traj[i]);
     RAYSLAM_CHECK(gt.size() >= 3, "the trajectory has " << gt.size() << " frames at stride " << opt.stride
                                                          << " (at least 3 are needed)");
 
@@ -360,7 +397,7 @@ int main(int argc, char** argv) {
                                         : synth::ImagingModel::pinhole(opt.width, opt.height, 0.8 * opt.width);
     const synth::Predictor P(synth::Scene::around(centres, opt.seed, 2.0), cam, synth::NoiseModel::preset(opt.noise),
                              opt.seed);
-    synth::Network net(P, poses);
+    synth::Network net(P, poses, opt.map_units);
 
     exec::ThreadPool pool(2);
     residual::PixelLogDepth<double> calib;
@@ -368,25 +405,25 @@ int main(int argc, char** argv) {
     const auto t0 = std::chrono::steady_clock::now();
     Summary s;
     if (opt.policy == "seq") {
-      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::seq, source);
-      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::seq, source);
+      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::seq, source, imu.get());
+      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::seq, source, imu.get());
     } else if (opt.policy == "cuda") {
 #ifdef RAYSLAM_DEMO_CUDA
       cuda::Context ctx;
       std::fprintf(stderr, "CUDA device: %s\n", ctx.name().c_str());
       if (opt.host_predictions) {  // System uploads host predictions itself (front-end time)
-        if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Cuda(ctx), source);
-        else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+        if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Cuda(ctx), source, imu.get());
+        else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source, imu.get());
       } else {  // the predictions arrive in device memory, as a GPU network's do (the upload is predictor time)
         cuda::UploadingPredictor<synth::Network> dnet(net, ctx);
-        if (opt.calibrated) s = run(opt, P, dnet, gt, calib, exec::Cuda(ctx), source);
-        else s = run(opt, P, dnet, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source);
+        if (opt.calibrated) s = run(opt, P, dnet, gt, calib, exec::Cuda(ctx), source, imu.get());
+        else s = run(opt, P, dnet, gt, residual::RayDistance<double>{}, exec::Cuda(ctx), source, imu.get());
         s.upload_ms = 1e3 * dnet.upload_s() / double(std::max(1, s.frames));
       }
 #endif
     } else {
-      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Par(pool), source);
-      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source);
+      if (opt.calibrated) s = run(opt, P, net, gt, calib, exec::Par(pool), source, imu.get());
+      else s = run(opt, P, net, gt, residual::RayDistance<double>{}, exec::Par(pool), source, imu.get());
     }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     // Errors that could not be computed (fewer than 3 tracked frames or keyframes) are null.
@@ -411,8 +448,12 @@ int main(int argc, char** argv) {
         .fixed("non_network_ms_per_frame", s.non_network_ms, 2)
         .fixed("predict_ms_per_frame", s.predict_ms, 2)
         .fixed("upload_ms_per_frame", s.upload_ms, 2)
-        .fixed("wall_s", wall, 2)
-        .add("status", s.status);
+        .fixed("wall_s", wall, 2);
+    if (imu) {
+      add_inertial_json(j, s.inertial);
+      j.fixed("inertial_ms_per_frame", s.inertial_ms, 3);
+    }
+    j.add("status", s.status);
     std::printf("%s\n", j.str().c_str());
     return s.status == "lost" ? 2 : 0;
   } catch (const std::exception& e) {

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "demo_imu.hpp"
 #include "rayslam/io/json.hpp"
 #include "rayslam/slam/config.hpp"
 #include "rayslam/synth/overlap.hpp"
@@ -44,6 +45,8 @@ struct Summary {
   std::vector<synth::LostRun> lost_run_log;
   std::string status;
   std::vector<std::array<double, 3>> memory;  ///< (frame, keyframes held, RSS MiB)
+  InertialSummary inertial;                   ///< --imu
+  double inertial_ms = 0;                     ///< --imu: the inertial collaborator's time per frame
 };
 
 /// The counts that open both the JSON line and report.json.

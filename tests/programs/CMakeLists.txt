@@ -74,6 +74,14 @@ if(TARGET rayslam-stereo-vo AND EXISTS ${DATA}/trajectories/euroc/full_csv/V1_02
                    -DKEYS= -P ${RUN})
 endif()
 # Monocular VIO on synthetic IMU along EuRoC MH_01: metric scale within 1 %, a centimetre-level ATE.
+if(EXISTS ${DATA}/trajectories/euroc/droid_slam_20hz/MH_01_easy.txt)
+  add_test(NAME "program: rayslam-demo --imu initialises a metric, gravity-aligned state along EuRoC MH_01"
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-demo> "-DARGS=--imu;--width;128;--height;96"
+                   "-DKEYS=inertial_mode;inertial_status;vi_frames;init_after_s;map_scale;scale_error;gravity_error_deg;tilt_rms_deg;velocity_rms_mps;ate_vio_se3_m;ate_all_m;vio_scale_error;inertial_ms_per_frame"
+                   "-DEXPECT=frames=150;lost_frames=0;inertial_mode=running;inertial_chain_breaks=0;status=ok"
+                   "-DBELOW=scale_error=0.01;gravity_error_deg=0.5;tilt_rms_deg=0.5;velocity_rms_mps=0.03;ate_vio_se3_m=0.02;vio_scale_error=0.03"
+                   -P ${RUN})
+endif()
 if(TARGET rayslam-vio AND EXISTS ${DATA}/trajectories/euroc/droid_slam_20hz/MH_01_easy.txt)
   add_test(NAME "program: rayslam-vio initialises scale and gravity on EuRoC MH_01 and tracks it"
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:rayslam-vio> "-DARGS=--seconds;40"

@@ -18,6 +18,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/core/error.hpp"
 #include "rayslam/lie/se3.hpp"
 #include "rayslam/lie/sim3.hpp"
@@ -62,10 +63,11 @@ struct Sim3PoseGraph {
 inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* repaired) {
   RAYSLAM_CHECK(omega_in.allFinite(), "pose graph: information matrix has non-finite entries");
   const Mat6 omega = 0.5 * (omega_in + omega_in.transpose());
-  Eigen::LLT<Mat6> llt(omega);
+  Mat6 L = omega;
   *repaired = false;
   Mat6 om = omega;
-  if (llt.info() != Eigen::Success) {
+  bool ok = cholesky_in_place(L);
+  if (!ok) {
     Eigen::SelfAdjointEigenSolver<Mat6> es(omega);
     Vec6 ev = es.eigenvalues();
     const double top = ev.maxCoeff();
@@ -73,11 +75,12 @@ inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* r
     for (int i = 0; i < 6; ++i) ev[i] = top > 0 ? std::max(ev[i], floor) : 1.0;
     om = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
     om = 0.5 * (om + om.transpose());
-    llt.compute(om);
+    L = om;
+    ok = cholesky_in_place(L);
     *repaired = true;
   }
-  const Mat6 S = llt.matrixU();
-  RAYSLAM_CHECK(llt.info() == Eigen::Success && S.allFinite() && om.allFinite(),
+  const Mat6 S = L.transpose();
+  RAYSLAM_CHECK(ok && S.allFinite() && om.allFinite(),
                 "pose graph: information matrix too large to factorise (entries up to " << omega.cwiseAbs().maxCoeff()
                                                                                        << ")");
   if (repaired_omega) *repaired_omega = om;
@@ -89,8 +92,9 @@ inline Mat6 sqrt_information(const Mat6& omega_in, Mat6* repaired_omega, bool* r
 inline void set_isotropic_weights(PoseEdge& e) {
   const Eigen::Matrix3d Ott = e.information.topLeftCorner<3, 3>();
   const Eigen::Matrix3d Orr = e.information.bottomRightCorner<3, 3>();
-  e.tau = 3.0 / Ott.llt().solve(Eigen::Matrix3d::Identity()).trace();
-  e.kappa = 3.0 / (2.0 * Orr.llt().solve(Eigen::Matrix3d::Identity()).trace());
+  // Closed-form 3×3 inverses (positive definite after repair; an Eigen LLT here would not compile under nvcc).
+  e.tau = 3.0 / Ott.inverse().trace();
+  e.kappa = 3.0 / (2.0 * Orr.inverse().trace());
 }
 
 /// D = Z⁻¹·A⁻¹·B.

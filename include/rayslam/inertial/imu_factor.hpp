@@ -13,9 +13,9 @@
 ///
 /// GTSAM's ImuFactor (ImuFactorErrorMode::Legacy) returns e = −diag(I, R_jᵀR_i, R_jᵀR_i)·r, the same error in the
 /// frame of the second state with the opposite sign.
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/core/error.hpp"
 
 #include "rayslam/core/hd.hpp"
@@ -104,13 +104,15 @@ inline Eigen::Matrix<double, 9, 9> imu_whitener(const ImuPreintegration<double>&
   Eigen::Matrix<double, 9, 9> S = pre.covariance();
   const double top = S.diagonal().maxCoeff();
   RAYSLAM_CHECK(S.allFinite() && top > 0, "imu_whitener: the preintegrated covariance is empty or not finite");
-  Eigen::LLT<Eigen::Matrix<double, 9, 9>> llt(S);
-  if (llt.info() != Eigen::Success) {
+  Eigen::Matrix<double, 9, 9> L = S;
+  if (!cholesky_in_place(L)) {
     S.diagonal().array() += 1e-12 * top;
-    llt.compute(S);
-    RAYSLAM_CHECK(llt.info() == Eigen::Success, "imu_whitener: the preintegrated covariance is not positive definite");
+    L = S;
+    RAYSLAM_CHECK(cholesky_in_place(L), "imu_whitener: the preintegrated covariance is not positive definite");
   }
-  return llt.matrixL().solve(Eigen::Matrix<double, 9, 9>::Identity());
+  Eigen::Matrix<double, 9, 9> W = Eigen::Matrix<double, 9, 9>::Identity();
+  solve_lower_in_place(L, W);
+  return W;
 }
 
 /// The bias random walk between keyframes: r = b_j − b_i ([accel, gyro]), covariance

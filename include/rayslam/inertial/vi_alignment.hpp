@@ -23,6 +23,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Core>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/scalar.hpp"
 #include "rayslam/core/status.hpp"
@@ -312,7 +313,9 @@ inline ViAlignment align_visual_inertial(const ViAlignmentInput& in, const ViAli
       else
         b.head<3>() -= dc;
       b.tail<3>() = d.v;
-      const Eigen::Matrix<double, 6, 6> W = p.covariance().bottomRightCorner<6, 6>().inverse();
+      Eigen::Matrix<double, 6, 6> W;
+      RAYSLAM_CHECK(spd_inverse(p.covariance().bottomRightCorner<6, 6>(), W),
+                    "align_visual_inertial: a preintegrated covariance is not positive definite");
       H += A.transpose() * W * A;
       rhs += A.transpose() * W * b;
     }

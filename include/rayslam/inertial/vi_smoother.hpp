@@ -23,6 +23,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/core/error.hpp"
 #include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/inertial/imu_factor.hpp"
@@ -399,14 +400,14 @@ class ViSmoother {
     H = Eigen::MatrixXd(H.selfadjointView<Eigen::Upper>());
     // Schur complement onto C.
     const Mat15 Hmm = H.topLeftCorner<15, 15>();
-    Eigen::LDLT<Mat15> ldlt(Hmm);
-    RAYSLAM_CHECK(ldlt.info() == Eigen::Success && ldlt.isPositive(),
+    Mat15 Hmm_inv;
+    RAYSLAM_CHECK(spd_inverse(Hmm, Hmm_inv),
                   "ViSmoother: the marginalised keyframe's information is not positive definite");
     const Eigen::MatrixXd HCm = H.bottomLeftCorner(15 * m, 15);
     detail::ViPrior next;
-    next.H = H.bottomRightCorner(15 * m, 15 * m) - HCm * ldlt.solve(HCm.transpose());
+    next.H = H.bottomRightCorner(15 * m, 15 * m) - HCm * Hmm_inv * HCm.transpose();
     next.H = 0.5 * (next.H + next.H.transpose()).eval();
-    next.g = g.tail(15 * m) - HCm * ldlt.solve(Vec15(g.head<15>()));
+    next.g = g.tail(15 * m) - HCm * (Hmm_inv * g.head<15>());
     for (int s : C) {
       next.ids.push_back(window_[std::size_t(s)].id);
       next.x0.push_back(window_[std::size_t(s)]);

@@ -9,6 +9,7 @@
 #include "rayslam/retrieval/retrieval.hpp"
 #include "rayslam/lie/sim3.hpp"
 #include "rayslam/match/projective.hpp"
+#include "rayslam/slam/inertial_config.hpp"
 #include "rayslam/slam/prediction.hpp"
 #include "rayslam/solve/dense_backend.hpp"
 #include "rayslam/track/fusion.hpp"
@@ -77,6 +78,8 @@ struct SystemConfig {
   /// never waits for it; the predictor is then called from two threads and must be thread-safe. Off = synchronous
   /// and deterministic (the reference's eval configs, single_thread = True).
   bool asynchronous = false;
+  /// The IMU, used once System::process receives its readings (slam/inertial_config.hpp).
+  InertialConfig inertial;
 };
 
 /// The departures from the reference that keep large scenes tracked and bring a lost camera back (README, "Tracking
@@ -188,6 +191,7 @@ struct FrameResult {
   lie::Sim3d T_WC;              ///< the frame's pose at the time it was processed
   track::TrackResult tracking;  ///< the tracker's result (when tracked; when relocalised, against the pose source)
   std::vector<RelocAttempt> reloc;  ///< relocalising: every candidate considered, in the order tried
+  InertialFrame inertial;           ///< with IMU readings: the frame's metric, gravity-aligned state
 };
 
 /// An undirected keyframe edge (both directed edges exist in the backend).
@@ -218,6 +222,7 @@ struct Timings {
   double frontend_s = 0;  ///< matching, tracking, fusion, keyframe test, relocalisation matching
   double backend_s = 0;   ///< edge matching and global optimisation
   double check_s = 0;     ///< checking every prediction before use (ImagePrediction::check, check_prediction)
+  double inertial_s = 0;  ///< with IMU readings: preintegration, initialisation and the smoother
   int frames = 0, backend_runs = 0;
 };
 

@@ -41,6 +41,7 @@
 #include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/edges.hpp"
 #include "rayslam/slam/front_end.hpp"
+#include "rayslam/slam/inertial_tracker.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/shared_keyframe_graph.hpp"
 #include "rayslam/slam/scoped_timer.hpp"
@@ -68,6 +69,37 @@ class System {
 
   /// Processes the caller's frame `frame` (an id the predictor understands) taken at `timestamp`.
   FrameResult process(int frame, double timestamp) {
+    if (inertial_.active()) return process(frame, timestamp, {});
+    return process_visual(frame, timestamp);
+  }
+
+  /// The same with the IMU readings taken since the previous frame (up to `timestamp`; SystemConfig::inertial
+  /// describes the IMU). Once readings have come, frame timestamps must increase, and every frame's result carries
+  /// its inertial estimate (FrameResult::inertial: metric pose in the gravity-aligned world, velocity, biases) once
+  /// the inertial state is initialised (slam/inertial_tracker.hpp). An empty `imu` before any readings is the
+  /// vision-only process(frame, timestamp). Throws rayslam::Error, changing nothing, for a timestamp that does not
+  /// follow the previous frame's or an unusable SystemConfig::inertial; bad readings are dropped and counted
+  /// (inertial_state()).
+  FrameResult process(int frame, double timestamp, const std::vector<inertial::ImuSample<double>>& imu) {
+    if (imu.empty() && !inertial_.active()) return process_visual(frame, timestamp);
+    backend_.rethrow();
+    inertial_.check_frame(timestamp);
+    inertial_.add_samples(imu);
+    FrameResult r = process_visual(frame, timestamp);
+    ScopedTimer timer(timings_, &Timings::inertial_s);
+    r.inertial = inertial_.on_frame(frame, timestamp, r, [&](int k) { return g_.pose(k); });
+    return r;
+  }
+
+  /// The inertial state: mode, the recovered scale and gravity, the smoother's window, counters (mode off
+  /// without IMU readings).
+  InertialState inertial_state() const { return inertial_.state(); }
+
+  /// Every frame processed since the first IMU readings, with its inertial estimate at the time it was processed.
+  const std::vector<InertialFramePose>& inertial_frames() const { return inertial_.frames(); }
+
+ private:
+  FrameResult process_visual(int frame, double timestamp) {
     backend_.rethrow();
     RAYSLAM_CHECK(std::isfinite(timestamp), "System::process: timestamp of frame " << frame << " is not finite");
     FrameResult r;
@@ -81,6 +113,8 @@ class System {
     return r;
   }
 
+
+ public:
   /// Asynchronous mode: blocks until the backend has processed every queued keyframe. Synchronous: no-op.
   void wait_backend() { backend_.wait_idle(); }
 
@@ -384,6 +418,7 @@ class System {
   Mode mode_ = Mode::initializing;
   lie::Sim3d T_kf_last_;  ///< the last tracked T_kf_f (while lost: the one before the loss)
   int lost_from_ = -1;    ///< while lost: the keyframe tracking was lost from
+  InertialTracker inertial_{cfg_.inertial};  ///< with IMU readings
 
   SharedKeyframeGraph g_;            ///< shared with the backend, behind its own lock
   EdgeBuilder<Policy> reloc_edges_;  ///< relocalisation's edges (the front end's thread)
