@@ -42,11 +42,9 @@ inline ImuRun make_imu_run(const std::vector<rayslam::StampedPose>& traj, int fr
   b0.accel = Eigen::Vector3d(0.05, -0.08, 0.1);
   b0.gyro = Eigen::Vector3d(0.003, -0.002, 0.004);
   const auto all = synth::imu_samples(run.spline, 200.0, run.noise, b0, Eigen::Vector3d(0, 0, -9.81), seed + 17u);
-  run.per_frame.resize(gt.size());
-  std::size_t s = 0;
-  while (s < all.size() && all[s].t < gt.front().timestamp - 0.1) ++s;
-  for (std::size_t f = 0; f < gt.size(); ++f)
-    for (; s < all.size() && all[s].t <= gt[f].timestamp; ++s) run.per_frame[f].push_back(all[s]);
+  std::vector<double> t;
+  for (const StampedPose& p : gt) t.push_back(p.timestamp);
+  run.per_frame = synth::readings_per_frame(all, t, 0.1);
   return run;
 }
 

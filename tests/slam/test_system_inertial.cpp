@@ -58,11 +58,7 @@ Run make_run(double seconds) {
   b0.accel = Eigen::Vector3d(0.05, -0.08, 0.1);
   b0.gyro = Eigen::Vector3d(0.003, -0.002, 0.004);
   const auto all = synth::imu_samples(r.spline, 200.0, r.noise, b0, Eigen::Vector3d(0, 0, -9.81), 5u);
-  r.imu.resize(r.t.size());
-  std::size_t s = 0;
-  while (s < all.size() && all[s].t < r.t.front() - 0.1) ++s;
-  for (std::size_t f = 0; f < r.t.size(); ++f)
-    for (; s < all.size() && all[s].t <= r.t[f]; ++s) r.imu[f].push_back(all[s]);
+  r.imu = synth::readings_per_frame(all, r.t, 0.1);
   return r;
 }
 

@@ -323,12 +323,12 @@ class InertialTracker {
     return f;
   }
 
-  /// Drops the readings no interval will need: those before the oldest time an interval can start from (the
-  /// smoother's newest keyframe, or the initialisation's first), keeping one reading before it.
+  /// Drops the readings no interval will need: those before the newest state (every interval starts there — while
+  /// running it is the smoother's newest keyframe — and the alignment window keeps its intervals preintegrated) and
+  /// older than a second, keeping one reading before that time.
   void trim() {
     if (buf_.size() < 4096) return;
     double keep_from = buf_.back().t - 1.0;
-    if (mode_ == InertialMode::running) keep_from = std::min(keep_from, sm_->newest().t);
     if (has_state_) keep_from = std::min(keep_from, last_state_.t);
     auto it = std::lower_bound(buf_.begin(), buf_.end(), keep_from, [](const Sample& s, double v) { return s.t < v; });
     if (it != buf_.begin()) --it;

@@ -142,5 +142,19 @@ inline std::vector<inertial::ImuSample<double>> imu_samples(const SplineTrajecto
   return out;
 }
 
+/// The readings that come with each frame, as a camera driver hands them over: out[f] holds those in
+/// (frame_t[f − 1], frame_t[f]], and out[0] those of the `lead` seconds before the first frame (the IMU chain then
+/// starts before it). frame_t must be sorted; readings after the last frame are left out.
+inline std::vector<std::vector<inertial::ImuSample<double>>> readings_per_frame(
+    const std::vector<inertial::ImuSample<double>>& samples, const std::vector<double>& frame_t, double lead) {
+  std::vector<std::vector<inertial::ImuSample<double>>> out(frame_t.size());
+  std::size_t s = 0;
+  if (!frame_t.empty())
+    while (s < samples.size() && samples[s].t < frame_t.front() - lead) ++s;
+  for (std::size_t f = 0; f < frame_t.size(); ++f)
+    for (; s < samples.size() && samples[s].t <= frame_t[f]; ++s) out[f].push_back(samples[s]);
+  return out;
+}
+
 }  // namespace synth
 }  // namespace rayslam
