@@ -203,3 +203,76 @@ TEST_CASE("dense backend: one keyframe, an edge without matches, a disconnected 
     CHECK_THROWS_AS(solve::optimize_dense(exec::seq, prm, model, loss, g.kfs, g.edges, short_T), Error);
   }
 }
+
+TEST_CASE("dense backend: edges over the caller's int64 arrays, the last step, the iteration hook, the final cost") {
+  const auto P = rayslam_test::make_predictor(synth::NoiseModel::none(), 128, 96);
+  Graph g = make_graph(P, 3, 5, {{0, 1}, {1, 2}});
+  std::vector<Sim3d> T0 = g.truth;
+  for (size_t k = 1; k < T0.size(); ++k) {
+    Sim3d::Tangent d;
+    d << 0.01, -0.02, 0.01, 0.01, 0.0, -0.01, 0.02;
+    T0[k] = Sim3d::exp(double(k) * d) * T0[k];
+  }
+  // The same edges as views: int64 indices, the valid and q arrays of the owning edges, no p_sub.
+  std::vector<std::vector<std::int64_t>> idx64;
+  std::vector<solve::DenseEdge> owned, views;
+  for (const auto& e : g.edges) {
+    solve::DenseEdge o = e;
+    o.p_sub.clear();
+    owned.push_back(o);
+    idx64.emplace_back(e.idx.begin(), e.idx.end());
+  }
+  for (size_t k = 0; k < owned.size(); ++k) {
+    DenseMatchesView m;
+    m.idx64 = idx64[k].data();
+    m.valid = owned[k].valid.data();
+    m.q = owned[k].q.data();
+    views.push_back(solve::DenseEdge::viewing(owned[k].i, owned[k].j, m));
+  }
+  solve::DenseBackendParams prm;
+  std::vector<solve::IterationStats> hook_log;
+  std::vector<Eigen::VectorXd> steps;
+  prm.on_iteration = [&](const solve::IterationStats& st, const Eigen::VectorXd& dx) {
+    hook_log.push_back(st);
+    steps.push_back(dx);
+    return true;
+  };
+  const residual::RayDistance<double> model;
+  std::vector<Sim3d> Ta = T0, Tb = T0;
+  const auto ra = solve::optimize_dense(exec::seq, prm, model, robust::Huber<double>{}, g.kfs, owned, Ta);
+  const auto rb = solve::optimize_dense(exec::seq, prm, model, robust::Huber<double>{}, g.kfs, views, Tb);
+  REQUIRE(ra.status == Status::ok);
+  for (size_t k = 0; k < Ta.size(); ++k) CHECK(Ta[k].params() == Tb[k].params());  // the same bits
+  CHECK(ra.final_cost == rb.final_cost);
+  CHECK(int(hook_log.size()) == ra.iterations + rb.iterations);
+  REQUIRE(ra.last_step.size() == 14);  // two free keyframes
+  CHECK(ra.last_step == steps[std::size_t(ra.iterations) - 1]);
+  // final_cost is the cost at the returned poses: another run from there starts at it.
+  solve::DenseBackendParams one;
+  one.max_iters = 0;
+  std::vector<Sim3d> Tc = Ta;
+  const auto rc = solve::optimize_dense(exec::seq, one, model, robust::Huber<double>{}, g.kfs, owned, Tc);
+  CHECK(rc.initial_cost == doctest::Approx(ra.final_cost).epsilon(1e-12));
+  // Without it, final_cost is the cost at the last linearisation (the reference's behaviour).
+  solve::DenseBackendParams lazy;
+  lazy.final_cost_at_result = false;
+  lazy.max_iters = 1;
+  std::vector<Sim3d> Td = T0;
+  const auto rd = solve::optimize_dense(exec::seq, lazy, model, robust::Huber<double>{}, g.kfs, owned, Td);
+  CHECK(rd.final_cost == rd.initial_cost);
+  CHECK(rd.initial_cost > ra.final_cost);
+  // The hook stops the run: one iteration, Status::ok.
+  solve::DenseBackendParams stop;
+  stop.on_iteration = [](const solve::IterationStats&, const Eigen::VectorXd&) { return false; };
+  std::vector<Sim3d> Te = T0;
+  const auto re = solve::optimize_dense(exec::seq, stop, model, robust::Huber<double>{}, g.kfs, owned, Te);
+  CHECK(re.status == Status::ok);
+  CHECK(re.iterations == 1);
+  // An out-of-range int64 index (beyond 2³¹) is an unusable pixel, not a wrapped one.
+  idx64[0][0] = (std::int64_t(1) << 32) + owned[0].idx[0];
+  std::vector<Sim3d> Tf = T0;
+  CHECK_NOTHROW(solve::optimize_dense(exec::seq, prm, model, robust::Huber<double>{}, g.kfs, views, Tf));
+  // A view without its arrays is refused.
+  std::vector<solve::DenseEdge> broken = {solve::DenseEdge::viewing(0, 1, DenseMatchesView{nullptr, owned[0].valid.data(), nullptr})};
+  CHECK_THROWS_AS(solve::optimize_dense(exec::seq, prm, model, robust::Huber<double>{}, g.kfs, broken, Tf), Error);
+}

@@ -22,6 +22,8 @@ template <class S> RAYSLAM_HD inline S log(const S& x) { using std::log; return 
 template <class S> RAYSLAM_HD inline S atan2(const S& y, const S& x) { using std::atan2; return atan2(y, x); }
 template <class S> RAYSLAM_HD inline S abs(const S& x) { using std::abs; return abs(x); }
 template <class S> RAYSLAM_HD inline bool isfinite(const S& x) { using std::isfinite; return isfinite(x); }
+/// a·b + c rounded once.
+template <class S> RAYSLAM_HD inline S fma(const S& a, const S& b, const S& c) { using std::fma; return fma(a, b, c); }
 
 /// Every coefficient finite. Eigen's allFinite() is host-only code under nvcc; this one is device-callable.
 template <class Derived>

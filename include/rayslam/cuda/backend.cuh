@@ -164,7 +164,7 @@ class DenseLinearizer {
     int maxN = 0;
     for (const auto& e : edges_) {
       const KeyframeView &ki = e.kf_i, &kj = e.kf_j;
-      RAYSLAM_CHECK(ki.X.data && kj.X.data && ki.C.data && kj.C.data && e.matches.idx && e.matches.valid && e.matches.q,
+      RAYSLAM_CHECK(ki.X.data && kj.X.data && ki.C.data && kj.C.data && e.matches.has_index() && e.matches.valid && e.matches.q,
                     "cuda dense linearizer: edge (" << e.i << ", " << e.j << ") has a null buffer");
       RAYSLAM_CHECK(kj.C.width == kj.X.width && kj.C.height == kj.X.height && ki.C.width == ki.X.width &&
                         ki.C.height == ki.X.height,
@@ -314,17 +314,19 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
   for (const auto* e : active) need[std::size_t(e->i)] = need[std::size_t(e->j)] = true;
   std::vector<DeviceEdgeView> views;
   views.reserve(active.size());
-  enum Kind : int { kf_X, kf_C, edge_idx, edge_valid, edge_q, edge_p_sub };
+  enum Kind : int { kf_X, kf_C, edge_idx, edge_valid, edge_q, edge_p_sub, edge_idx64 };
   with_host_views(ctx, [&](Context& ctx) {
     const cudaStream_t st = ctx.stream();
     ResidentStore& store = ctx.resident();
-    auto put = [&](int kind, std::uint64_t uid, const auto& v) -> const void* {
-      const std::size_t bytes = v.size() * sizeof(v[0]);
-      if (bytes == 0) return nullptr;
+    auto put_bytes = [&](int kind, std::uint64_t uid, const void* src, std::size_t bytes) -> const void* {
+      if (bytes == 0 || !src) return nullptr;
       owned.push_back(store.get(kind, uid, 0, bytes, [&](unsigned char* d) {
-        RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, v.data(), bytes, cudaMemcpyHostToDevice, st));
+        RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, src, bytes, cudaMemcpyHostToDevice, st));
       }));
       return owned.back()->data();
+    };
+    auto put = [&](int kind, std::uint64_t uid, const auto& v) -> const void* {
+      return put_bytes(kind, uid, v.data(), v.size() * sizeof(v[0]));
     };
     auto put_view = [&](int kind, const solve::DenseKeyframe& k, const auto& v) {
       using V = std::decay_t<decltype(v)>;
@@ -347,10 +349,20 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       v.j = e->j;
       v.kf_i = dk[std::size_t(e->i)];
       v.kf_j = dk[std::size_t(e->j)];
-      v.matches.idx = static_cast<const std::int32_t*>(put(edge_idx, e->uid, e->idx));
-      v.matches.valid = static_cast<const std::uint8_t*>(put(edge_valid, e->uid, e->valid));
-      v.matches.q = static_cast<const float*>(put(edge_q, e->uid, e->q));
-      v.matches.p_sub = static_cast<const float*>(put(edge_p_sub, e->uid, e->p_sub));
+      if (e->is_view()) {  // caller memory: one entry per pixel of keyframe j
+        const std::size_t N = std::size_t(kfs[std::size_t(e->j)].X.size());
+        const DenseMatchesView& m = e->external;
+        v.matches.idx = static_cast<const std::int32_t*>(put_bytes(edge_idx, e->uid, m.idx, N * sizeof(std::int32_t)));
+        v.matches.idx64 = static_cast<const std::int64_t*>(put_bytes(edge_idx64, e->uid, m.idx64, N * sizeof(std::int64_t)));
+        v.matches.valid = static_cast<const std::uint8_t*>(put_bytes(edge_valid, e->uid, m.valid, N));
+        v.matches.q = static_cast<const float*>(put_bytes(edge_q, e->uid, m.q, N * sizeof(float)));
+        v.matches.p_sub = static_cast<const float*>(put_bytes(edge_p_sub, e->uid, m.p_sub, 2 * N * sizeof(float)));
+      } else {
+        v.matches.idx = static_cast<const std::int32_t*>(put(edge_idx, e->uid, e->idx));
+        v.matches.valid = static_cast<const std::uint8_t*>(put(edge_valid, e->uid, e->valid));
+        v.matches.q = static_cast<const float*>(put(edge_q, e->uid, e->q));
+        v.matches.p_sub = static_cast<const float*>(put(edge_p_sub, e->uid, e->p_sub));
+      }
       views.push_back(v);
     }
     store.keep_only_used();

@@ -21,9 +21,15 @@ struct KeyframeView {
 
 struct DenseMatchesView {
   const std::int32_t* idx = nullptr;
-  const std::uint8_t* valid = nullptr;
+  const std::uint8_t* valid = nullptr;  ///< 0 or 1 (a C++ or PyTorch bool array may be passed as it is)
   const float* q = nullptr;
   const float* p_sub = nullptr;  ///< optional
+  /// Instead of idx: 64-bit indices read in place (a PyTorch caller's int64 tensors), no narrowing copy.
+  const std::int64_t* idx64 = nullptr;
+
+  /// The matched pixel of anchor pixel n (64-bit so that an out-of-range int64 index cannot wrap into range).
+  RAYSLAM_HD long long index(int n) const { return idx64 ? (long long)idx64[n] : (long long)idx[n]; }
+  RAYSLAM_HD bool has_index() const { return idx64 != nullptr || idx != nullptr; }
 };
 
 /// The confidence of a match (reference §3): q = √(Q_matched·Q_anchor), the descriptor confidences of the matched

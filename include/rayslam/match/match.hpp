@@ -5,11 +5,12 @@
 /// match(policy, params, X11, X21, D11, D21, …): X11 is image 1 in frame 1, X21 image 2 in frame 1 (MASt3R's pair
 /// output); D are the descriptors. Steps per pixel n (the same device-callable functions under every policy):
 ///  1. projective LM (projective.hpp) from the identity or a previous match;
-///  2. p rounded to the nearest pixel (the reference floors, which biases matches by half a pixel);
+///  2. p rounded to the nearest pixel (MatchParams::rounding; the reference truncates, which biases matches by half
+///     a pixel);
 ///  3. descriptor refinement (refine.hpp);
 ///  4. valid = converged ∧ X11[p], X21_n finite ∧ ‖X11[p] − X21_n‖ < max(dist_thresh, dist_thresh_rel·‖X21_n‖),
-///     tested at the final pixel (the
-///     reference tests before refinement and never re-checks).
+///     tested at the final pixel (validate_after_refinement; the reference tests before refinement and never
+///     re-checks). MatchParams::reference() reproduces the reference's steps and arithmetic.
 /// seq and par give identical outputs (each pixel is independent).
 #include <cmath>
 #include <cstdint>
@@ -38,6 +39,17 @@ struct MatchWorkspace {
   std::vector<float> rays;
 };
 
+/// Step 4's occlusion test for pixel n of image 2 matched to pixel m of image 1 (NaN points fail).
+template <class S>
+RAYSLAM_HD inline bool match_passes_occlusion_test(const PointmapView<const S>& X11, const PointmapView<const S>& X21,
+                                                   int n, int m, const MatchParams& prm) {
+  const Eigen::Vector3f a = point_at(X11, m).template cast<float>();
+  const Eigen::Vector3f b = point_at(X21, n).template cast<float>();
+  const float dist = (a - b).norm();
+  const float rel = prm.dist_thresh_rel * b.norm();
+  return dist < (rel > prm.dist_thresh ? rel : prm.dist_thresh);
+}
+
 /// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels, which pass the ray image as
 /// RayPlanes and image 1's descriptors as ChunkedDescriptors).
 template <class S, class T, int F, class Image1 = ImageView<const T, F>, class RayImage = ImageView<const float, 9>>
@@ -52,7 +64,10 @@ RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapVi
   Eigen::Vector2f p(float(n1 % X11.width), float(n1 / X11.width));
   const Eigen::Vector3f q = unit_ray(X21, n % W, n / W);
   const bool converged = project_ray(rays, q, p, prm);
-  int u = int(p.x() + 0.5f), v = int(p.y() + 0.5f);
+  const float bias = prm.rounding == MatchParams::Rounding::nearest ? 0.5f : 0.f;  // p ≥ 0 after the clamp
+  int u = int(p.x() + bias), v = int(p.y() + bias);
+  bool passed = true;
+  if (!prm.validate_after_refinement) passed = match_passes_occlusion_test(X11, X21, n, u + X11.width * v, prm);
   if (prm.dilation_max > 0 && D11.data && D21.data) {
     int ur = u, vr = v;
     refine_pixel<T, F>(D11, D21.at(n % W, n / W), ur, vr, prm);
@@ -67,12 +82,9 @@ RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapVi
     p_out[2 * n] = p.x();
     p_out[2 * n + 1] = p.y();
   }
-  const Eigen::Vector3f a = point_at(X11, u + X11.width * v).template cast<float>();
-  const Eigen::Vector3f b = point_at(X21, n).template cast<float>();
-  const float dist = (a - b).norm();
-  const float rel = prm.dist_thresh_rel * b.norm();
+  if (prm.validate_after_refinement) passed = match_passes_occlusion_test(X11, X21, n, u + X11.width * v, prm);
   idx_out[n] = u + X11.width * v;
-  valid_out[n] = (converged && dist < (rel > prm.dist_thresh ? rel : prm.dist_thresh)) ? 1 : 0;  // NaN fails
+  valid_out[n] = (converged && passed) ? 1 : 0;
 }
 
 /// Matches into caller memory: idx_out and valid_out hold X21.size() entries, p_out (optional) 2·X21.size().

@@ -37,8 +37,33 @@ struct MatchParams {
   int dilation_max = 5;              ///< dilations dilation_max … 1; 0 disables refinement
   /// Keep the (rounded) projective match when refinement lands within this many pixels of it (Chebyshev): a
   /// converged LM is sub-pixel accurate, and the descriptor maximum over integer pixels is not always the nearest
-  /// pixel on slanted surfaces. Refinement still corrects gross errors. 0 reproduces the reference exactly.
+  /// pixel on slanted surfaces. Refinement still corrects gross errors. 0: the refined pixel always wins, as in the
+  /// reference (one of the four settings reference() changes).
   int keep_projective_within = 1;
+  /// How the LM's sub-pixel p becomes the integer pixel that refinement starts from: the nearest pixel, or truncated
+  /// toward zero as the reference's `p.long()` does (p ≥ 1 after the clamp, so that is the floor: matches biased by
+  /// half a pixel up and left).
+  enum class Rounding { nearest, truncate } rounding = Rounding::nearest;
+  /// The occlusion test at the final (refined) pixel; false: at the LM's pixel before refinement, never re-checked
+  /// after it, as in the reference.
+  bool validate_after_refinement = true;
+  /// Descriptor scores summed in the descriptors' own type, one term after another (fp16 in fp16, each product and
+  /// partial sum rounded to half as c10::Half does; fp32 by fused multiply–adds, as nvcc compiles the reference), and
+  /// the best score starting at numeric_limits<T>::min() — the reference's arithmetic bit for bit. false: float sums
+  /// of eight interleaved partial sums from 0 (more accurate for fp16, and vectorisable).
+  bool reference_arithmetic = false;
+
+  /// MASt3R-SLAM's matching exactly: dist_thresh_rel 0, refined pixel always kept, truncation, the occlusion test
+  /// before refinement and the reference's refinement arithmetic.
+  static MatchParams reference() {
+    MatchParams p;
+    p.dist_thresh_rel = 0.f;
+    p.keep_projective_within = 0;
+    p.rounding = Rounding::truncate;
+    p.validate_after_refinement = false;
+    p.reference_arithmetic = true;
+    return p;
+  }
 };
 
 namespace detail {

@@ -3,7 +3,8 @@
 /// Descriptor refinement of a match (MASt3R-SLAM §2.5), per pixel and device-callable: for d = dilation_max … 1,
 /// score the (2r+1)² candidates (u₀ + i·d, v₀ + j·d) inside image 1 by dot(D21_n, D11[v, u]), keep the global best
 /// (strictly greater wins, scan order j then i), re-centre on it. The best score starts at 0, so a non-positive score
-/// never moves the match. Descriptors may be float or Eigen::half; dot products accumulate in float.
+/// never moves the match. Descriptors may be float or Eigen::half; dot products accumulate in float
+/// (MatchParams::reference_arithmetic: in the descriptors' type, as the reference does).
 ///
 /// Image 1's descriptors come as an ImageView (interleaved: a pixel's F values together) or as ChunkedDescriptors
 /// (16-byte chunks, one plane per chunk), the layout the CUDA matcher builds: there the 32 lanes of a warp score
@@ -93,15 +94,30 @@ RAYSLAM_HD inline void chunk_descriptor(const ImageView<const T, F>& D, int n, C
 }
 
 namespace detail {
+/// MatchParams::reference_arithmetic's dot: one term after another in T — fp16 through float with each product and
+/// partial sum rounded back to half (c10::Half's operators), float by fused multiply–adds.
 template <class T, int F>
-RAYSLAM_HD inline float host_score(const ImageView<const T, F>& D, const T* target, int u, int v) {
-  return descriptor_dot<T, F>(target, D.at(u, v));
+RAYSLAM_HD inline float sequential_dot(const T* a, const T* b) {
+  if constexpr (std::is_same<T, float>::value) {
+    float acc = 0.f;
+    for (int c = 0; c < F; ++c) acc = sm::fma(a[c], b[c], acc);
+    return acc;
+  } else {
+    T acc = T(0.f);
+    for (int c = 0; c < F; ++c) acc = T(float(acc) + float(T(float(a[c]) * float(b[c]))));
+    return float(acc);
+  }
+}
+/// The score of candidate (u, v): descriptor_dot, or sequential_dot for the reference's arithmetic.
+template <class T, int F>
+RAYSLAM_HD inline float host_score(const ImageView<const T, F>& D, const T* target, int u, int v, bool reference) {
+  return reference ? sequential_dot<T, F>(target, D.at(u, v)) : descriptor_dot<T, F>(target, D.at(u, v));
 }
 template <class T, int F>
-RAYSLAM_HD inline float host_score(const ChunkedDescriptors<T, F>& D, const T* target, int u, int v) {
+RAYSLAM_HD inline float host_score(const ChunkedDescriptors<T, F>& D, const T* target, int u, int v, bool reference) {
   T b[F];
   D.gather(u, v, b);
-  return descriptor_dot<T, F>(target, b);
+  return reference ? sequential_dot<T, F>(target, b) : descriptor_dot<T, F>(target, b);
 }
 }  // namespace detail
 
@@ -177,16 +193,27 @@ __device__ inline float device_score(const ChunkedDescriptors<T, F>& D, const fl
 }  // namespace detail
 #endif
 
+namespace detail {
+/// The reference's starting best score, numeric_limits<T>::min(): the smallest positive normal number of T.
+template <class T>
+RAYSLAM_HD constexpr float smallest_normal() {
+  return std::is_same<T, float>::value ? 1.17549435e-38f : 6.103515625e-05f;  // FLT_MIN; half: 2⁻¹⁴
+}
+}  // namespace detail
+
 /// Refines (u, v) in place for the descriptor `target` (F values); Image1 is ImageView<const T, F> or
 /// ChunkedDescriptors<T, F>.
 template <class T, int F, class Image1>
 RAYSLAM_HD inline void refine_pixel(const Image1& D11, const T* target, int& u, int& v, const MatchParams& prm) {
+  static_assert(std::is_same<T, float>::value || std::is_same<T, Eigen::half>::value,
+                "refine_pixel: descriptors are float or Eigen::half");
 #if RAYSLAM_DEVICE_PASS
   float t[F];  // the target, read once into registers
 #pragma unroll
   for (int c = 0; c < F; ++c) t[c] = float(target[c]);
 #endif
-  float best = 0.f;
+  const bool ref = prm.reference_arithmetic;
+  float best = ref ? detail::smallest_normal<T>() : 0.f;
   int bu = u, bv = v;
   for (int d = prm.dilation_max; d >= 1; --d) {
     const int u0 = bu, v0 = bv;
@@ -196,9 +223,9 @@ RAYSLAM_HD inline void refine_pixel(const Image1& D11, const T* target, int& u, 
         const int uu = u0 + i * d, vv = v0 + j * d;
         if (!D11.contains(uu, vv)) continue;
 #if RAYSLAM_DEVICE_PASS
-        const float s = detail::device_score(D11, t, uu, vv);
+        const float s = ref ? detail::host_score(D11, target, uu, vv, true) : detail::device_score(D11, t, uu, vv);
 #else
-        const float s = detail::host_score(D11, target, uu, vv);
+        const float s = detail::host_score(D11, target, uu, vv, ref);
 #endif
         if (s > best) {
           best = s;

@@ -27,7 +27,13 @@ struct SystemConfig {
   track::FusionMode fusion = track::FusionMode::weighted_pointmap;
   bool subpixel = true;           ///< sub-pixel measurement points in tracking and backend (beyond the reference)
 
-  solve::DenseBackendParams backend;  ///< §5: 10 GN iterations per insertion, Q_conf 1.5, first keyframe pinned
+  /// §5: 10 GN iterations per insertion, Q_conf 1.5, first keyframe pinned; no cost pass after the last step (the
+  /// System does not read final_cost).
+  solve::DenseBackendParams backend = [] {
+    solve::DenseBackendParams p;
+    p.final_cost_at_result = false;
+    return p;
+  }();
   double edge_min_match_frac = 0.1;   ///< an edge is kept when both directions reach this fraction (consecutive: always)
 
   int retrieval_k = 3;                ///< §6

@@ -22,6 +22,8 @@ inline SolverOptions dense_solver_options(const DenseBackendParams& prm) {
   o.relative_decrease = prm.relative_decrease;
   o.lambda_init = prm.lambda_init;
   o.monotone = false;  // Gauss–Newton as in the reference: no cost test between steps
+  o.final_cost_at_result = prm.final_cost_at_result;
+  o.on_iteration = prm.on_iteration;
   return o;
 }
 
@@ -44,6 +46,7 @@ DenseBackendResult optimize_dense(const Policy& policy, const DenseBackendParams
   res.initial_cost = s.initial_cost;
   res.final_cost = s.final_cost;
   res.used_edges = problem.used_edges();
+  res.last_step = std::move(s.last_step);
   if (log) *log = std::move(s.log);
   return res;
 }

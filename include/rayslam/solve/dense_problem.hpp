@@ -15,6 +15,7 @@
 /// (optimise the newest K keyframes; keyframes they share edges with enter as fixed poses; the rest is left out).
 #include <algorithm>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -44,6 +45,8 @@ struct DenseKeyframe : KeyframeView {
 
 /// A directed dense edge. uid ≠ 0 (core/uid.hpp) promises that the arrays stay as they are while the edge keeps
 /// it (device policies then keep their copy between optimisations); give an edited edge a new uid.
+/// The arrays are either the edge's own vectors or, with `external` set (viewing()), the caller's memory — one
+/// entry per pixel of keyframe j, which must outlive every optimisation that uses the edge.
 struct DenseEdge {
   std::uint64_t uid = 0;
   int i = 0, j = 0;                 ///< measurement keyframe i, source keyframe j
@@ -51,8 +54,21 @@ struct DenseEdge {
   std::vector<std::uint8_t> valid;  ///< per pixel of j
   std::vector<float> q;             ///< per pixel of j
   std::vector<float> p_sub;         ///< optional: sub-pixel (u, v) in i per pixel of j
+  DenseMatchesView external{};      ///< set: the arrays in caller memory (the vectors above stay empty)
 
-  DenseMatchesView matches() const { return {idx.data(), valid.data(), q.data(), p_sub.empty() ? nullptr : p_sub.data()}; }
+  /// An edge over arrays the caller owns (int32 or int64 indices; no copy is made).
+  static DenseEdge viewing(int i, int j, const DenseMatchesView& m) {
+    DenseEdge e;
+    e.i = i;
+    e.j = j;
+    e.external = m;
+    return e;
+  }
+  bool is_view() const { return external.valid != nullptr || external.has_index() || external.q != nullptr; }
+  DenseMatchesView matches() const {
+    if (is_view()) return external;
+    return {idx.data(), valid.data(), q.data(), p_sub.empty() ? nullptr : p_sub.data()};
+  }
 };
 
 struct DenseBackendParams {
@@ -68,6 +84,11 @@ struct DenseBackendParams {
   std::vector<int> pinned = {0};
   int window = 0;  ///< > 0: optimise only the newest `window` keyframes (highest indices)
   LinearSolverKind linear_solver = default_linear_solver();
+  /// The cost at the returned poses (one more residual pass after Gauss–Newton's last step); false: final_cost is
+  /// the cost at the last linearisation, as the reference never evaluates it.
+  bool final_cost_at_result = true;
+  /// Per-iteration hook (SolverOptions::on_iteration): the log entry and the step over the free keyframes.
+  std::function<bool(const IterationStats&, const Eigen::VectorXd&)> on_iteration;
 };
 
 struct DenseBackendResult {
@@ -75,6 +96,9 @@ struct DenseBackendResult {
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;
   int used_edges = 0;  ///< edges with at least one usable correspondence
+  /// The last step: 7 rows per free keyframe in index order (tangent [τ, ω, σ], left update), as the reference's
+  /// `dx`; empty when no step was computed.
+  Eigen::VectorXd last_step;
 };
 
 /// Pixel k of source keyframe j in the edge (i ← j): the prepared source and measurement points and the
@@ -86,8 +110,9 @@ RAYSLAM_HD inline bool dense_edge_correspondence(const Model& model, float C_con
                                                  Eigen::Vector3d& xs_out, Eigen::Vector3d& xm_out, double& um,
                                                  double& vm) {
   if (!matches.valid[k]) return false;
-  const int m = matches.idx[k];
-  if (m < 0 || m >= Ki.X.size()) return false;
+  const long long m64 = matches.index(k);
+  if (m64 < 0 || m64 >= Ki.X.size()) return false;
+  const int m = int(m64);
   return residual::gate_correspondence(model, C_conf, Q_conf, matches, Kj.X, Kj.C, Ki.X, Ki.C, k, m,
                                        residual::MatchedSide::measurement, xs_out, xm_out, um, vm);
 }
@@ -105,7 +130,7 @@ residual::NormalEquations7<double> linearize_dense_edge(const Policy& policy, co
     double um, vm;
     if (!dense_edge_correspondence(model, prm.C_conf, prm.Q_conf, Ki, Kj, matches, int(k), xs, xm, um, vm))
       return;
-    residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij, xs, xm, um, vm, double(e.q[std::size_t(k)]), acc);
+    residual::accumulate_pose_moments(model, loss, prm.weighting, T_ij, xs, xm, um, vm, double(matches.q[k]), acc);
   });
 }
 
@@ -130,9 +155,13 @@ inline DenseLayout dense_layout(const DenseBackendParams& prm, const std::vector
     RAYSLAM_CHECK(e.i >= 0 && e.i < n && e.j >= 0 && e.j < n && e.i != e.j,
                   "dense backend: edge (" << e.i << ", " << e.j << ") is not between two of the " << n << " keyframes");
     const std::size_t N = std::size_t(kfs[std::size_t(e.j)].X.size());
-    RAYSLAM_CHECK(e.idx.size() == N && e.valid.size() == N && e.q.size() == N && (e.p_sub.empty() || e.p_sub.size() == 2 * N),
-                  "dense backend: edge (" << e.i << ", " << e.j << ") arrays do not match keyframe " << e.j << "'s "
-                                          << N << " pixels");
+    if (e.is_view())
+      RAYSLAM_CHECK(e.external.has_index() && e.external.valid && e.external.q,
+                    "dense backend: edge (" << e.i << ", " << e.j << ") views caller memory without idx, valid or q");
+    else
+      RAYSLAM_CHECK(e.idx.size() == N && e.valid.size() == N && e.q.size() == N && (e.p_sub.empty() || e.p_sub.size() == 2 * N),
+                    "dense backend: edge (" << e.i << ", " << e.j << ") arrays do not match keyframe " << e.j << "'s "
+                                            << N << " pixels");
   }
   RAYSLAM_CHECK(prm.max_iters >= 0, "dense backend: max_iters is " << prm.max_iters);
   DenseLayout L;

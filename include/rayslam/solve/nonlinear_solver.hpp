@@ -23,10 +23,12 @@
 /// (the quadratic model's −gᵀδ − ½δᵀHδ) was above the relative tolerance of F (at least 10⁻¹⁰: rounding) plus 10⁻¹⁴
 /// of the initial cost (rounding at a zero-residual optimum) stopped short of a minimum:
 /// Status::stalled, however many steps were accepted before. A non-finite cost at the start is Status::invalid_input
-/// with no iteration. Status::ok therefore means a stop rule of convergence fired.
+/// with no iteration. Status::ok therefore means a stop rule of convergence fired (or the caller's on_iteration hook
+/// asked to stop).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <utility>
 #include <vector>
 
@@ -54,6 +56,13 @@ inline const char* to_string(Method m) {
   return "unknown";
 }
 
+struct IterationStats {
+  int iteration = 0;
+  double cost = 0, step = 0, lambda = 0;
+  bool accepted = true;
+  double linearize_s = 0, solve_s = 0;
+};
+
 struct SolverOptions {
   Method method = Method::gauss_newton;
   int max_iterations = 100;
@@ -64,13 +73,12 @@ struct SolverOptions {
   /// Stop (Status::ok) once F ≤ absolute_cost, as GTSAM's absoluteErrorTol; 0 disables. For zero-residual problems
   /// (noise-free geometry) whose cost reaches the rounding floor, where relative tests only see rounding.
   double absolute_cost = 0;
-};
-
-struct IterationStats {
-  int iteration = 0;
-  double cost = 0, step = 0, lambda = 0;
-  bool accepted = true;
-  double linearize_s = 0, solve_s = 0;
+  /// Gauss–Newton without `monotone`: evaluate the cost once more after the last step, so final_cost is the cost at
+  /// the returned state (false: the cost at the last linearisation point, one residual pass cheaper).
+  bool final_cost_at_result = true;
+  /// Called after every iteration with its log entry and its step δ (empty when none could be computed); returning
+  /// false stops the run there (Status::ok). For a progress log, a viewer or a time budget.
+  std::function<bool(const IterationStats&, const Eigen::VectorXd&)> on_iteration;
 };
 
 struct SolveSummary {
@@ -78,6 +86,8 @@ struct SolveSummary {
   int iterations = 0;  ///< accepted steps
   double initial_cost = 0, final_cost = 0;
   std::vector<IterationStats> log;
+  /// The last step δ computed (accepted or not), in the system's variable order; empty when none was.
+  Eigen::VectorXd last_step;
 };
 
 /// Minimises the problem from `x` (updated in place). `sys` must hold the problem's structure (problem.structure(sys))
@@ -124,8 +134,15 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
   };
   if (small_enough(F)) return res;  // already at the cost the caller asked for
   double lambda = opt.lambda_init, nu = 2.0;
+  bool caller_stop = false;
+  const Eigen::VectorXd no_step;
+  auto record = [&](const IterationStats& st, const Eigen::VectorXd& dx) {
+    res.log.push_back(st);
+    if (dx.size()) res.last_step = dx;
+    if (opt.on_iteration && !opt.on_iteration(st, dx)) caller_stop = true;
+  };
   int it = 0;
-  for (; it < opt.max_iterations; ++it) {
+  for (; it < opt.max_iterations && !caller_stop; ++it) {
     IterationStats st;
     st.iteration = it + 1;
     const auto t0 = clock::now();
@@ -140,18 +157,20 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       if (!lm && fallback && ok) {  // a non-finite step: LM from here (a singular H stays Status::singular)
         lm = true;
         st.accepted = false;
-        res.log.push_back(st);
+        record(st, no_step);
         continue;
       }
       if (!lm) {
         res.status = ok ? Status::diverged : Status::singular;
+        st.accepted = false;
+        record(st, no_step);
         break;
       }
       lambda *= nu;
       nu *= 2;
       st.accepted = false;
       st.lambda = lambda;
-      res.log.push_back(st);
+      record(st, no_step);
       continue;
     }
     st.step = dx.norm();
@@ -161,10 +180,13 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       res.iterations = it + 1;
       const bool last = st.step < opt.step_norm || it + 1 == opt.max_iterations;
       const double Fold = F;
-      if (!last) F = problem.linearize(x, sys);
+      if (!last)
+        F = problem.linearize(x, sys);
+      else if (opt.final_cost_at_result)
+        F = problem.cost(x);
       st.linearize_s = seconds(t1);
       st.cost = F;
-      res.log.push_back(st);
+      record(st, dx);
       if (st.step < opt.step_norm) break;
       if (!last && opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) break;
     } else {
@@ -197,7 +219,8 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
         st.linearize_s = seconds(t1);
         st.cost = F;
         res.iterations = it + 1;
-        res.log.push_back(st);
+        record(st, dx);
+        if (caller_stop) break;
         if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm ||
             small_enough(F))
           break;
@@ -206,7 +229,8 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
         if (!lm && 0.5 * sys.g().dot(solver.solve(sys, sys.g())) <= opt.relative_decrease * F) break;
       } else {
         st.cost = F;
-        res.log.push_back(st);
+        record(st, dx);
+        if (caller_stop) break;
         if (!lm && fallback && stalled(pred)) {  // Gauss–Newton failed short of a minimum: LM from here
           lm = true;
           continue;
@@ -218,7 +242,7 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       }
     }
   }
-  if (it == opt.max_iterations) res.status = Status::max_iterations;  // the loop ran out (no stop rule ended it)
+  if (it == opt.max_iterations && !caller_stop) res.status = Status::max_iterations;  // the loop ran out
   res.final_cost = F;
   return res;
 }
