@@ -15,30 +15,9 @@
 #include "rayslam/io/command_line.hpp"
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/io/json.hpp"
-#include "rayslam/solve/pose_graph_solver.hpp"
+#include "rayslam/solve/pose_graph_by_name.hpp"
 
 using namespace rayslam;
-
-namespace {
-
-template <class Model, class Loss>
-solve::PoseGraphResult<> run(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
-                           const solve::PoseGraphOptions& opt, const Loss& loss) {
-  solve::PoseGraphSolver<Model, Loss> s(g, opt, Model{}, loss);
-  return s.solve(init);
-}
-
-/// The loss named by --robust: none, huber:K or cauchy:K (on each edge's whitened block).
-template <class Model>
-solve::PoseGraphResult<> run_with_loss(const graph::PoseGraph& g, const std::vector<lie::SE3d>& init,
-                                     const solve::PoseGraphOptions& opt, const std::string& loss) {
-  const io::LossSpec l = io::parse_loss(loss, "--robust");
-  if (l.kind == "huber") return run<Model>(g, init, opt, robust::Huber<double>{l.scale});
-  if (l.kind == "cauchy") return run<Model>(g, init, opt, robust::Cauchy<double>{l.scale});
-  return run<Model>(g, init, opt, robust::NoLoss<double>{});
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   try {
@@ -60,13 +39,7 @@ int main(int argc, char** argv) {
     io::parse_loss(robust, "--robust");  // checked before the input is read
     solve::PoseGraphOptions opt;
     opt.max_iterations = max_iters;
-    opt.method = method == "lm"   ? solve::Method::levenberg_marquardt
-                 : method == "gn" ? solve::Method::gauss_newton
-                                  : solve::Method::automatic;
-    if (solver == "cholmod") opt.linear_solver = solve::LinearSolverKind::cholmod_supernodal;
-    else if (solver == "cholmod-simplicial") opt.linear_solver = solve::LinearSolverKind::cholmod_simplicial;
-    else if (solver == "eigen") opt.linear_solver = solve::LinearSolverKind::eigen_ldlt;
-    else if (solver == "dense") opt.linear_solver = solve::LinearSolverKind::dense;
+    solve::set_pose_graph_names(opt, method, solver);
 
     const auto file_graph = io::read_g2o(file);
     const graph::PoseGraph g = io::to_pose_graph(file_graph);
@@ -76,10 +49,7 @@ int main(int argc, char** argv) {
     std::vector<lie::SE3d> start = g.initial;
     if (init == "chordal") start = graph::chordal_initialization(g);
     const double initial_sesync = graph::sesync_objective(g, start);
-    solve::PoseGraphResult<> r;
-    if (residual == "geodesic") r = run_with_loss<residual::G2oError>(g, start, opt, robust);
-    else if (residual == "log") r = run_with_loss<residual::LogError>(g, start, opt, robust);
-    else r = run_with_loss<residual::Chordal>(g, start, opt, robust);
+    solve::PoseGraphResult<> r = solve::solve_pose_graph_by_name(g, start, opt, residual, robust);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (const auto& s : r.log)
       std::fprintf(stderr, "iter %3d cost %.9e step %.3e lambda %.2e %s solve %.1f ms linearize %.1f ms\n",

@@ -139,3 +139,29 @@ rayslam_add_test(test_outcomes hardening/test_outcomes.cpp)
 # Every test case name must survive CTest's list splitting.
 add_test(NAME "test names: no semicolon in a test case name"
          COMMAND ${CMAKE_COMMAND} -DROOT=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/support/check_test_names.cmake)
+
+# The Python package (python/): pytest over ${CMAKE_BINARY_DIR}/python, one CTest test per file, after the C++
+# engine wrote the MASt3R case the drop-in kernels are compared with (make_mast3r_case). Without pytest in the
+# package's Python they are not registered (scripts/test_venv.sh installs it).
+if(RAYSLAM_WITH_PYTHON)
+  execute_process(COMMAND ${RAYSLAM_PYTHON_EXECUTABLE} -c "import pytest, numpy" RESULT_VARIABLE _rayslam_pytest_rc
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(_rayslam_pytest_rc EQUAL 0)
+    add_executable(make_mast3r_case python/make_mast3r_case.cpp)
+    target_link_libraries(make_mast3r_case PRIVATE rayslam::rayslam)
+    target_include_directories(make_mast3r_case PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+    set(_case ${CMAKE_BINARY_DIR}/mast3r_case)
+    add_test(NAME "python: the C++ engine writes the MASt3R case"
+             COMMAND make_mast3r_case ${_case})
+    set_tests_properties("python: the C++ engine writes the MASt3R case" PROPERTIES FIXTURES_SETUP mast3r_case)
+    file(GLOB _rayslam_pytests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+    foreach(f ${_rayslam_pytests})
+      get_filename_component(n ${f} NAME)
+      add_test(NAME "python: ${n}" COMMAND ${RAYSLAM_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${f})
+      set_tests_properties("python: ${n}" PROPERTIES FIXTURES_REQUIRED mast3r_case
+                           ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;RAYSLAM_MAST3R_CASE=${_case};RAYSLAM_SOURCE_DIR=${PROJECT_SOURCE_DIR};RAYSLAM_BIN_DIR=${CMAKE_BINARY_DIR}/bin")
+    endforeach()
+  else()
+    message(STATUS "rayslam: no pytest/numpy in ${RAYSLAM_PYTHON_EXECUTABLE}: the Python tests are not registered")
+  endif()
+endif()

@@ -1,0 +1,117 @@
+"""rayslam — the estimation engine of dense SLAM on learned 3D priors, from Python.
+
+NumPy arrays and PyTorch tensors (anything with DLPack) are read in place, float32 or float64; results are new arrays
+that own their memory, returned as tensors when the inputs were tensors.
+
+* ``SO3``, ``SE3``, ``Sim3``: batched Lie groups on rows ``[qx, qy, qz, qw]``, ``[t, q]``, ``[t, q, s]`` (the
+  lietorch / MASt3R-SLAM layout), tangent order ``[τ, ω, σ]``, over any batch shape.
+* ``rayslam.mast3r``: MASt3R-SLAM's extension kernels, function for function.
+* ``pgo``: a g2o pose graph, as ``rayslam-pgo``; ``ate``: ATE/RPE of a trajectory, as ``rayslam-ate``.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from . import _rayslam
+from ._frameworks import like as _like
+
+__all__ = ["SO3", "SE3", "Sim3", "pgo", "ate", "mast3r"]
+__version__ = "0.1.0"
+
+
+class _Group:
+    """The operations of one group over arrays of rows; every batch dimension is kept (binary ones broadcast)."""
+
+    _prefix = ""
+    params = 0  #: numbers per element
+    dof = 0  #: tangent dimension
+
+    @classmethod
+    def _call(cls, name: str, *args: Any) -> Any:
+        return _like(getattr(_rayslam, f"{cls._prefix}_{name}")(*args), *args)
+
+    @classmethod
+    def exp(cls, xi: Any) -> Any:
+        """Exp: tangent vectors (..., dof) → elements (..., params)."""
+        return cls._call("exp", xi)
+
+    @classmethod
+    def log(cls, T: Any) -> Any:
+        """Log: elements (..., params) → tangent vectors (..., dof)."""
+        return cls._call("log", T)
+
+    @classmethod
+    def inverse(cls, T: Any) -> Any:
+        """T⁻¹ (..., params)."""
+        return cls._call("inverse", T)
+
+    @classmethod
+    def compose(cls, a: Any, b: Any) -> Any:
+        """a·b (..., params); the batch dimensions of a and b broadcast."""
+        return cls._call("compose", a, b)
+
+    @classmethod
+    def act(cls, T: Any, points: Any) -> Any:
+        """T·p for points (..., 3); the batch dimensions broadcast."""
+        return cls._call("act", T, points)
+
+    @classmethod
+    def adjoint(cls, T: Any) -> Any:
+        """Adj(T) (..., dof, dof): T·Exp(ξ)·T⁻¹ = Exp(Adj(T)·ξ)."""
+        return cls._call("adjoint", T)
+
+    @classmethod
+    def matrix(cls, T: Any) -> Any:
+        """The matrix of each element: 3×3 (SO3) or 4×4 (SE3, Sim3)."""
+        return cls._call("matrix", T)
+
+    @classmethod
+    def identity(cls, *batch: int, dtype: Any = "float64") -> Any:
+        """Identity elements of the given batch shape (NumPy)."""
+        import numpy as np
+
+        out = np.zeros(tuple(batch) + (cls.params,), dtype=dtype)
+        out[..., cls.params - 2 if cls.params == 8 else cls.params - 1] = 1.0  # qw
+        if cls.params == 8:
+            out[..., 7] = 1.0  # s
+        return out
+
+
+class SO3(_Group):
+    """Rotations, rows [qx, qy, qz, qw] (unit quaternions), tangent ω (3)."""
+
+    _prefix, params, dof = "so3", 4, 3
+
+
+class SE3(_Group):
+    """Rigid motions, rows [tx, ty, tz, qx, qy, qz, qw], tangent [τ, ω] (6)."""
+
+    _prefix, params, dof = "se3", 7, 6
+
+
+class Sim3(_Group):
+    """Similarities, rows [tx, ty, tz, qx, qy, qz, qw, s], tangent [τ, ω, σ] (7), s = e^σ."""
+
+    _prefix, params, dof = "sim3", 8, 7
+
+
+def pgo(path: str, **options: Any) -> dict:
+    """Optimises the SE(3) pose graph of the g2o file `path` as ``rayslam-pgo`` does.
+
+    Options (keywords): residual ("geodesic" | "log" | "chordal"), init ("file" | "chordal"), solver ("default" |
+    "cholmod" | "cholmod-simplicial" | "eigen" | "dense"), method ("auto" | "gn" | "lm"), max_iters, robust ("none" |
+    "huber:K" | "cauchy:K"), out (a g2o file to write). Returns the program's JSON fields and T_WC (N, 7).
+    """
+    return _rayslam.pgo(path, **options)
+
+
+def ate(gt: Any, est: Any, **options: Any) -> dict:
+    """ATE and RPE of `est` against `gt` as ``rayslam-ate`` computes them.
+
+    gt, est: trajectory files (TUM, EuRoC, KITTI, index) or (N, 8) arrays of TUM rows [t, tx, ty, tz, qx, qy, qz, qw].
+    Options: align ("sim3" | "se3" | "none"), max_dt, rpe_delta, format, est_format, strict.
+    """
+    return _rayslam.ate(gt, est, **options)
+
+
+from . import mast3r  # noqa: E402  (after the names it uses)

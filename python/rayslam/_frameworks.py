@@ -1,0 +1,23 @@
+"""Outputs in the caller's framework: the extension returns NumPy arrays that own their memory; where the caller
+passed PyTorch tensors they come back as tensors over the same memory (torch.from_dlpack, no copy)."""
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+
+def is_torch(x: Any) -> bool:
+    """True for a torch.Tensor (without importing torch when the caller never did)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(x, torch.Tensor)
+
+
+def like(out: Any, *inputs: Any) -> Any:
+    """out (a NumPy array, or a list of them) as torch tensors when any of inputs is one, else unchanged."""
+    if not any(is_torch(x) for x in inputs):
+        return out
+    import torch
+
+    if isinstance(out, list):
+        return [torch.from_dlpack(o) for o in out]
+    return torch.from_dlpack(out)
