@@ -15,7 +15,7 @@ set(RAYSLAM_PYTHON_EXECUTABLE ${Python_EXECUTABLE} CACHE INTERNAL "the Python th
 
 set(RAYSLAM_PY_DIR ${CMAKE_BINARY_DIR}/python/rayslam)
 nanobind_add_module(_rayslam NB_STATIC
-  src/module.cpp src/lie_bindings.cpp src/mast3r_bindings.cpp src/tools_bindings.cpp)
+  src/module.cpp src/lie_bindings.cpp src/mast3r_bindings.cpp src/tools_bindings.cpp src/system_bindings.cpp)
 target_link_libraries(_rayslam PRIVATE rayslam)
 set_target_properties(_rayslam PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RAYSLAM_PY_DIR})
 

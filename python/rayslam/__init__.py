@@ -6,7 +6,10 @@ that own their memory, returned as tensors when the inputs were tensors.
 * ``SO3``, ``SE3``, ``Sim3``: batched Lie groups on rows ``[qx, qy, qz, qw]``, ``[t, q]``, ``[t, q, s]`` (the
   lietorch / MASt3R-SLAM layout), tangent order ``[τ, ω, σ]``, over any batch shape.
 * ``rayslam.mast3r``: MASt3R-SLAM's extension kernels, function for function.
-* ``pgo``: a g2o pose graph, as ``rayslam-pgo``; ``ate``: ATE/RPE of a trajectory, as ``rayslam-ate``.
+* ``pgo``: a g2o pose graph, as ``rayslam-pgo``; ``ate``: ATE/RPE of a trajectory, as ``rayslam-ate``;
+  ``read_trajectory``: TUM, EuRoC, KITTI and index files as (N, 8) TUM rows.
+* ``System``: the whole SLAM system over a predictor written in Python (``mono(frame)``, ``pair(i, j)``), with
+  ``SystemConfig``; ``SyntheticNetwork``: the synthetic predictor ``rayslam-demo`` runs.
 """
 from __future__ import annotations
 
@@ -15,7 +18,8 @@ from typing import Any
 from . import _rayslam
 from ._frameworks import like as _like
 
-__all__ = ["SO3", "SE3", "Sim3", "pgo", "ate", "mast3r"]
+__all__ = ["SO3", "SE3", "Sim3", "pgo", "ate", "read_trajectory", "System", "SystemConfig", "MatchParams",
+           "TrackParams", "BackendParams", "SyntheticNetwork", "mast3r"]
 __version__ = "0.1.0"
 
 
@@ -28,7 +32,7 @@ class _Group:
 
     @classmethod
     def _call(cls, name: str, *args: Any) -> Any:
-        return _like(getattr(_rayslam, f"{cls._prefix}_{name}")(*args), *args)
+        return _like(cls._ops[name](*args), *args)
 
     @classmethod
     def exp(cls, xi: Any) -> Any:
@@ -113,5 +117,68 @@ def ate(gt: Any, est: Any, **options: Any) -> dict:
     """
     return _rayslam.ate(gt, est, **options)
 
+
+read_trajectory = _rayslam.read_trajectory
+SystemConfig = _rayslam.SystemConfig
+MatchParams = _rayslam.MatchParams
+TrackParams = _rayslam.TrackParams
+BackendParams = _rayslam.BackendParams
+SyntheticNetwork = _rayslam.SyntheticNetwork
+
+
+def _host_prediction(p: Any) -> Any:
+    """A prediction as the C++ side reads it: a mapping X, C, D, Q of host arrays (torch tensors detached and, when
+    on a GPU, copied to the host — the CPU System needs them there); a tuple (X, C, D, Q) is accepted too."""
+    if isinstance(p, (tuple, list)) and len(p) == 4:
+        p = dict(zip("XCDQ", p))
+    elif not isinstance(p, dict):
+        p = {k: getattr(p, k) for k in "XCDQ" if hasattr(p, k)} or p
+    out = {}
+    for k, v in p.items():
+        if hasattr(v, "detach"):  # torch
+            v = v.detach()
+            if v.device.type != "cpu":
+                v = v.cpu()
+        out[k] = v
+    return out
+
+
+class _Predictor:
+    """The caller's predictor with its outputs made host arrays."""
+
+    def __init__(self, predictor: Any) -> None:
+        self.predictor = predictor
+
+    def mono(self, frame: int) -> Any:
+        return _host_prediction(self.predictor.mono(frame))
+
+    def pair(self, i: int, j: int) -> Any:
+        r = self.predictor.pair(i, j)
+        if not isinstance(r, (tuple, list)) or len(r) != 2:
+            raise TypeError(f"predictor.pair({i}, {j}) must return a pair (ii, ji) of predictions, not {type(r)}")
+        return _host_prediction(r[0]), _host_prediction(r[1])
+
+
+class System(_rayslam.System):
+    """The SLAM system (keyframes, loop closure, relocalisation, the dense backend) over your network.
+
+    predictor: any object with ``mono(frame)`` → prediction and ``pair(i, j)`` → (ii, ji), a prediction being a dict
+    (or an object with attributes, or a tuple) X (H, W, 3), C (H, W), D (H, W, 24), Q (H, W) — NumPy arrays or torch
+    tensors, float32/float64/float16; ``pair``'s ii is image i and ji image j, both in frame i (MASt3R's pair output).
+    config: a SystemConfig (width, height and the reference's defaults). camera=(fx, fy, cx, cy) selects the
+    calibrated residual. policy "seq" (one thread) or "par" (``threads``, default all cores). ``process`` releases
+    the GIL; the predictor is called with it held (also from the asynchronous backend's thread).
+    """
+
+    def __init__(self, config: Any, predictor: Any, *, policy: str = "par", threads: int = 0,
+                 camera: Any = None) -> None:
+        if not (callable(getattr(predictor, "mono", None)) and callable(getattr(predictor, "pair", None))):
+            raise TypeError(f"System: the predictor needs mono(frame) and pair(i, j) methods ({type(predictor)} has not)")
+        super().__init__(config, _Predictor(predictor), policy=policy, threads=threads, camera=camera)
+
+
+for _G in (SO3, SE3, Sim3):  # the extension's functions of each group, looked up once
+    _G._ops = {op: getattr(_rayslam, f"{_G._prefix}_{op}")
+               for op in ("exp", "log", "inverse", "compose", "act", "adjoint", "matrix")}
 
 from . import mast3r  # noqa: E402  (after the names it uses)

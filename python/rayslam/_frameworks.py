@@ -14,9 +14,14 @@ def is_torch(x: Any) -> bool:
 
 def like(out: Any, *inputs: Any) -> Any:
     """out (a NumPy array, or a list of them) as torch tensors when any of inputs is one, else unchanged."""
-    if not any(is_torch(x) for x in inputs):
+    torch = sys.modules.get("torch")
+    if torch is None:
         return out
-    import torch
+    for x in inputs:
+        if isinstance(x, torch.Tensor):
+            break
+    else:
+        return out
 
     if isinstance(out, list):
         return [torch.from_dlpack(o) for o in out]

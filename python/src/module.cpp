@@ -9,6 +9,7 @@ namespace rayslam_py {
 void bind_lie(nb::module_& m);
 void bind_mast3r(nb::module_& m);
 void bind_tools(nb::module_& m);
+void bind_system(nb::module_& m);
 }  // namespace rayslam_py
 
 NB_MODULE(_rayslam, m) {
@@ -28,4 +29,5 @@ NB_MODULE(_rayslam, m) {
   rayslam_py::bind_lie(m);
   rayslam_py::bind_mast3r(m);
   rayslam_py::bind_tools(m);
+  rayslam_py::bind_system(m);
 }

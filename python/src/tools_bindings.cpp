@@ -126,9 +126,27 @@ nb::dict ate(nb::handle gt_in, nb::handle est_in, const std::string& align, doub
   return d;
 }
 
+Out read_trajectory(const std::string& path, const std::string& format, bool strict) {
+  io::TrajectoryReadOptions opt;
+  opt.format = io::trajectory_format_from_string(format);
+  opt.order = strict ? io::TimestampOrder::strict : io::TimestampOrder::sort_and_dedupe;
+  const auto t = io::read_trajectory(path, opt);
+  double* d;
+  Out a = new_array<double>({t.size(), 8}, &d);
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    d[8 * k] = t[k].timestamp;
+    for (int c = 0; c < 7; ++c) d[8 * k + 1 + std::size_t(c)] = t[k].T_WC.params()[c];
+  }
+  return a;
+}
+
 }  // namespace
 
 void bind_tools(nb::module_& m) {
+  m.def("read_trajectory", &read_trajectory, nb::arg("path"), nb::kw_only(), nb::arg("format") = "auto",
+        nb::arg("strict") = false,
+        "Reads a trajectory file (TUM, EuRoC, KITTI, index; auto-detected) into (N, 8) TUM rows "
+        "[t, tx, ty, tz, qx, qy, qz, qw], camera to world, sorted by time (duplicate times dropped unless strict).");
   m.def("pgo", &pgo, nb::arg("path"), nb::kw_only(), nb::arg("residual") = "geodesic", nb::arg("init") = "file",
         nb::arg("solver") = "default", nb::arg("method") = "auto", nb::arg("max_iters") = 100,
         nb::arg("robust") = "none", nb::arg("out") = "",
