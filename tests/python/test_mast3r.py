@@ -65,8 +65,10 @@ def test_gauss_newton_equals_the_engine(mast3r_case, name):
     assert np.array_equal(Twc[0], c["Twc0"][0])  # the gauge keyframe is kept
     assert np.array_equal(Twc, c[name + "_Twc"])  # updated in place, the engine's poses
     assert dx.shape == (2, 7) and dx.dtype == np.float32
-    assert np.array_equal(dx, c[name + "_dx"])
-    assert info["final_cost"] == c[name + "_final_cost"][0]
+    # The last step of a converged run is rounding-sized (≈ 1e-9): equal where the case was written on this machine,
+    # within rounding where another CPU's BLAS wrote it.
+    assert np.abs(dx - c[name + "_dx"]).max() <= 1e-12
+    assert info["final_cost"] == pytest.approx(c[name + "_final_cost"][0], rel=1e-12)
     assert info["status"] == "ok" and info["used_edges"] == 6 and info["iterations"] >= 1
     assert not np.array_equal(Twc, c["Twc0"])
     # Keyframe ids are any int64 values: rows follow their sorted order.
