@@ -45,7 +45,7 @@ file(CONFIGURE OUTPUT ${gen_include}/rayslam/cuda_host_combos.hpp CONTENT
 ${combos}
 " @ONLY)
 
-add_library(rayslam_cuda_host SHARED context.cu ${model_sources})
+add_library(rayslam_cuda_host SHARED context.cu arrays.cu ${model_sources})
 add_library(rayslam::cuda_host ALIAS rayslam_cuda_host)
 target_include_directories(rayslam_cuda_host PUBLIC $<BUILD_INTERFACE:${gen_include}>
                                                     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>

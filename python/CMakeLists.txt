@@ -17,7 +17,16 @@ set(RAYSLAM_PY_DIR ${CMAKE_BINARY_DIR}/python/rayslam)
 nanobind_add_module(_rayslam NB_STATIC
   src/module.cpp src/lie_bindings.cpp src/mast3r_bindings.cpp src/tools_bindings.cpp src/system_bindings.cpp)
 target_link_libraries(_rayslam PRIVATE rayslam)
-set_target_properties(_rayslam PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RAYSLAM_PY_DIR})
+set_target_properties(_rayslam PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RAYSLAM_PY_DIR} INSTALL_RPATH "$ORIGIN")
+# The CUDA path (torch CUDA tensors): the compiled library rayslam::cuda_host, installed beside the extension. It
+# links the CUDA runtime statically and loads the driver on first use, so the package imports on machines without a
+# GPU.
+if(TARGET rayslam_cuda_host)
+  target_link_libraries(_rayslam PRIVATE rayslam_cuda_host)
+  target_compile_definitions(_rayslam PRIVATE RAYSLAM_PY_CUDA=1)
+  install(TARGETS rayslam_cuda_host LIBRARY DESTINATION rayslam COMPONENT python)
+  message(STATUS "rayslam: the Python package takes CUDA tensors (rayslam::cuda_host)")
+endif()
 
 # The pure-Python modules, copied next to the extension on every build.
 file(GLOB RAYSLAM_PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/rayslam/*.py

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "rayslam/cuda/lie_batch.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/sim3.hpp"
 #include "rayslam/match/match.hpp"
@@ -101,6 +102,35 @@ class DenseLinearizer {
 DenseLinearizer device_dense_linearizer(const Policy& policy, const solve::DenseBackendParams& prm,
                                         const std::vector<solve::DenseKeyframe>& kfs,
                                         const std::vector<const solve::DenseEdge*>& active);
+
+// ---- arrays already in device memory (a GPU caller's tensors; rayslam/cuda/array_kernels.cuh) ------------------
+// Every pointer below is device memory of the context's device. Each call returns when its results are written
+// (it synchronises the context's stream); device_synchronize() first waits for the device's other work (e.g. the
+// caller's own streams that produced the inputs). The dense backend takes device-memory views as it takes host ones.
+
+/// Waits for all work on the context's device.
+void device_synchronize(const Policy& policy);
+/// cudaMalloc / cudaFree on the context's device (for outputs handed to a caller that frees them).
+void* device_allocate(const Policy& policy, std::size_t bytes);
+void device_free(void* p) noexcept;
+/// A synchronous copy between any two of host and device memory.
+void device_copy(const Policy& policy, void* dst, const void* src, std::size_t bytes);
+
+void device_project_rays(const Policy& policy, const match::MatchParams& prm, const ImageView<const float, 9>& rays,
+                         const float* q, const float* p_init, long long count, float* p_out,
+                         std::uint8_t* converged_out);
+#define RAYSLAM_CUDA_HOST_DECLARE_REFINE(T, I)                                                                     \
+  void device_refine_matches(const Policy& policy, const match::MatchParams& prm, const ImageView<const T, 24>& D11, \
+                             const T* D21, const I* p_in, long long count, I* p_out);
+RAYSLAM_CUDA_HOST_DECLARE_REFINE(float, std::int32_t)
+RAYSLAM_CUDA_HOST_DECLARE_REFINE(float, std::int64_t)
+RAYSLAM_CUDA_HOST_DECLARE_REFINE(Eigen::half, std::int32_t)
+RAYSLAM_CUDA_HOST_DECLARE_REFINE(Eigen::half, std::int64_t)
+#undef RAYSLAM_CUDA_HOST_DECLARE_REFINE
+
+/// A batched SO3/SE3/Sim3 operation (rayslam/cuda/lie_batch.hpp).
+using LieBatch = cuda::LieBatch;
+void device_lie_batch(const Policy& policy, const LieBatch& batch);
 
 }  // namespace cuda_host
 }  // namespace rayslam

@@ -1,7 +1,8 @@
 """rayslam — the estimation engine of dense SLAM on learned 3D priors, from Python.
 
 NumPy arrays and PyTorch tensors (anything with DLPack) are read in place, float32 or float64; results are new arrays
-that own their memory, returned as tensors when the inputs were tensors.
+that own their memory, returned as tensors when the inputs were tensors. CUDA tensors run on their device where the
+build has the CUDA path (``cuda_available()``); all arrays of one call must be on one device.
 
 * ``SO3``, ``SE3``, ``Sim3``: batched Lie groups on rows ``[qx, qy, qz, qw]``, ``[t, q]``, ``[t, q, s]`` (the
   lietorch / MASt3R-SLAM layout), tangent order ``[τ, ω, σ]``, over any batch shape.
@@ -18,8 +19,8 @@ from typing import Any
 from . import _rayslam
 from ._frameworks import like as _like
 
-__all__ = ["SO3", "SE3", "Sim3", "pgo", "ate", "read_trajectory", "System", "SystemConfig", "MatchParams",
-           "TrackParams", "BackendParams", "SyntheticNetwork", "mast3r"]
+__all__ = ["SO3", "SE3", "Sim3", "pgo", "ate", "read_trajectory", "cuda_available", "System", "SystemConfig",
+           "MatchParams", "TrackParams", "BackendParams", "SyntheticNetwork", "mast3r"]
 __version__ = "0.1.0"
 
 
@@ -119,6 +120,7 @@ def ate(gt: Any, est: Any, **options: Any) -> dict:
 
 
 read_trajectory = _rayslam.read_trajectory
+cuda_available = _rayslam.cuda_available
 SystemConfig = _rayslam.SystemConfig
 MatchParams = _rayslam.MatchParams
 TrackParams = _rayslam.TrackParams

@@ -2,12 +2,16 @@
 
 ``import rayslam.mast3r as mast3r_slam_backends`` is all a MASt3R-SLAM user changes: the same argument order, dtypes
 and shapes, lists of outputs, and ``Twc`` updated in place by the ``gauss_newton_*`` functions. Arrays are read in
-place (int64 indices and bool flags included); NumPy arrays and CPU tensors run on this build's CPU kernels.
+place (int64 indices and bool flags included). NumPy arrays and CPU tensors run on the CPU kernels; CUDA tensors
+(in a build made where nvcc was found: ``rayslam._rayslam.cuda_available()``) run on their device, the outputs
+allocated there, after waiting for the device's pending work (the caller's streams), and return when written.
+Every array of one call must be on one device.
 
 Where rayslam differs from the reference by design it keeps its own choice and offers the reference's behind a
 keyword: ``refine_matches(..., reference_arithmetic=True)`` sums descriptor scores in fp16 one term after another as
 the reference does (rayslam sums in fp32). The backend solves in float64 with float64 residuals (the reference
-linearises in float32). Every function also takes ``policy="seq" | "par"`` (default: all cores), and the
+linearises in float32; on CUDA the linearisation is mixed precision, as the C++ CUDA policy's). Every function also
+takes ``policy="seq" | "par"`` for host arrays (default: all cores), and the
 ``gauss_newton_*`` functions ``info=dict`` to receive the solver's status, iterations and costs.
 """
 from __future__ import annotations

@@ -84,12 +84,12 @@ struct Arg {
     throw nb::type_error((std::string(fn) + ": argument '" + name + "' " + what).c_str());
   }
 
-  /// Host memory (kDLCPU or CUDA-pinned host memory).
+  /// Host memory (kDLCPU or CUDA-pinned host memory), for arguments the host reads.
   const Arg& cpu() const {
     if (a.device_type() != nb::device::cpu::value && a.device_type() != nb::device::cuda_host::value) {
       std::ostringstream os;
       os << "is on device type " << a.device_type() << " (id " << a.device_id()
-         << "), expected a CPU array: this build's kernels take host memory";
+         << "), expected a CPU array (this argument is read on the host)";
       value_error(os.str());
     }
     return *this;
@@ -149,6 +149,58 @@ struct Arg {
 template <class A>
 Arg<A> arg(const char* fn, const char* name, const A& a) {
   return Arg<A>{fn, name, a};
+}
+
+/// Where the arrays of one call live: host memory, or one CUDA device (builds with the CUDA path: RAYSLAM_PY_CUDA).
+struct Placement {
+  bool cuda = false;
+  int device = 0;
+};
+
+struct Where {
+  const char* name;
+  int type, id;
+};
+template <class A>
+Where where(const char* name, const A& a) {
+  return {name, a.device_type(), a.device_id()};
+}
+
+inline bool host_memory(int type) { return type == nb::device::cpu::value || type == nb::device::cuda_host::value; }
+
+inline std::string device_name(int type, int id) {
+  if (host_memory(type)) return "cpu";
+  if (type == nb::device::cuda::value || type == nb::device::cuda_managed::value) return "cuda:" + std::to_string(id);
+  return "device type " + std::to_string(type) + " (id " + std::to_string(id) + ")";
+}
+
+/// All arguments on one device — the host, or one CUDA device where this build has the CUDA path; ValueError naming
+/// the arguments otherwise.
+inline Placement place(const char* fn, const std::vector<Where>& args) {
+  Placement p;
+  const Where& first = args.front();
+  const bool cuda_type = first.type == nb::device::cuda::value || first.type == nb::device::cuda_managed::value;
+  if (!host_memory(first.type)) {
+#if RAYSLAM_PY_CUDA
+    if (!cuda_type)
+#endif
+      throw nb::value_error((std::string(fn) + ": argument '" + first.name + "' is on " +
+                             device_name(first.type, first.id) +
+                             (cuda_type ? ": this build has no CUDA path (nvcc was not found when it was built)"
+                                        : ": host memory or a CUDA device is expected"))
+                                .c_str());
+    p.cuda = true;
+    p.device = first.id;
+  }
+  for (const Where& w : args) {
+    const bool same = p.cuda ? (w.type == first.type && w.id == first.id) : host_memory(w.type);
+    if (!same)
+      throw nb::value_error((std::string(fn) + ": arguments '" + first.name + "' (" +
+                             device_name(first.type, first.id) + ") and '" + w.name + "' (" +
+                             device_name(w.type, w.id) + ") are on different devices")
+                                .c_str());
+  }
+  return p;
 }
 
 /// A new array that owns its memory (freed when Python drops it), with `dtype` given explicitly for bool outputs

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "arrays.hpp"
+#include "cuda_arrays.hpp"
 #include "rayslam/lie.hpp"
 
 namespace rayslam_py {
@@ -104,15 +105,55 @@ Eigen::Matrix<S, N, 1> load(const Operand& o, std::int64_t off) {
 
 inline void check_float_vector(const char* fn, const char* name, const In& a, int last, const char* what) {
   const auto x = arg(fn, name, a);
-  x.cpu().dtype({Kind::f32, Kind::f64});
+  x.dtype({Kind::f32, Kind::f64});
   if (a.ndim() < 1 || a.shape(a.ndim() - 1) != std::size_t(last))
     x.value_error("has shape " + shape_string(a) + ", expected (..., " + std::to_string(last) + "): " + what);
 }
 
 /// Runs fn(S-typed inputs…) → output of `out_tail` trailing dims for every batch item; float32 or float64 as the
 /// inputs (which must agree).
+/// The operation `op` of group `group` on the GPU (the same group functions, one thread per batch item).
+inline nb::object run_cuda(int device, int group, int op, bool is_double, const Broadcast& b,
+                           const std::vector<Operand>& ops, const std::vector<std::size_t>& shape, std::size_t tail) {
+#if RAYSLAM_PY_CUDA
+  rayslam::cuda_host::LieBatch L;
+  if (b.shape.size() > std::size_t(L.kMaxDims))
+    throw nb::value_error("Lie groups on CUDA: at most 8 batch dimensions");
+  L.group = rayslam::cuda_host::LieBatch::Group(group);
+  L.op = rayslam::cuda_host::LieBatch::Op(op);
+  L.is_double = is_double;
+  L.ndim = int(b.shape.size());
+  for (std::size_t d = 0; d < b.shape.size(); ++d) L.shape[d] = (long long)b.shape[d];
+  for (std::size_t k = 0; k < ops.size(); ++k) {
+    L.in[k].data = ops[k].data;
+    L.in[k].last_stride = ops[k].last_stride;
+    for (std::size_t d = 0; d < b.shape.size(); ++d) L.in[k].batch_stride[d] = ops[k].batch_stride[d];
+  }
+  L.count = (long long)b.count;
+  L.out_size = int(tail);
+  nb::object out;
+  if (is_double) {
+    double* d;
+    out = new_device_array<double>(device, shape, &d);
+    L.out = d;
+  } else {
+    float* f;
+    out = new_device_array<float>(device, shape, &f);
+    L.out = f;
+  }
+  const auto policy = cuda_policy(device);
+  nb::gil_scoped_release release;
+  rayslam::cuda_host::device_synchronize(policy);  // the caller's work that made the inputs
+  rayslam::cuda_host::device_lie_batch(policy, L);
+  return out;
+#else
+  (void)device, (void)group, (void)op, (void)is_double, (void)b, (void)ops, (void)shape, (void)tail;
+  throw nb::value_error("Lie groups: this build has no CUDA path");
+#endif
+}
+
 template <class Body32, class Body64>
-Out run(const char* fn, const std::vector<const In*>& in, const std::vector<const char*>& names,
+nb::object run(const char* fn, int group, int op, const std::vector<const In*>& in, const std::vector<const char*>& names,
         const std::vector<std::size_t>& trailing, const std::vector<std::size_t>& out_tail, Body32&& f32,
         Body64&& f64) {
   const Kind k = kind_of(in[0]->dtype());
@@ -121,6 +162,9 @@ Out run(const char* fn, const std::vector<const In*>& in, const std::vector<cons
       throw nb::type_error((std::string(fn) + ": arguments '" + names[0] + "' (" + dtype_string(*in[0]) + ") and '" +
                             names[j] + "' (" + dtype_string(*in[j]) + ") must have the same dtype")
                                .c_str());
+  std::vector<Where> ws;
+  for (std::size_t j = 0; j < in.size(); ++j) ws.push_back(where(names[j], *in[j]));
+  const Placement where_ = place(fn, ws);
   const Broadcast b = broadcast(fn, in, names, trailing);
   std::vector<Operand> ops;
   for (std::size_t j = 0; j < in.size(); ++j) ops.push_back(operand(*in[j], trailing[j], b));
@@ -130,6 +174,7 @@ Out run(const char* fn, const std::vector<const In*>& in, const std::vector<cons
     shape.push_back(t);
     tail *= t;
   }
+  if (where_.cuda) return run_cuda(where_.device, group, op, k == Kind::f64, b, ops, shape, tail);
   auto go = [&](auto* out, auto&& body) {
     nb::gil_scoped_release release;  // pure C++ from here; other Python threads may run
     for (std::size_t i = 0; i < b.count; ++i) body(ops, b, i, out + i * tail);
@@ -138,12 +183,12 @@ Out run(const char* fn, const std::vector<const In*>& in, const std::vector<cons
     float* out;
     Out r = new_array<float>(shape, &out);
     go(out, f32);
-    return r;
+    return nb::cast(r);
   }
   double* out;
   Out r = new_array<double>(shape, &out);
   go(out, f64);
-  return r;
+  return nb::cast(r);
 }
 
 template <class Vec>
@@ -164,8 +209,8 @@ G<typename V::Scalar> group_of(const V& params) {
 
 /// fname(a) over rows of N numbers: op(row, out) per batch item, out holding the out_tail values.
 template <int N, class Op>
-void def_unary(nb::module_& m, const std::string& fname, const char* fn, const char* argname, const char* what,
-               std::vector<std::size_t> out_tail, const std::string& doc, Op op) {
+void def_unary(nb::module_& m, int group, int opcode, const std::string& fname, const char* fn, const char* argname,
+               const char* what, std::vector<std::size_t> out_tail, const std::string& doc, Op op) {
   m.def(
       fname.c_str(),
       [=](const In& a) {
@@ -176,14 +221,15 @@ void def_unary(nb::module_& m, const std::string& fname, const char* fn, const c
             op(load<S, N>(ops[0], offset_of(i, b, ops[0])), out);
           };
         };
-        return run(fn, {&a}, {argname}, {1}, out_tail, body(float()), body(double()));
+        return run(fn, group, opcode, {&a}, {argname}, {1}, out_tail, body(float()), body(double()));
       },
       nb::arg(argname), doc.c_str());
 }
 
 /// fname(a, b) over rows of N1 and N2 numbers, batch dimensions broadcast.
 template <int N1, int N2, class Op>
-void def_binary(nb::module_& m, const std::string& fname, const char* fn, const char* n1, const char* n2,
+void def_binary(nb::module_& m, int group, int opcode, const std::string& fname, const char* fn, const char* n1,
+                const char* n2,
                 const char* what1, const char* what2, std::vector<std::size_t> out_tail, const std::string& doc, Op op) {
   m.def(
       fname.c_str(),
@@ -196,7 +242,7 @@ void def_binary(nb::module_& m, const std::string& fname, const char* fn, const 
             op(load<S, N1>(ops[0], offset_of(i, bc, ops[0])), load<S, N2>(ops[1], offset_of(i, bc, ops[1])), out);
           };
         };
-        return run(fn, {&a, &b}, {n1, n2}, {1, 1}, out_tail, body(float()), body(double()));
+        return run(fn, group, opcode, {&a, &b}, {n1, n2}, {1, 1}, out_tail, body(float()), body(double()));
       },
       nb::arg(n1), nb::arg(n2), doc.c_str());
 }
@@ -208,29 +254,30 @@ void bind_group(nb::module_& m) {
   const std::string n = I::name, Ps = std::to_string(P), Ds = std::to_string(D), Ms = std::to_string(I::M);
   const std::string lower = n == "SO3" ? "so3" : (n == "SE3" ? "se3" : "sim3");
   const char* elems = "group elements";
-  def_unary<D>(m, lower + "_exp", "exp", "xi", "tangent vectors", {std::size_t(P)},
+  const int g = n == "SO3" ? 0 : (n == "SE3" ? 1 : 2);  // cuda_host::LieBatch's numbering (ops: exp … matrix = 0 … 6)
+  def_unary<D>(m, g, 0, lower + "_exp", "exp", "xi", "tangent vectors", {std::size_t(P)},
                n + ".exp: the exponential map of tangent vectors xi (..., " + Ds + ") to group elements (..., " + Ps +
                    ") " + I::layout + ". float32 or float64, any batch shape and strides.",
                [](const auto& xi, auto* out) { store(G<std::decay_t<decltype(*out)>>::exp(xi).params(), out); });
-  def_unary<P>(m, lower + "_log", "log", "T", elems, {std::size_t(D)},
+  def_unary<P>(m, g, 1, lower + "_log", "log", "T", elems, {std::size_t(D)},
                n + ".log: the logarithm of group elements T (..., " + Ps + ") " + I::layout +
                    " to tangent vectors (..., " + Ds + ").",
                [](const auto& T, auto* out) { store(group_of<G>(T).log(), out); });
-  def_unary<P>(m, lower + "_inverse", "inverse", "T", elems, {std::size_t(P)},
+  def_unary<P>(m, g, 2, lower + "_inverse", "inverse", "T", elems, {std::size_t(P)},
                n + ".inverse: T⁻¹ for every element of T (..., " + Ps + ").",
                [](const auto& T, auto* out) { store(group_of<G>(T).inverse().params(), out); });
-  def_unary<P>(m, lower + "_adjoint", "adjoint", "T", elems, {std::size_t(D), std::size_t(D)},
+  def_unary<P>(m, g, 5, lower + "_adjoint", "adjoint", "T", elems, {std::size_t(D), std::size_t(D)},
                n + ".adjoint: Adj(T) (..., " + Ds + ", " + Ds + "), with T·Exp(ξ)·T⁻¹ = Exp(Adj(T)·ξ).",
                [](const auto& T, auto* out) { store_matrix(group_of<G>(T).Adj(), out); });
-  def_unary<P>(m, lower + "_matrix", "matrix", "T", elems, {std::size_t(I::M), std::size_t(I::M)},
+  def_unary<P>(m, g, 6, lower + "_matrix", "matrix", "T", elems, {std::size_t(I::M), std::size_t(I::M)},
                n + ".matrix: the " + Ms + "×" + Ms + " matrix of every element of T.",
                [](const auto& T, auto* out) { store_matrix(group_of<G>(T).matrix(), out); });
-  def_binary<P, P>(m, lower + "_compose", "compose", "a", "b", elems, elems, {std::size_t(P)},
+  def_binary<P, P>(m, g, 3, lower + "_compose", "compose", "a", "b", elems, elems, {std::size_t(P)},
                    n + ".compose: a·b element by element (batch dimensions broadcast), each (..., " + Ps + ").",
                    [](const auto& a, const auto& b, auto* out) {
                      store((group_of<G>(a) * group_of<G>(b)).params(), out);
                    });
-  def_binary<P, 3>(m, lower + "_act", "act", "T", "points", elems, "3D points", {3},
+  def_binary<P, 3>(m, g, 4, lower + "_act", "act", "T", "points", elems, "3D points", {3},
                    n + ".act: T·p for group elements T (..., " + Ps +
                        ") and points (..., 3) (batch dimensions broadcast).",
                    [](const auto& T, const auto& p, auto* out) { store(group_of<G>(T).act(p), out); });

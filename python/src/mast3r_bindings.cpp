@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "arrays.hpp"
+#include "cuda_arrays.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/match/steps.hpp"
 #include "rayslam/residual/models.hpp"
@@ -40,16 +41,36 @@ auto with_policy(const char* fn, const std::string& policy, Fn&& f) {
 nb::list iter_proj(const In& rays, const In& q, const In& p_init, int max_iter, float lambda_init, float cost_thresh,
                    const std::string& policy) {
   const char* fn = "iter_proj";
-  arg(fn, "rays_with_grad", rays).cpu().dtype({Kind::f32}).shape({-1, -1, -1, 9}, "(B, H, W, 9)").packed_inner(2);
+  const Placement at = place(fn, {where("rays_with_grad", rays), where("pts3d_norm", q), where("p_init", p_init)});
+  arg(fn, "rays_with_grad", rays).dtype({Kind::f32}).shape({-1, -1, -1, 9}, "(B, H, W, 9)").packed_inner(2);
   const long long B = (long long)rays.shape(0), H = (long long)rays.shape(1), W = (long long)rays.shape(2);
-  arg(fn, "pts3d_norm", q).cpu().dtype({Kind::f32}).shape({B, H * W, 3}, "(B, H·W, 3)").packed_inner(2);
-  arg(fn, "p_init", p_init).cpu().dtype({Kind::f32}).shape({B, H * W, 2}, "(B, H·W, 2)").packed_inner(2);
+  arg(fn, "pts3d_norm", q).dtype({Kind::f32}).shape({B, H * W, 3}, "(B, H·W, 3)").packed_inner(2);
+  arg(fn, "p_init", p_init).dtype({Kind::f32}).shape({B, H * W, 2}, "(B, H·W, 2)").packed_inner(2);
   match::MatchParams prm;
   prm.max_iter = max_iter;
   prm.lambda_init = lambda_init;
   prm.convergence_thresh = cost_thresh;
   float* p;
   std::uint8_t* conv;
+  nb::list out;
+  if (at.cuda) {
+#if RAYSLAM_PY_CUDA
+    match::detail::check_lm_params(prm, fn);
+    out.append(new_device_array<float>(at.device, {std::size_t(B), std::size_t(H * W), 2}, &p));
+    out.append(new_device_array<std::uint8_t>(at.device, {std::size_t(B), std::size_t(H * W)}, &conv, nb::dtype<bool>()));
+    const auto pol = cuda_policy(at.device);
+    nb::gil_scoped_release release;
+    cuda_host::device_synchronize(pol);
+    for (long long b = 0; b < B; ++b)
+      cuda_host::device_project_rays(
+          pol, prm,
+          ImageView<const float, 9>(element<const float>(rays, {std::size_t(b), 0, 0, 0}), int(W), int(H),
+                                    std::ptrdiff_t(rays.stride(1))),
+          element<const float>(q, {std::size_t(b), 0, 0}), element<const float>(p_init, {std::size_t(b), 0, 0}),
+          H * W, p + b * H * W * 2, conv + b * H * W);
+#endif
+    return out;
+  }
   Out p_out = new_array<float>({std::size_t(B), std::size_t(H * W), 2}, &p);
   Out c_out = new_array<std::uint8_t>({std::size_t(B), std::size_t(H * W)}, &conv, nb::dtype<bool>());
   with_policy(fn, policy, [&](const auto& pol) {
@@ -63,16 +84,29 @@ nb::list iter_proj(const In& rays, const In& q, const In& p_init, int max_iter, 
     }
     return 0;
   });
-  nb::list out;
   out.append(p_out);
   out.append(c_out);
   return out;
 }
 
 template <class T, class Index>
-void refine_batch(const std::string& policy, const match::MatchParams& prm, const In& D11, const In& D21,
-                  const In& p1, Index* out) {
+void refine_batch(const Placement& at, const std::string& policy, const match::MatchParams& prm, const In& D11,
+                  const In& D21, const In& p1, Index* out) {
   const std::size_t B = D11.shape(0), H = D11.shape(1), W = D11.shape(2);
+  if (at.cuda) {
+#if RAYSLAM_PY_CUDA
+    const auto pol = cuda_policy(at.device);
+    nb::gil_scoped_release release;
+    cuda_host::device_synchronize(pol);
+    for (std::size_t b = 0; b < B; ++b)
+      cuda_host::device_refine_matches(
+          pol, prm,
+          ImageView<const T, 24>(element<const T>(D11, {b, 0, 0, 0}), int(W), int(H), std::ptrdiff_t(D11.stride(1))),
+          element<const T>(D21, {b, 0, 0}), element<const Index>(p1, {b, 0, 0}), (long long)(H * W),
+          out + b * H * W * 2);
+#endif
+    return;
+  }
   with_policy("refine_matches", policy, [&](const auto& pol) {
     nb::gil_scoped_release release;
     for (std::size_t b = 0; b < B; ++b) {
@@ -88,16 +122,17 @@ void refine_batch(const std::string& policy, const match::MatchParams& prm, cons
 nb::list refine_matches(const In& D11, const In& D21, const In& p1, int radius, int dilation_max,
                         bool reference_arithmetic, const std::string& policy) {
   const char* fn = "refine_matches";
-  arg(fn, "D11", D11).cpu().dtype({Kind::f16, Kind::f32}).shape({-1, -1, -1, -1}, "(B, H, W, F)");
+  const Placement at = place(fn, {where("D11", D11), where("D21", D21), where("p1", p1)});
+  arg(fn, "D11", D11).dtype({Kind::f16, Kind::f32}).shape({-1, -1, -1, -1}, "(B, H, W, F)");
   const long long B = (long long)D11.shape(0), H = (long long)D11.shape(1), W = (long long)D11.shape(2),
                   F = (long long)D11.shape(3);
   if (F != 24) arg(fn, "D11", D11).value_error("has F = " + std::to_string(F) + " descriptor channels: MASt3R's are 24");
   arg(fn, "D11", D11).packed_inner(2);
   const auto d21 = arg(fn, "D21", D21);
-  d21.cpu().shape({B, H * W, F}, "(B, H·W, F)").packed_inner(2);
+  d21.shape({B, H * W, F}, "(B, H·W, F)").packed_inner(2);
   if (kind_of(D21.dtype()) != kind_of(D11.dtype()))
     d21.type_error("has dtype " + dtype_string(D21) + ", expected D11's " + dtype_string(D11));
-  arg(fn, "p1", p1).cpu().dtype({Kind::i64, Kind::i32}).shape({B, H * W, 2}, "(B, H·W, 2)").packed_inner(2);
+  arg(fn, "p1", p1).dtype({Kind::i64, Kind::i32}).shape({B, H * W, 2}, "(B, H·W, 2)").packed_inner(2);
   match::MatchParams prm;
   prm.radius = radius;
   prm.dilation_max = dilation_max;
@@ -105,40 +140,75 @@ nb::list refine_matches(const In& D11, const In& D21, const In& p1, int radius, 
   nb::list out;
   const std::vector<std::size_t> shape = {std::size_t(B), std::size_t(H * W), 2};
   const bool half = kind_of(D11.dtype()) == Kind::f16;
+  auto go = [&](auto* o) {
+    half ? refine_batch<Eigen::half>(at, policy, prm, D11, D21, p1, o)
+         : refine_batch<float>(at, policy, prm, D11, D21, p1, o);
+  };
+  auto output = [&](auto** o) -> nb::object {
+    using I = std::remove_pointer_t<std::remove_pointer_t<decltype(o)>>;
+#if RAYSLAM_PY_CUDA
+    if (at.cuda) return new_device_array<I>(at.device, shape, o);
+#endif
+    return nb::cast(new_array<I>(shape, o));
+  };
   if (kind_of(p1.dtype()) == Kind::i64) {
     std::int64_t* o;
-    out.append(new_array<std::int64_t>(shape, &o));
-    half ? refine_batch<Eigen::half>(policy, prm, D11, D21, p1, o) : refine_batch<float>(policy, prm, D11, D21, p1, o);
+    out.append(output(&o));
+    go(o);
   } else {
     std::int32_t* o;
-    out.append(new_array<std::int32_t>(shape, &o));
-    half ? refine_batch<Eigen::half>(policy, prm, D11, D21, p1, o) : refine_batch<float>(policy, prm, D11, D21, p1, o);
+    out.append(output(&o));
+    go(o);
   }
   return out;
 }
 
-/// The arguments every gauss_newton_* shares, checked and viewed.
+/// The arguments every gauss_newton_* shares, checked and viewed. On a CUDA device the small arrays the host reads
+/// (Twc, ii, jj, K) are copied to `host`; the rest stays where it is (the backend's device linearizer reads it).
 struct Graph {
   std::vector<solve::DenseKeyframe> kfs;
   std::vector<solve::DenseEdge> edges;
   std::vector<lie::Sim3d> T;
   long long N = 0, HW = 0;
+  Placement at;
+  std::vector<std::vector<unsigned char>> host;
 };
 
-Graph graph(const char* fn, const InOut& Twc, const In& Xs, const In& Cs, const In& ii, const In& jj, const In& idx,
-            const In& valid, const In& Q, int width) {
-  arg(fn, "Twc", Twc).cpu().dtype({Kind::f32, Kind::f64}).shape({-1, 8}, "(N, 8)");
+/// a itself on the host; on a CUDA device a host copy of it (it must be contiguous there), kept in g.host.
+In host_view(Graph& g, const char* fn, const char* name, const In& a) {
+  if (!g.at.cuda) return a;
+#if RAYSLAM_PY_CUDA
+  arg(fn, name, a).contiguous();
+  g.host.emplace_back(a.nbytes());
+  cuda_host::device_copy(cuda_policy(g.at.device), g.host.back().data(), a.data(), a.nbytes());
+  std::vector<std::size_t> shape(a.ndim());
+  for (std::size_t d = 0; d < a.ndim(); ++d) shape[d] = a.shape(d);
+  return In(g.host.back().data(), a.ndim(), shape.data(), nb::handle(), nullptr, a.dtype(), nb::device::cpu::value);
+#else
+  (void)fn, (void)name;
+  return a;
+#endif
+}
+
+Graph graph(const char* fn, const In& Twc_in, const In& Xs, const In& Cs, const In& ii_in, const In& jj_in,
+            const In& idx, const In& valid, const In& Q, int width, const In* K = nullptr) {
   Graph g;
-  g.N = (long long)Twc.shape(0);
-  arg(fn, "Xs", Xs).cpu().dtype({Kind::f32}).shape({g.N, -1, 3}, "(N, HW, 3)").packed_inner(2);
+  std::vector<Where> ws = {where("Twc", Twc_in), where("Xs", Xs), where("Cs", Cs), where("ii", ii_in),
+                           where("jj", jj_in), where("idx_ii2jj", idx), where("valid_match", valid), where("Q", Q)};
+  if (K) ws.push_back(where("K", *K));
+  g.at = place(fn, ws);
+  arg(fn, "Twc", Twc_in).dtype({Kind::f32, Kind::f64}).shape({-1, 8}, "(N, 8)");
+  g.N = (long long)Twc_in.shape(0);
+  arg(fn, "Xs", Xs).dtype({Kind::f32}).shape({g.N, -1, 3}, "(N, HW, 3)").packed_inner(2);
   g.HW = (long long)Xs.shape(1);
-  arg(fn, "Cs", Cs).cpu().dtype({Kind::f32}).shape({g.N, g.HW, 1}, "(N, HW, 1)").packed_inner(2);
-  arg(fn, "ii", ii).cpu().dtype({Kind::i64}).shape({-1}, "(E,)");
-  const long long E = (long long)ii.shape(0);
-  arg(fn, "jj", jj).cpu().dtype({Kind::i64}).shape({E}, "(E,)");
-  arg(fn, "idx_ii2jj", idx).cpu().dtype({Kind::i64}).shape({E, g.HW}, "(E, HW)").packed_inner(1);
-  arg(fn, "valid_match", valid).cpu().dtype({Kind::boolean}).shape({E, g.HW, 1}, "(E, HW, 1)").packed_inner(2);
-  arg(fn, "Q", Q).cpu().dtype({Kind::f32}).shape({E, g.HW, 1}, "(E, HW, 1)").packed_inner(2);
+  arg(fn, "Cs", Cs).dtype({Kind::f32}).shape({g.N, g.HW, 1}, "(N, HW, 1)").packed_inner(2);
+  arg(fn, "ii", ii_in).dtype({Kind::i64}).shape({-1}, "(E,)");
+  const long long E = (long long)ii_in.shape(0);
+  arg(fn, "jj", jj_in).dtype({Kind::i64}).shape({E}, "(E,)");
+  arg(fn, "idx_ii2jj", idx).dtype({Kind::i64}).shape({E, g.HW}, "(E, HW)").packed_inner(1);
+  arg(fn, "valid_match", valid).dtype({Kind::boolean}).shape({E, g.HW, 1}, "(E, HW, 1)").packed_inner(2);
+  arg(fn, "Q", Q).dtype({Kind::f32}).shape({E, g.HW, 1}, "(E, HW, 1)").packed_inner(2);
+  const In Twc = host_view(g, fn, "Twc", Twc_in), ii = host_view(g, fn, "ii", ii_in), jj = host_view(g, fn, "jj", jj_in);
   if (width <= 0 || g.HW % width != 0)
     throw nb::value_error((std::string(fn) + ": HW = " + std::to_string(g.HW) + " pixels is not a multiple of width " +
                            std::to_string(width))
@@ -189,6 +259,7 @@ Graph graph(const char* fn, const InOut& Twc, const In& Xs, const In& Cs, const 
 template <class Model>
 nb::list solve_graph(const char* fn, Graph& g, InOut& Twc, const Model& model, double C_thresh, double Q_thresh,
                      int max_iter, double delta_thresh, const std::string& policy, nb::object info) {
+  if (g.at.cuda) arg(fn, "Twc", Twc).contiguous();  // written back by one copy
   solve::DenseBackendParams prm;
   prm.C_conf = float(C_thresh);
   prm.Q_conf = float(Q_thresh);
@@ -196,24 +267,60 @@ nb::list solve_graph(const char* fn, Graph& g, InOut& Twc, const Model& model, d
   prm.delta_norm = delta_thresh;
   if (max_iter < 0) throw nb::value_error((std::string(fn) + ": max_iter must be non-negative").c_str());
   const robust::Huber<double> loss;  // k = 1.345, per row, as the reference's kernels
-  solve::DenseBackendResult res = with_policy(fn, policy, [&](const auto& pol) {
-    nb::gil_scoped_release release;
-    return solve::optimize_dense(pol, prm, model, loss, g.kfs, g.edges, g.T);
-  });
-  for (long long k = 1; k < g.N; ++k)
-    for (int c = 0; c < 8; ++c) {
-      const double v = g.T[std::size_t(k)].params()[c];
-      if (kind_of(Twc.dtype()) == Kind::f32)
-        *element<float>(Twc, {std::size_t(k), std::size_t(c)}) = float(v);
-      else
-        *element<double>(Twc, {std::size_t(k), std::size_t(c)}) = v;
+  solve::DenseBackendResult res;
+  const bool f32 = kind_of(Twc.dtype()) == Kind::f32;
+  if (g.at.cuda) {
+#if RAYSLAM_PY_CUDA
+    const auto pol = cuda_policy(g.at.device);
+    {
+      nb::gil_scoped_release release;
+      cuda_host::device_synchronize(pol);  // the caller's work that made the inputs
+      res = solve::optimize_dense(pol, prm, model, loss, g.kfs, g.edges, g.T);
     }
-  float* dx;
+    // Twc[1:] back in one copy of rows 1 … N−1
+    std::vector<double> d;
+    std::vector<float> f;
+    for (long long k = 1; k < g.N; ++k)
+      for (int c = 0; c < 8; ++c) {
+        d.push_back(g.T[std::size_t(k)].params()[c]);
+        f.push_back(float(d.back()));
+      }
+    if (g.N > 1)
+      cuda_host::device_copy(pol, static_cast<unsigned char*>(Twc.data()) + 8 * (f32 ? 4 : 8),
+                             f32 ? static_cast<const void*>(f.data()) : static_cast<const void*>(d.data()),
+                             std::size_t(8 * (g.N - 1)) * (f32 ? 4 : 8));
+#endif
+  } else {
+    res = with_policy(fn, policy, [&](const auto& pol) {
+      nb::gil_scoped_release release;
+      return solve::optimize_dense(pol, prm, model, loss, g.kfs, g.edges, g.T);
+    });
+    for (long long k = 1; k < g.N; ++k)
+      for (int c = 0; c < 8; ++c) {
+        const double v = g.T[std::size_t(k)].params()[c];
+        if (f32)
+          *element<float>(Twc, {std::size_t(k), std::size_t(c)}) = float(v);
+        else
+          *element<double>(Twc, {std::size_t(k), std::size_t(c)}) = v;
+      }
+  }
   const std::size_t free = std::size_t(std::max<long long>(0, g.N - 1));
-  Out dx_out = new_array<float>({free, 7}, &dx);
+  std::vector<float> dxv(7 * free, 0.f);
   // The reference returns a zero step when its factorisation fails; ours is the last step computed.
   if (res.status != Status::singular && res.last_step.size() == Eigen::Index(7 * free))
-    for (std::size_t k = 0; k < 7 * free; ++k) dx[k] = float(res.last_step[Eigen::Index(k)]);
+    for (std::size_t k = 0; k < 7 * free; ++k) dxv[k] = float(res.last_step[Eigen::Index(k)]);
+  float* dx;
+  nb::object dx_out;
+#if RAYSLAM_PY_CUDA
+  if (g.at.cuda) {
+    dx_out = new_device_array<float>(g.at.device, {free, 7}, &dx);
+    cuda_host::device_copy(cuda_policy(g.at.device), dx, dxv.data(), dxv.size() * sizeof(float));
+  }
+#endif
+  if (!g.at.cuda) {
+    dx_out = nb::cast(new_array<float>({free, 7}, &dx));
+    std::copy(dxv.begin(), dxv.end(), dx);
+  }
   if (!info.is_none()) {
     info["status"] = to_string(res.status);
     info["iterations"] = res.iterations;
@@ -248,7 +355,7 @@ void bind_mast3r(nb::module_& m) {
          double delta_thresh, const std::string& policy, nb::object info) {
         const char* fn = "gauss_newton_rays";
         arg(fn, "Xs", Xs).shape({-1, -1, 3}, "(N, HW, 3)");
-        Graph g = graph(fn, Twc, Xs, Cs, ii, jj, idx, valid, Q, int(Xs.shape(1) > 0 ? Xs.shape(1) : 1));
+        Graph g = graph(fn, In(Twc), Xs, Cs, ii, jj, idx, valid, Q, int(Xs.shape(1) > 0 ? Xs.shape(1) : 1));
         residual::RayDistance<double> model;
         model.sigma_ray = sigma_ray;
         model.sigma_dist = sigma_dist;
@@ -269,14 +376,15 @@ void bind_mast3r(nb::module_& m) {
          double sigma_depth, double C_thresh, double Q_thresh, int max_iter, double delta_thresh,
          const std::string& policy, nb::object info) {
         const char* fn = "gauss_newton_calib";
-        arg(fn, "K", K).cpu().dtype({Kind::f32, Kind::f64}).shape({3, 3}, "(3, 3)");
-        auto k = [&](std::size_t r, std::size_t c) {
-          return kind_of(K.dtype()) == Kind::f32 ? double(*element<const float>(K, {r, c}))
-                                                 : *element<const double>(K, {r, c});
-        };
+        arg(fn, "K", K).dtype({Kind::f32, Kind::f64}).shape({3, 3}, "(3, 3)");
         if (height <= 0 || width <= 0)
           throw nb::value_error("gauss_newton_calib: height and width must be positive");
-        Graph g = graph(fn, Twc, Xs, Cs, ii, jj, idx, valid, Q, width);
+        Graph g = graph(fn, In(Twc), Xs, Cs, ii, jj, idx, valid, Q, width, &K);
+        const In Kh = host_view(g, fn, "K", K);
+        auto k = [&](std::size_t r, std::size_t c) {
+          return kind_of(Kh.dtype()) == Kind::f32 ? double(*element<const float>(Kh, {r, c}))
+                                                  : *element<const double>(Kh, {r, c});
+        };
         if (g.HW != (long long)height * width)
           throw nb::value_error(("gauss_newton_calib: Xs has HW = " + std::to_string(g.HW) + " pixels, height·width = " +
                                  std::to_string((long long)height * width))
@@ -303,7 +411,7 @@ void bind_mast3r(nb::module_& m) {
          const std::string& policy, nb::object info) {
         const char* fn = "gauss_newton_points";
         arg(fn, "Xs", Xs).shape({-1, -1, 3}, "(N, HW, 3)");
-        Graph g = graph(fn, Twc, Xs, Cs, ii, jj, idx, valid, Q, int(Xs.shape(1) > 0 ? Xs.shape(1) : 1));
+        Graph g = graph(fn, In(Twc), Xs, Cs, ii, jj, idx, valid, Q, int(Xs.shape(1) > 0 ? Xs.shape(1) : 1));
         residual::PointError<double> model;
         model.sigma_point = sigma_point;
         return solve_graph(fn, g, Twc, model, C_thresh, Q_thresh, max_iter, delta_thresh, policy, info);

@@ -4,6 +4,9 @@
 
 #include "arrays.hpp"
 #include "rayslam/core/error.hpp"
+#if RAYSLAM_PY_CUDA
+#include "rayslam/cuda_host.hpp"
+#endif
 
 namespace rayslam_py {
 void bind_lie(nb::module_& m);
@@ -26,6 +29,16 @@ NB_MODULE(_rayslam, m) {
       "_data_pointer", [](const rayslam_py::In& a) { return reinterpret_cast<std::uintptr_t>(a.data()); },
       nb::arg("a"),
       "The address the C++ side reads for array a (a test hook: equal to the caller's data pointer means no copy).");
+  m.def(
+      "cuda_available",
+      [] {
+#if RAYSLAM_PY_CUDA
+        return rayslam::cuda_host::device_available();
+#else
+        return false;
+#endif
+      },
+      "True when this build has the CUDA path and a CUDA device can be used: CUDA tensors then run on their device.");
   rayslam_py::bind_lie(m);
   rayslam_py::bind_mast3r(m);
   rayslam_py::bind_tools(m);

@@ -156,6 +156,6 @@ def test_torch_tensors_in_and_out(rng):
     assert isinstance(T, torch.Tensor) and T.dtype == torch.float64
     assert np.array_equal(T.numpy(), Sim3.exp(xi.numpy()))
     assert _rayslam._data_pointer(xi) == xi.data_ptr()
-    if torch.cuda.is_available():
-        with pytest.raises(ValueError, match="device"):
+    if torch.cuda.is_available() and not _rayslam.cuda_available():  # a build without the CUDA path
+        with pytest.raises(ValueError, match="no CUDA path"):
             Sim3.exp(xi.cuda())

@@ -301,7 +301,7 @@ class DenseLinearizer {
 };
 
 /// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: the keyframes the active edges use and the
-/// edges' arrays on the device for all iterations. Keyframes and edges with a uid (System's do) stay in the
+/// edges' arrays on the device for all iterations (views of host or of device memory: copied either way). Keyframes and edges with a uid (System's do) stay in the
 /// context's ResidentStore between optimisations and are uploaded only when new or changed (a keyframe's version);
 /// the store then keeps what this optimisation uses and lets the rest go.
 inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve::DenseBackendParams& prm,
@@ -321,7 +321,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
     auto put_bytes = [&](int kind, std::uint64_t uid, const void* src, std::size_t bytes) -> const void* {
       if (bytes == 0 || !src) return nullptr;
       owned.push_back(store.get(kind, uid, 0, bytes, [&](unsigned char* d) {
-        RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, src, bytes, cudaMemcpyHostToDevice, st));
+        RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, src, bytes, cudaMemcpyDefault, st));  // host or device memory
       }));
       return owned.back()->data();
     };
@@ -334,7 +334,7 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       const std::size_t row = std::size_t(v.width) * V::channels;
       owned.push_back(store.get(kind, k.uid, k.version, row * std::size_t(v.height) * sizeof(T), [&](unsigned char* d) {
         RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(d, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
-                                             row * sizeof(T), std::size_t(v.height), cudaMemcpyHostToDevice, st));
+                                             row * sizeof(T), std::size_t(v.height), cudaMemcpyDefault, st));
       }));
       return ImageView<const T, V::channels>(reinterpret_cast<const T*>(owned.back()->data()), v.width, v.height);
     };

@@ -1,0 +1,144 @@
+#pragma once
+/// \file array_kernels.cuh
+/// Kernels over arrays already in device memory, for callers that hold tensors on the GPU (the Python package's
+/// CUDA path): the match steps of match/steps.hpp (the LM from float starts, refinement of int32/int64 matches)
+/// and batched Lie-group operations on rows with any strides and broadcast batch dimensions. Every thread runs the
+/// same device-callable function as the CPU policies. Asynchronous on the context's stream (holding its lock for the
+/// launch); the caller synchronises.
+#include <cstdint>
+
+#include "rayslam/cuda/lie_batch.hpp"
+#include "rayslam/cuda/runtime.cuh"
+#include "rayslam/lie.hpp"
+#include "rayslam/match/projective.hpp"
+#include "rayslam/match/refine.hpp"
+#include "rayslam/match/steps.hpp"
+
+namespace rayslam {
+namespace cuda {
+
+namespace kernels {
+
+template <int Unused = 0>
+__global__ void project_rays(match::MatchParams prm, ImageView<const float, 9> rays, const float* q,
+                             const float* p_init, long long count, float* p_out, std::uint8_t* conv) {
+  const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (n >= count) return;
+  const Eigen::Vector3f qn(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
+  Eigen::Vector2f p(p_init[2 * n], p_init[2 * n + 1]);
+  if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();
+  conv[n] = match::project_ray(rays, qn, p, prm) ? 1 : 0;
+  p_out[2 * n] = p.x();
+  p_out[2 * n + 1] = p.y();
+}
+
+template <class T, class Index>
+__global__ void refine_matches(match::MatchParams prm, ImageView<const T, 24> D11, const T* D21, const Index* p_in,
+                               long long count, Index* p_out) {
+  const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (n >= count) return;
+  const Index u0 = p_in[2 * n], v0 = p_in[2 * n + 1];
+  int u = match::detail::clamp_coordinate(u0), v = match::detail::clamp_coordinate(v0);
+  const bool moved_in = u != u0 || v != v0;
+  const int uc = u, vc = v;
+  match::refine_pixel<T, 24>(D11, D21 + 24 * n, u, v, prm);
+  const bool unmoved = moved_in && u == uc && v == vc;  // as refine_matches_into: a far start comes back as given
+  p_out[2 * n] = unmoved ? u0 : Index(u);
+  p_out[2 * n + 1] = unmoved ? v0 : Index(v);
+}
+
+template <class S, int N>
+__device__ inline Eigen::Matrix<S, N, 1> lie_load(const LieBatch& b, int k, long long item) {
+  long long off = 0;
+  for (int d = b.ndim - 1; d >= 0; --d) {
+    off += (item % b.shape[d]) * b.in[k].batch_stride[d];
+    item /= b.shape[d];
+  }
+  const S* p = static_cast<const S*>(b.in[k].data) + off;
+  Eigen::Matrix<S, N, 1> v;
+  for (int c = 0; c < N; ++c) v[c] = p[c * b.in[k].last_stride];
+  return v;
+}
+
+template <class M>
+__device__ inline void lie_store(const M& m, typename M::Scalar* out) {
+  for (int r = 0; r < int(m.rows()); ++r)
+    for (int c = 0; c < int(m.cols()); ++c) out[r * m.cols() + c] = m(r, c);
+}
+
+template <template <class> class G, class S, int P, int D>
+__global__ void lie_batch(LieBatch b) {
+  const long long i = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (i >= b.count) return;
+  S* out = static_cast<S*>(b.out) + i * b.out_size;
+  auto group = [&](int k) {
+    const Eigen::Matrix<S, P, 1> p = lie_load<S, P>(b, k, i);
+    return G<S>(lie::Map<const G<S>>(p.data()));
+  };
+  switch (b.op) {
+    case LieBatch::exp: lie_store(G<S>::exp(lie_load<S, D>(b, 0, i)).params(), out); break;
+    case LieBatch::log: lie_store(group(0).log(), out); break;
+    case LieBatch::inverse: lie_store(group(0).inverse().params(), out); break;
+    case LieBatch::compose: lie_store((group(0) * group(1)).params(), out); break;
+    case LieBatch::act: lie_store(group(0).act(lie_load<S, 3>(b, 1, i)), out); break;
+    case LieBatch::adjoint: lie_store(group(0).Adj(), out); break;
+    case LieBatch::matrix: lie_store(group(0).matrix(), out); break;
+  }
+}
+
+}  // namespace kernels
+
+inline unsigned blocks_for_count(long long n) { return unsigned((n + kThreads - 1) / kThreads); }
+
+/// match::project_rays_into over device memory.
+inline void project_rays_device(Context& ctx, const match::MatchParams& prm, const ImageView<const float, 9>& rays,
+                                const float* q, const float* p_init, long long count, float* p_out,
+                                std::uint8_t* converged_out) {
+  match::detail::check_lm_params(prm, "project_rays (device)");
+  RAYSLAM_CHECK(count == 0 || (rays.data && q && p_init && p_out && converged_out), "project_rays: null device array");
+  if (count == 0) return;
+  const auto lock = ctx.acquire();
+  kernels::project_rays<><<<blocks_for_count(count), kThreads, 0, ctx.stream()>>>(prm, rays, q, p_init, count, p_out,
+                                                                                   converged_out);
+  RAYSLAM_CUDA_CHECK_LAUNCH("project_rays kernel");
+}
+
+/// match::refine_matches_into over device memory (24-channel float or half descriptors, int32 or int64 matches).
+template <class T, class Index>
+void refine_matches_device(Context& ctx, const match::MatchParams& prm, const ImageView<const T, 24>& D11,
+                           const T* D21, const Index* p_in, long long count, Index* p_out) {
+  RAYSLAM_CHECK(prm.radius >= 0 && prm.dilation_max >= 0, "refine_matches: radius and dilation_max must be non-negative");
+  RAYSLAM_CHECK(count == 0 || (D11.data && D21 && p_in && p_out), "refine_matches: null device array");
+  if (count == 0) return;
+  const auto lock = ctx.acquire();
+  kernels::refine_matches<T, Index><<<blocks_for_count(count), kThreads, 0, ctx.stream()>>>(prm, D11, D21, p_in,
+                                                                                             count, p_out);
+  RAYSLAM_CUDA_CHECK_LAUNCH("refine_matches kernel");
+}
+
+/// One batched group operation over device memory.
+inline void lie_batch_device(Context& ctx, const LieBatch& b) {
+  RAYSLAM_CHECK(b.ndim >= 0 && b.ndim <= LieBatch::kMaxDims, "lie batch: " << b.ndim << " batch dimensions (at most 8)");
+  RAYSLAM_CHECK(int(b.group) >= 0 && int(b.group) <= 2 && int(b.op) >= 0 && int(b.op) <= 6,
+                "lie batch: group " << int(b.group) << ", operation " << int(b.op) << " out of range");
+  if (b.count == 0) return;
+  const auto lock = ctx.acquire();
+  const unsigned g = blocks_for_count(b.count);
+  const cudaStream_t st = ctx.stream();
+  auto launch = [&](auto s) {
+    using S = decltype(s);
+    switch (b.group) {
+      case LieBatch::so3: kernels::lie_batch<lie::SO3, S, 4, 3><<<g, kThreads, 0, st>>>(b); break;
+      case LieBatch::se3: kernels::lie_batch<lie::SE3, S, 7, 6><<<g, kThreads, 0, st>>>(b); break;
+      case LieBatch::sim3: kernels::lie_batch<lie::Sim3, S, 8, 7><<<g, kThreads, 0, st>>>(b); break;
+    }
+  };
+  if (b.is_double)
+    launch(double());
+  else
+    launch(float());
+  RAYSLAM_CUDA_CHECK_LAUNCH("lie batch kernel");
+}
+
+}  // namespace cuda
+}  // namespace rayslam
