@@ -158,7 +158,8 @@ if(RAYSLAM_WITH_PYTHON)
     foreach(f ${_rayslam_pytests})
       get_filename_component(n ${f} NAME)
       add_test(NAME "python: ${n}" COMMAND ${RAYSLAM_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${f})
-      set_tests_properties("python: ${n}" PROPERTIES FIXTURES_REQUIRED mast3r_case
+      # pytest's 5 (nothing collected): a file whose every test skips at import (no torch, no GPU) reports as skipped
+      set_tests_properties("python: ${n}" PROPERTIES FIXTURES_REQUIRED mast3r_case SKIP_RETURN_CODE 5
                            ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;RAYSLAM_MAST3R_CASE=${_case};RAYSLAM_SOURCE_DIR=${PROJECT_SOURCE_DIR};RAYSLAM_BIN_DIR=${CMAKE_BINARY_DIR}/bin")
     endforeach()
   else()
