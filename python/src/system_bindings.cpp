@@ -202,6 +202,23 @@ struct SyntheticNetwork {
   }
 };
 
+/// frame (N,), timestamp (N,) and T_WC (N, 8) of FramePose or KeyframeInfo records.
+template <class Record>
+nb::dict stamped_poses(const std::vector<Record>& v) {
+  double *T, *t;
+  std::int64_t* fr;
+  nb::dict d;
+  d["frame"] = new_array<std::int64_t>({v.size()}, &fr);
+  d["timestamp"] = new_array<double>({v.size()}, &t);
+  d["T_WC"] = new_array<double>({v.size(), 8}, &T);
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    fr[k] = v[k].frame;
+    t[k] = v[k].timestamp;
+    for (int c = 0; c < 8; ++c) T[8 * k + std::size_t(c)] = v[k].T_WC.params()[c];
+  }
+  return d;
+}
+
 nb::dict frame_result(const slam::FrameResult& r) {
   nb::dict d;
   d["outcome"] = slam::to_string(r.outcome);
@@ -295,39 +312,16 @@ void bind_system(nb::module_& m) {
           "frame_poses",
           [](PySystem& s) {
             const auto f = s.sys().frame_poses();
-            double *T, *t;
-            std::int64_t *fr, *kf;
-            nb::dict d;
-            d["frame"] = new_array<std::int64_t>({f.size()}, &fr);
-            d["timestamp"] = new_array<double>({f.size()}, &t);
+            nb::dict d = stamped_poses(f);
+            std::int64_t* kf;
             d["keyframe"] = new_array<std::int64_t>({f.size()}, &kf);
-            d["T_WC"] = new_array<double>({f.size(), 8}, &T);
-            for (std::size_t k = 0; k < f.size(); ++k) {
-              fr[k] = f[k].frame;
-              t[k] = f[k].timestamp;
-              kf[k] = f[k].keyframe;
-              for (int c = 0; c < 8; ++c) T[8 * k + std::size_t(c)] = f[k].T_WC.params()[c];
-            }
+            for (std::size_t k = 0; k < f.size(); ++k) kf[k] = f[k].keyframe;
             return d;
           },
           "Every processed frame: frame, timestamp, keyframe (−1: lost) and T_WC (N, 8) [t, q, s], current poses.")
       .def(
           "keyframes",
-          [](PySystem& s) {
-            const auto kfs = s.sys().keyframes();
-            double *T, *t;
-            std::int64_t* fr;
-            nb::dict d;
-            d["frame"] = new_array<std::int64_t>({kfs.size()}, &fr);
-            d["timestamp"] = new_array<double>({kfs.size()}, &t);
-            d["T_WC"] = new_array<double>({kfs.size(), 8}, &T);
-            for (std::size_t k = 0; k < kfs.size(); ++k) {
-              fr[k] = kfs[k].frame;
-              t[k] = kfs[k].timestamp;
-              for (int c = 0; c < 8; ++c) T[8 * k + std::size_t(c)] = kfs[k].T_WC.params()[c];
-            }
-            return d;
-          },
+          [](PySystem& s) { return stamped_poses(s.sys().keyframes()); },
           "The keyframes: frame, timestamp, T_WC (K, 8).")
       .def(
           "dense_map",

@@ -59,13 +59,19 @@ nb::dict pgo(const std::string& path, const std::string& residual, const std::st
   return d;
 }
 
+/// A trajectory file as rayslam-ate reads it: the format named or detected, sorted with duplicate times dropped unless
+/// strict.
+std::vector<StampedPose> read_file(const std::string& path, const std::string& format, bool strict) {
+  io::TrajectoryReadOptions opt;
+  opt.format = io::trajectory_format_from_string(format);
+  opt.order = strict ? io::TimestampOrder::strict : io::TimestampOrder::sort_and_dedupe;
+  return io::read_trajectory(path, opt);
+}
+
 /// A trajectory argument: a file path (str) or an (N, 8) array of TUM rows [t, tx, ty, tz, qx, qy, qz, qw].
 std::vector<StampedPose> trajectory(const char* name, nb::handle h, const std::string& format, bool strict) {
   if (nb::isinstance<nb::str>(h)) {
-    io::TrajectoryReadOptions opt;
-    opt.format = io::trajectory_format_from_string(format);
-    opt.order = strict ? io::TimestampOrder::strict : io::TimestampOrder::sort_and_dedupe;
-    return io::read_trajectory(nb::cast<std::string>(h), opt);
+    return read_file(nb::cast<std::string>(h), format, strict);
   }
   In a;
   if (!nb::try_cast(h, a))
@@ -127,10 +133,7 @@ nb::dict ate(nb::handle gt_in, nb::handle est_in, const std::string& align, doub
 }
 
 Out read_trajectory(const std::string& path, const std::string& format, bool strict) {
-  io::TrajectoryReadOptions opt;
-  opt.format = io::trajectory_format_from_string(format);
-  opt.order = strict ? io::TimestampOrder::strict : io::TimestampOrder::sort_and_dedupe;
-  const auto t = io::read_trajectory(path, opt);
+  const auto t = read_file(path, format, strict);
   double* d;
   Out a = new_array<double>({t.size(), 8}, &d);
   for (std::size_t k = 0; k < t.size(); ++k) {

@@ -23,28 +23,14 @@ template <int Unused = 0>
 __global__ void project_rays(match::MatchParams prm, ImageView<const float, 9> rays, const float* q,
                              const float* p_init, long long count, float* p_out, std::uint8_t* conv) {
   const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
-  if (n >= count) return;
-  const Eigen::Vector3f qn(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
-  Eigen::Vector2f p(p_init[2 * n], p_init[2 * n + 1]);
-  if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();
-  conv[n] = match::project_ray(rays, qn, p, prm) ? 1 : 0;
-  p_out[2 * n] = p.x();
-  p_out[2 * n + 1] = p.y();
+  if (n < count) match::project_ray_at(n, prm, rays, q, p_init, p_out, conv);
 }
 
 template <class T, class Index>
 __global__ void refine_matches(match::MatchParams prm, ImageView<const T, 24> D11, const T* D21, const Index* p_in,
                                long long count, Index* p_out) {
   const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
-  if (n >= count) return;
-  const Index u0 = p_in[2 * n], v0 = p_in[2 * n + 1];
-  int u = match::detail::clamp_coordinate(u0), v = match::detail::clamp_coordinate(v0);
-  const bool moved_in = u != u0 || v != v0;
-  const int uc = u, vc = v;
-  match::refine_pixel<T, 24>(D11, D21 + 24 * n, u, v, prm);
-  const bool unmoved = moved_in && u == uc && v == vc;  // as refine_matches_into: a far start comes back as given
-  p_out[2 * n] = unmoved ? u0 : Index(u);
-  p_out[2 * n + 1] = unmoved ? v0 : Index(v);
+  if (n < count) match::refine_match_at<T, 24>(n, prm, D11, D21, p_in, p_out);
 }
 
 template <class S, int N>

@@ -21,6 +21,7 @@
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/match/projective.hpp"
 #include "rayslam/match/refine.hpp"
+#include "rayslam/match/steps.hpp"
 
 namespace rayslam {
 namespace match {
@@ -120,9 +121,7 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
     const int W = X11.width, H = X11.height, N = W * H;
     ws.rays.resize(std::size_t(N) * 9);
     float* rays = ws.rays.data();
-    const ImageView<float, 9> rw(rays, W, H);
-    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_rays(X11, int(k % W), int(k / W), rw); });
-    exec::for_each_index(policy, N, [&](std::ptrdiff_t k) { ray_image_gradients(rw, int(k % W), int(k / W)); });
+    ray_image_into(policy, X11, ImageView<float, 9>(rays, W, H));
     const ImageView<const float, 9> rv(rays, W, H);
     const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();
     const ImageView<const T, F> d21 = refine ? D21 : ImageView<const T, F>();

@@ -52,6 +52,31 @@ void ray_image_into(const Policy& policy, const PointmapView<const S>& X, const 
                        [&](std::ptrdiff_t k) { ray_image_gradients(rays, int(k % W), int(k / W)); });
 }
 
+/// Pixel n of project_rays_into (device-callable: the CUDA path, rayslam/cuda/array_kernels.cuh, runs it too).
+RAYSLAM_HD inline void project_ray_at(std::ptrdiff_t n, const MatchParams& prm, const ImageView<const float, 9>& rays,
+                                      const float* q, const float* p_init, float* p_out, std::uint8_t* converged_out) {
+  const Eigen::Vector3f qn(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
+  Eigen::Vector2f p(p_init[2 * n], p_init[2 * n + 1]);
+  if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();  // the clamp then puts it on the image
+  converged_out[n] = project_ray(rays, qn, p, prm) ? 1 : 0;
+  p_out[2 * n] = p.x();
+  p_out[2 * n + 1] = p.y();
+}
+
+/// Match n of refine_matches_into (device-callable, as project_ray_at). A start far outside the image never moves
+/// (no candidate lies inside): it comes back as given.
+template <class T, int F, class Index>
+RAYSLAM_HD inline void refine_match_at(std::ptrdiff_t n, const MatchParams& prm, const ImageView<const T, F>& D11,
+                                       const T* D21, const Index* p_in, Index* p_out) {
+  const Index u0 = p_in[2 * n], v0 = p_in[2 * n + 1];
+  const int uc = detail::clamp_coordinate(u0), vc = detail::clamp_coordinate(v0);
+  int u = uc, v = vc;
+  refine_pixel<T, F>(D11, D21 + std::ptrdiff_t(F) * n, u, v, prm);
+  const bool unmoved = (uc != u0 || vc != v0) && u == uc && v == vc;
+  p_out[2 * n] = unmoved ? u0 : Index(u);
+  p_out[2 * n + 1] = unmoved ? v0 : Index(v);
+}
+
 /// For n in [0, count): the LM of project_ray for the target ray q[3n..3n+2] (taken as given: the caller normalises)
 /// from p_init[2n..2n+1] = (u, v) into p_out (may be p_init) and converged_out[n] ∈ {0, 1}. Uses max_iter,
 /// lambda_init and convergence_thresh of prm.
@@ -64,14 +89,8 @@ void project_rays_into(const Policy& policy, const MatchParams& prm, const Image
   rays.check("project_rays: rays");
   RAYSLAM_CHECK(count >= 0, "project_rays: negative count " << count);
   RAYSLAM_CHECK(count == 0 || (q && p_init && p_out && converged_out), "project_rays: null array");
-  exec::for_each_index(policy, count, [&](std::ptrdiff_t n) {
-    const Eigen::Vector3f qn(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
-    Eigen::Vector2f p(p_init[2 * n], p_init[2 * n + 1]);
-    if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();  // the clamp then puts it on the image
-    converged_out[n] = project_ray(rays, qn, p, prm) ? 1 : 0;
-    p_out[2 * n] = p.x();
-    p_out[2 * n + 1] = p.y();
-  });
+  exec::for_each_index(policy, count,
+                       [&](std::ptrdiff_t n) { project_ray_at(n, prm, rays, q, p_init, p_out, converged_out); });
 }
 
 /// For n in [0, count): refine_pixel from the integer match p_in[2n..2n+1] = (u, v) in image 1 for the descriptor
@@ -88,16 +107,8 @@ void refine_matches_into(const Policy& policy, const MatchParams& prm, const Ima
                                                                                      << prm.dilation_max);
   RAYSLAM_CHECK(count >= 0, "refine_matches: negative count " << count);
   RAYSLAM_CHECK(count == 0 || (D21 && p_in && p_out), "refine_matches: null array");
-  exec::for_each_index(policy, count, [&](std::ptrdiff_t n) {
-    int u = detail::clamp_coordinate(p_in[2 * n]), v = detail::clamp_coordinate(p_in[2 * n + 1]);
-    const bool moved_in = u != p_in[2 * n] || v != p_in[2 * n + 1];
-    const Index u0 = p_in[2 * n], v0 = p_in[2 * n + 1];
-    refine_pixel<T, F>(D11, D21 + std::ptrdiff_t(F) * n, u, v, prm);
-    // a start far outside the image never moves (no candidate lies inside): it comes back as given
-    const bool unmoved = moved_in && u == detail::clamp_coordinate(u0) && v == detail::clamp_coordinate(v0);
-    p_out[2 * n] = unmoved ? u0 : Index(u);
-    p_out[2 * n + 1] = unmoved ? v0 : Index(v);
-  });
+  exec::for_each_index(policy, count,
+                       [&](std::ptrdiff_t n) { refine_match_at<T, F>(n, prm, D11, D21, p_in, p_out); });
 }
 
 }  // namespace match
