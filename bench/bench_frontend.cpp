@@ -5,13 +5,14 @@
 
 #include <memory>
 #include <random>
-#include <thread>
 
 #include "rayslam/match/match.hpp"
 #include "rayslam/residual/models.hpp"
 #include "rayslam/robust/loss.hpp"
 #include "rayslam/track/tracker.hpp"
 #include "support/synth_pairs.hpp"
+#include "all_cores.hpp"
+
 
 using namespace rayslam;
 
@@ -51,20 +52,17 @@ Fixture& fixture() {
   return f;
 }
 
-exec::ThreadPool& pool() {
-  static exec::ThreadPool p(int(std::max(1u, std::thread::hardware_concurrency())));
-  return p;
-}
-
 template <class Policy>
-void run_match(benchmark::State& st, const Policy& pol) {
+void run_match(benchmark::State& st, const Policy& pol, bool simd = true) {
   auto& f = fixture();
+  match::MatchParams prm;
+  prm.simd = simd;
   const int N = f.pair.pred.ii.width * f.pair.pred.ii.height;
   std::vector<std::int32_t> idx(N);
   std::vector<std::uint8_t> valid(N);
   match::MatchWorkspace ws;
   for (auto _ : st) {
-    match::match_into(pol, match::MatchParams{}, f.pair.pred.ii.points(), f.pair.pred.ji.points(),
+    match::match_into(pol, prm, f.pair.pred.ii.points(), f.pair.pred.ji.points(),
                       f.pair.pred.ii.desc(), f.pair.pred.ji.desc(), nullptr, idx.data(), valid.data(), nullptr, ws);
     benchmark::DoNotOptimize(idx.data());
   }
@@ -86,14 +84,19 @@ void run_track(benchmark::State& st, const Policy& pol) {
 }
 
 void BM_match_seq(benchmark::State& st) { run_match(st, exec::seq); }
-void BM_match_par(benchmark::State& st) { run_match(st, exec::Par(pool())); }
+void BM_match_par(benchmark::State& st) { run_match(st, exec::Par(rayslam_bench::all_cores())); }
+/// MatchParams::simd off: the portable refinement loop (the peer of the AVX2 path, same run).
+void BM_match_seq_portable(benchmark::State& st) { run_match(st, exec::seq, false); }
+void BM_match_par_portable(benchmark::State& st) { run_match(st, exec::Par(rayslam_bench::all_cores()), false); }
 void BM_track_seq(benchmark::State& st) { run_track(st, exec::seq); }
-void BM_track_par(benchmark::State& st) { run_track(st, exec::Par(pool())); }
+void BM_track_par(benchmark::State& st) { run_track(st, exec::Par(rayslam_bench::all_cores())); }
 
 }  // namespace
 
 BENCHMARK(BM_match_seq)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_seq_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_match_par_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_seq)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <memory>
 #include <random>
-#include <thread>
 
 #include "rayslam/core/uid.hpp"
 #include "rayslam/cuda.cuh"
@@ -16,6 +15,8 @@
 #include "rayslam/residual/models.hpp"
 #include "support/double_only_loss.hpp"
 #include "support/synth_pairs.hpp"
+#include "all_cores.hpp"
+
 
 using namespace rayslam;
 using lie::Sim3d;
@@ -24,11 +25,6 @@ namespace {
 
 constexpr int W = 512, H = 384;
 constexpr int kKeyframes = 20;
-
-exec::ThreadPool& pool() {
-  static exec::ThreadPool p(int(std::max(1u, std::thread::hardware_concurrency())));
-  return p;
-}
 
 cuda::Context& ctx() {
   static cuda::Context c;
@@ -68,8 +64,8 @@ struct Fixture {
   Fixture() {
     std::mt19937_64 rng(1);
     pair = rayslam_test::make_pair(P, rng, 5.0, 0.08, 1);
-    m = match::match(exec::Par(pool()), match::MatchParams{}, pair.pred.ii.points(), pair.pred.ji.points(),
-                     pair.pred.ii.desc(), pair.pred.ji.desc());
+    m = match::match(exec::Par(rayslam_bench::all_cores()), match::MatchParams{}, pair.pred.ii.points(),
+                     pair.pred.ji.points(), pair.pred.ii.desc(), pair.pred.ji.desc());
     kf = P.predict_mono(pair.T_WCj, 2);
     q.resize(m.idx.size());
     for (size_t n = 0; n < q.size(); ++n) q[n] = std::sqrt(pair.pred.ii.Q[m.idx[n]] * kf.Q[n]);
@@ -92,8 +88,8 @@ struct Fixture {
       for (int dir = 0; dir < 2; ++dir) {
         const int i = dir ? ij.second : ij.first, j = dir ? ij.first : ij.second;
         const auto pp = P.predict_pair(T[i], r[i], T[j], r[j], std::uint64_t(100 * i + j));
-        const auto mm = match::match(exec::Par(pool()), match::MatchParams{}, pp.ii.points(), pp.ji.points(),
-                                     pp.ii.desc(), pp.ji.desc());
+        const auto mm = match::match(exec::Par(rayslam_bench::all_cores()), match::MatchParams{}, pp.ii.points(),
+                                     pp.ji.points(), pp.ii.desc(), pp.ji.desc());
         solve::DenseEdge e;
         e.i = i;
         e.j = j;
@@ -253,11 +249,11 @@ void BM_match_par(benchmark::State& st) {
   std::vector<std::int32_t> idx(f.m.idx.size());
   std::vector<std::uint8_t> valid(idx.size());
   std::vector<float> p(2 * idx.size());
-  exec::Par par(pool());
+  exec::Par par(rayslam_bench::all_cores());
   for (auto _ : st)
     match::match_into(par, match::MatchParams{}, f.pair.pred.ii.points(), f.pair.pred.ji.points(), f.pair.pred.ii.desc(),
                       f.pair.pred.ji.desc(), nullptr, idx.data(), valid.data(), p.data(), ws);
-  st.counters["threads"] = pool().size();
+  st.counters["threads"] = rayslam_bench::all_cores().size();
 }
 
 // --- tracking ---
@@ -286,7 +282,7 @@ void BM_track_gpu_host_views(benchmark::State& st) {
 
 void BM_track_par(benchmark::State& st) {
   Fixture& f = fx();
-  exec::Par par(pool());
+  exec::Par par(rayslam_bench::all_cores());
   track::TrackWorkspace ws;
   int iters = 0;
   for (auto _ : st) {
@@ -296,7 +292,7 @@ void BM_track_par(benchmark::State& st) {
     benchmark::DoNotOptimize(r);
   }
   st.counters["gn_iterations"] = iters;
-  st.counters["threads"] = pool().size();
+  st.counters["threads"] = rayslam_bench::all_cores().size();
 }
 
 // --- backend: one Gauss–Newton iteration (linearise all edges, assemble, factorise, solve) ---
@@ -360,11 +356,11 @@ void BM_backend_iteration_par(benchmark::State& st) {
   const auto kfs = f.host_keyframes();
   std::vector<const solve::DenseEdge*> ptrs;
   for (const auto& e : f.edges) ptrs.push_back(&e);
-  const exec::Par par(pool());
+  const exec::Par par(rayslam_bench::all_cores());
   const solve::DenseBackendParams prm;
   const solve::detail::HostDenseLinearizer<exec::Par> lin{par, prm, kfs, ptrs};
   backend_iterations(st, lin);
-  st.counters["threads"] = pool().size();
+  st.counters["threads"] = rayslam_bench::all_cores().size();
 }
 
 // --- the front end's frame: match (from the previous frame's matches), q, track, fuse into the keyframe ---
@@ -410,9 +406,9 @@ void BM_frontend_frame_gpu(benchmark::State& st) {
 
 void BM_frontend_frame_par(benchmark::State& st) {
   Fixture& f = fx();
-  slam::HostFrontEnd<exec::Par> fe{exec::Par(pool())};
+  slam::HostFrontEnd<exec::Par> fe{exec::Par(rayslam_bench::all_cores())};
   frontend_frames(st, fe, f.pair.pred.ii, f.pair.pred.ji);
-  st.counters["threads"] = pool().size();
+  st.counters["threads"] = rayslam_bench::all_cores().size();
 }
 
 // --- the backend's optimisation per keyframe (System's default 10 iterations) over all 20 keyframes / 58 edges ---

@@ -397,9 +397,9 @@ int main(int argc, char** argv) {
                                         : synth::ImagingModel::pinhole(opt.width, opt.height, 0.8 * opt.width);
     const synth::Predictor P(synth::Scene::around(centres, opt.seed, 2.0), cam, synth::NoiseModel::preset(opt.noise),
                              opt.seed);
-    synth::Network net(P, poses, opt.map_units);
-
     exec::ThreadPool pool(2);
+    synth::Network net(P, poses, opt.map_units, &pool);  // renders and predicts on the pool, whatever the policy
+
     residual::PixelLogDepth<double> calib;
     calib.cam = camera::Pinholed::make(cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height);
     const auto t0 = std::chrono::steady_clock::now();

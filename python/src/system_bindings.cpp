@@ -177,6 +177,7 @@ class PySystem {
 
 /// synth::Network with the synth::Predictor it refers to.
 struct SyntheticNetwork {
+  std::unique_ptr<exec::ThreadPool> pool;  // renders and predictions on every core (the same numbers as on one)
   std::unique_ptr<synth::Predictor> predictor;
   std::unique_ptr<synth::Network> net;
 
@@ -198,7 +199,8 @@ struct SyntheticNetwork {
                                                         : synth::ImagingModel::pinhole(width, height, 0.8 * width);
     predictor = std::make_unique<synth::Predictor>(synth::Scene::around(centres, seed, 2.0), cam,
                                                    synth::NoiseModel::preset(noise), seed);
-    net = std::make_unique<synth::Network>(*predictor, std::move(T), units);
+    pool = std::make_unique<exec::ThreadPool>(int(std::max(1u, std::thread::hardware_concurrency())));
+    net = std::make_unique<synth::Network>(*predictor, std::move(T), units, pool.get());
   }
 };
 

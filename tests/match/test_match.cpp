@@ -141,8 +141,10 @@ int chunked_refinement_disagreements(std::mt19937_64& rng, int W, int H, int tri
     for (int c = 0; c < 24; ++c) target[std::size_t(c)] = T(float(view.at(n)[c]) + 0.3f * g(rng));
     const int u0 = std::min(std::max(pu(rng), 0), W - 1), v0 = std::min(std::max(pv(rng), 0), H - 1);
     int ua = u0, va = v0, ub = u0, vb = v0;
-    match::refine_pixel<T, 24>(view, target.data(), ua, va, match::MatchParams{});
-    match::refine_pixel<T, 24>(chunked, target.data(), ub, vb, match::MatchParams{});
+    match::MatchParams prm;
+    prm.simd = false;  // the layouts compared through the same (portable) arithmetic
+    match::refine_pixel<T, 24>(view, target.data(), ua, va, prm);
+    match::refine_pixel<T, 24>(chunked, target.data(), ub, vb, prm);
     bad += (ua != ub || va != vb);
   }
   return bad;
@@ -165,7 +167,9 @@ TEST_CASE("the CUDA matcher's layouts (ray planes, chunked descriptors) give exa
   const auto X11 = s.pred.ii.points(), X21 = s.pred.ji.points();
   const auto D11 = s.pred.ii.desc(), D21 = s.pred.ji.desc();
   const int W = X11.width, H = X11.height, N = W * H;
-  const auto ref = match::match(exec::seq, match::MatchParams{}, X11, X21, D11, D21);
+  match::MatchParams prm;
+  prm.simd = false;  // the layouts compared through the same (portable) arithmetic
+  const auto ref = match::match(exec::seq, prm, X11, X21, D11, D21);
   std::vector<float> planes(std::size_t(N) * 9);
   const match::RayPlanes<float> rp(planes.data(), W, H);
   for (int n = 0; n < N; ++n) match::ray_image_rays(X11, n % W, n / W, rp);
@@ -180,8 +184,8 @@ TEST_CASE("the CUDA matcher's layouts (ray planes, chunked descriptors) give exa
   std::vector<std::uint8_t> valid(static_cast<std::size_t>(N));
   std::vector<float> p(2 * std::size_t(N));
   for (int n = 0; n < N; ++n)
-    match::match_pixel<float, float, 24>(n, match::RayPlanes<const float>(rp), X11, X21, cd, D21, nullptr,
-                                         match::MatchParams{}, idx.data(), valid.data(), p.data());
+    match::match_pixel<float, float, 24>(n, match::RayPlanes<const float>(rp), X11, X21, cd, D21, nullptr, prm,
+                                         idx.data(), valid.data(), p.data());
   CHECK(idx == ref.idx);
   CHECK(valid == ref.valid);
   CHECK(p == ref.p);

@@ -16,8 +16,8 @@
 ///    E₁ = (e^z−E₀)/z. |z| ≥ 0.5, so neither the division nor the recurrence loses precision.
 ///  * θ < 0.5: the kernels sin(x)/x, (1−cos x)/x², … expanded in x = θs (entire functions; 8 terms reach 1e-17 at
 ///    θ = 0.5), integrated term by term against P_n(σ) = ∫₀¹ s^n e^{σs} ds.
-///  * P_n(σ): the series Σ_j σ^j / (j!(n+j+1)) for |σ| ≤ 8 (alternating loss ≤ e^|σ|·ε), the stable upward
-///    recurrence P_n = (e^σ − n·P_{n−1})/σ beyond.
+///  * P_n(σ): positive series for |σ| ≤ 24, the upward recurrence P_n = (e^σ − n·P_{n−1})/σ beyond
+///    (moment_integrals).
 /// The θ-series is written in θ² so that automatic differentiation (ceres::Jet) is exact at θ = 0.
 #include <Eigen/Core>
 
@@ -54,20 +54,59 @@ struct WCoeffs {
   S b_t, c_t;       ///< (∂b/∂θ)/θ, (∂c/∂θ)/θ  (so ∂b/∂ω = b_t·ωᵀ)
 };
 
-/// P_n(σ) = ∫₀¹ s^n e^{σs} ds for n = 0 … N−1.
+/// 1/k for k = 0 … 127 (1/0 read as 0), so that the moment series multiply instead of dividing: a table on the
+/// host, computed on the device (the same correctly rounded quotients).
+struct Reciprocals {
+#if RAYSLAM_DEVICE_PASS
+  RAYSLAM_HD double operator[](int k) const { return k ? 1.0 / double(k) : 0.0; }
+#else
+  const double* r;
+  Reciprocals() : r(table()) {}
+  double operator[](int k) const { return r[k]; }
+  static const double* table() {
+    struct Table {
+      double r[128];
+      Table() {
+        r[0] = 0;
+        for (int k = 1; k < 128; ++k) r[k] = 1.0 / double(k);
+      }
+    };
+    static const Table t;
+    return t.r;
+  }
+#endif
+};
+
+/// P_n(σ) = ∫₀¹ s^n e^{σs} ds for n = 0 … N−1 (N ≤ 24), each to a few ε relative:
+///  * 0 ≤ σ ≤ 24: P_n = Σ_j σ^j / (j!(n+j+1)), all terms positive;
+///  * −24 ≤ σ < 0: substituting s → 1 − s, P_{N−1} = e^σ·(N−1)!·Σ_j (−σ)^j/(N+j)!, again all terms positive; then
+///    downward, P_{n−1} = (e^σ − σ·P_n)/n, a sum of two positive terms (no cancellation, no error growth);
+///  * |σ| > 24: upward, P_0 = (e^σ − 1)/σ, P_n = (e^σ − n·P_{n−1})/σ, stable while n < |σ| (an error in P_{n−1}
+///    enters P_n times n/|σ|).
 template <class S, int N>
 RAYSLAM_HD inline void moment_integrals(const S& sigma, S (&P)[N]) {
+  static_assert(N >= 1 && N <= 24, "moment_integrals: the upward recurrence beyond |σ| = 24 needs N ≤ 24");
   const S eps = sm::epsilon<S>();
-  if (sm::abs(sigma) <= S(8)) {
+  const Reciprocals inv;
+  constexpr int kMaxTerms = 100;  // σ = ±24 needs ≈ 85 terms to reach ε relative
+  if (sigma >= S(0) && sigma <= S(24)) {
     for (int n = 0; n < N; ++n) P[n] = S(0);
-    // Stop once the term is below ε relative to the smallest P_n (≥ e^{min(σ,0)}/(N+8)).
-    const S floor = eps * S(1e-2) * (sigma < S(0) ? sm::exp(sigma) : S(1)) / S(N + 8);
     S term(1);  // σ^j / j!
-    for (int j = 0; j < 96; ++j) {
-      for (int n = 0; n < N; ++n) P[n] += term / S(n + j + 1);
-      term *= sigma / S(j + 1);
-      if (sm::abs(term) < floor) break;
+    for (int j = 0; j < kMaxTerms; ++j) {
+      for (int n = 0; n < N; ++n) P[n] += term * S(inv[n + j + 1]);
+      term *= sigma * S(inv[j + 1]);
+      if (term < eps * S(1e-2) * P[N - 1]) break;  // P_{N−1} is the smallest
     }
+  } else if (sigma < S(0) && sigma >= S(-24)) {
+    const S m = -sigma, es = sm::exp(sigma);
+    S u = S(inv[N]), sum(0);  // u_j = (N−1)!·m^j/(N+j)!
+    for (int j = 0; j < kMaxTerms; ++j) {
+      sum += u;
+      u *= m * S(inv[N + j + 1]);
+      if (u < eps * S(1e-2) * sum) break;
+    }
+    P[N - 1] = es * sum;
+    for (int n = N - 1; n >= 1; --n) P[n - 1] = (es + m * P[n]) * S(inv[n]);
   } else {
     const S es = sm::exp(sigma);
     P[0] = sm::expm1(sigma) / sigma;
@@ -75,17 +114,20 @@ RAYSLAM_HD inline void moment_integrals(const S& sigma, S (&P)[N]) {
   }
 }
 
-template <class S>
+/// W's coefficients at (σ, θ²); WithDerivatives = false leaves a_s … c_t zero and skips their work (Exp and Log
+/// without Jacobians need a, b, c only).
+template <bool WithDerivatives = true, class S>
 RAYSLAM_HD inline WCoeffs<S> w_coeffs(const S& sigma, const S& theta2) {
   WCoeffs<S> k;
-  constexpr int kTerms = 8;           // θ-series terms, exact to ~1e-17 at θ = 0.5
-  constexpr int kN = 2 * kTerms + 3;  // highest moment: c_t uses P_{2j+4}, j < kTerms
+  constexpr int kTerms = 8;                                  // θ-series terms, exact to ~1e-17 at θ = 0.5
+  constexpr int kN = 2 * kTerms + (WithDerivatives ? 3 : 1);  // highest moment: c_t uses P_{2j+4}, c P_{2j+2}
+  k.a_s = k.b_s = k.c_s = k.b_t = k.c_t = S(0);
   if (theta2 < S(0.25)) {
     S P[kN];
     moment_integrals<S, kN>(sigma, P);
     k.a = P[0];
-    k.a_s = P[1];
-    k.b = k.c = k.b_s = k.c_s = k.b_t = k.c_t = S(0);
+    if constexpr (WithDerivatives) k.a_s = P[1];
+    k.b = k.c = S(0);
     S tk(1);         // θ^{2k}
     double f1 = 1.0;  // 1/(2k+1)!
     double f2 = 0.5;  // 1/(2k+2)!
@@ -95,10 +137,12 @@ RAYSLAM_HD inline WCoeffs<S> w_coeffs(const S& sigma, const S& theta2) {
       const double sg = (j % 2 == 0) ? 1.0 : -1.0;
       k.b += tk * S(sg * f1) * P[2 * j + 1];
       k.c += tk * S(sg * f2) * P[2 * j + 2];
-      k.b_s += tk * S(sg * f1) * P[2 * j + 2];
-      k.c_s += tk * S(sg * f2) * P[2 * j + 3];
-      k.b_t += tk * S(-sg * (2 * j + 2) * f3) * P[2 * j + 3];
-      k.c_t += tk * S(-sg * (2 * j + 2) * f4) * P[2 * j + 4];
+      if constexpr (WithDerivatives) {
+        k.b_s += tk * S(sg * f1) * P[2 * j + 2];
+        k.c_s += tk * S(sg * f2) * P[2 * j + 3];
+        k.b_t += tk * S(-sg * (2 * j + 2) * f3) * P[2 * j + 3];
+        k.c_t += tk * S(-sg * (2 * j + 2) * f4) * P[2 * j + 4];
+      }
       tk *= theta2;
       f1 /= double((2 * j + 2) * (2 * j + 3));
       f2 /= double((2 * j + 3) * (2 * j + 4));
@@ -108,8 +152,8 @@ RAYSLAM_HD inline WCoeffs<S> w_coeffs(const S& sigma, const S& theta2) {
     return k;
   }
   const S theta = sm::sqrt(theta2);
-  S P[2];
-  moment_integrals<S, 2>(sigma, P);
+  S P[WithDerivatives ? 2 : 1];
+  moment_integrals(sigma, P);
   // e^z with z = σ + iθ; E0 = (e^z − 1)/z, E1 = (e^z − E0)/z in real arithmetic.
   const S es = sm::exp(sigma);
   const S ezr = es * sm::cos(theta), ezi = es * sm::sin(theta);
@@ -118,18 +162,21 @@ RAYSLAM_HD inline WCoeffs<S> w_coeffs(const S& sigma, const S& theta2) {
     qr = (pr * sigma + pi * theta) * inv_z2;
     qi = (pi * sigma - pr * theta) * inv_z2;
   };
-  S C0, S0, C1, S1;
+  S C0, S0;
   cdiv(ezr - S(1), ezi, C0, S0);
-  cdiv(ezr - C0, ezi - S0, C1, S1);
   const S inv_t2 = S(1) / theta2;
   k.a = P[0];
-  k.a_s = P[1];
   k.b = S0 / theta;
   k.c = (P[0] - C0) * inv_t2;
-  k.b_s = S1 / theta;
-  k.c_s = (P[1] - C1) * inv_t2;
-  k.b_t = (theta * C1 - S0) * inv_t2 / theta;
-  k.c_t = (theta * S1 - S(2) * (P[0] - C0)) * inv_t2 * inv_t2;
+  if constexpr (WithDerivatives) {
+    S C1, S1;
+    cdiv(ezr - C0, ezi - S0, C1, S1);
+    k.a_s = P[WithDerivatives ? 1 : 0];
+    k.b_s = S1 / theta;
+    k.c_s = (P[WithDerivatives ? 1 : 0] - C1) * inv_t2;
+    k.b_t = (theta * C1 - S0) * inv_t2 / theta;
+    k.c_t = (theta * S1 - S(2) * (P[0] - C0)) * inv_t2 * inv_t2;
+  }
   return k;
 }
 

@@ -54,7 +54,7 @@ class SE3Base {
   RAYSLAM_HD Tangent log(Jacobian* J_xi_this = nullptr) const {
     const Vector3 w = so3().log();
     const S t2 = w.squaredNorm();
-    const auto ik = details::w_inv_coeffs(details::w_coeffs(S(0), t2), t2);
+    const auto ik = details::w_inv_coeffs(details::w_coeffs<false>(S(0), t2), t2);
     Tangent xi;
     xi.template head<3>() = details::poly3_apply(ik.alpha, ik.beta, ik.gamma, w, Vector3(translation()));
     xi.template tail<3>() = w;
@@ -162,7 +162,7 @@ class SE3 : public SE3Base<SE3<S>, S> {
   /// Exp(ξ) with J_out_xi = J_l(ξ).
   RAYSLAM_HD static SE3 exp(const Tangent& xi, Jacobian* J_out_xi = nullptr) {
     const Vector3 tau = xi.template head<3>(), w = xi.template tail<3>();
-    const auto k = details::w_coeffs(S(0), w.squaredNorm());
+    const auto k = details::w_coeffs<false>(S(0), w.squaredNorm());
     if (J_out_xi) *J_out_xi = left_jacobian(xi);
     return SE3(SO3<S>::exp(w), details::poly3_apply(S(1), k.b, k.c, w, tau));
   }

@@ -57,7 +57,7 @@ class Sim3Base {
     const Vector3 w = so3().log();
     const S sigma = sm::log(scale());
     const S t2 = w.squaredNorm();
-    const auto ik = details::w_inv_coeffs(details::w_coeffs(sigma, t2), t2);
+    const auto ik = details::w_inv_coeffs(details::w_coeffs<false>(sigma, t2), t2);
     Tangent xi;
     xi.template head<3>() = details::poly3_apply(ik.alpha, ik.beta, ik.gamma, w, Vector3(translation()));
     xi.template segment<3>(3) = w;
@@ -178,7 +178,7 @@ class Sim3 : public Sim3Base<Sim3<S>, S> {
   RAYSLAM_HD static Sim3 exp(const Tangent& xi, Jacobian* J_out_xi = nullptr) {
     const Vector3 tau = xi.template head<3>(), w = xi.template segment<3>(3);
     const S sigma = xi[6];
-    const auto k = details::w_coeffs(sigma, w.squaredNorm());
+    const auto k = details::w_coeffs<false>(sigma, w.squaredNorm());
     if (J_out_xi) *J_out_xi = left_jacobian(xi);
     return Sim3(SO3<S>::exp(w), details::poly3_apply(k.a, k.b, k.c, w, tau), sm::exp(sigma));
   }

@@ -179,12 +179,12 @@ class SO3 : public SO3Base<SO3<S>, S> {
 
   /// J_l(ω) = I + b·ω^ + c·ω^² (Exp(ω + δ) = Exp(J_l δ)·Exp(ω)).
   RAYSLAM_HD static Jacobian left_jacobian(const Tangent& w) {
-    const auto k = details::w_coeffs(S(0), w.squaredNorm());
+    const auto k = details::w_coeffs<false>(S(0), w.squaredNorm());
     return details::poly3(S(1), k.b, k.c, w);
   }
   RAYSLAM_HD static Jacobian left_jacobian_inverse(const Tangent& w) {
     const S t2 = w.squaredNorm();
-    const auto k = details::w_coeffs(S(0), t2);
+    const auto k = details::w_coeffs<false>(S(0), t2);
     const auto ik = details::w_inv_coeffs(k, t2);
     return details::poly3(ik.alpha, ik.beta, ik.gamma, w);
   }

@@ -20,6 +20,7 @@
 #include "rayslam/core/image.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/match/projective.hpp"
+#include "rayslam/match/projective_avx2.hpp"
 #include "rayslam/match/refine.hpp"
 #include "rayslam/match/steps.hpp"
 
@@ -51,20 +52,25 @@ RAYSLAM_HD inline bool match_passes_occlusion_test(const PointmapView<const S>& 
   return dist < (rel > prm.dist_thresh ? rel : prm.dist_thresh);
 }
 
-/// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels, which pass the ray image as
-/// RayPlanes and image 1's descriptors as ChunkedDescriptors).
-template <class S, class T, int F, class Image1 = ImageView<const T, F>, class RayImage = ImageView<const float, 9>>
-RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapView<const S>& X11,
-                                   const PointmapView<const S>& X21, const Image1& D11,
-                                   const ImageView<const T, F>& D21, const std::int32_t* idx_init,
-                                   const MatchParams& prm, std::int32_t* idx_out, std::uint8_t* valid_out,
-                                   float* p_out) {
+/// Step 1 for pixel n: the LM's start in image 1 (idx_init's pixel, else n's own, clamped into the image) and the
+/// target ray.
+template <class S>
+RAYSLAM_HD inline void match_pixel_start(int n, const PointmapView<const S>& X11, const PointmapView<const S>& X21,
+                                         const std::int32_t* idx_init, Eigen::Vector2f& p, Eigen::Vector3f& q) {
   const int W = X21.width;
   const int n0 = idx_init ? idx_init[n] : n;
   const int n1 = (n0 >= 0 && n0 < X11.width * X11.height) ? n0 : (n < X11.width * X11.height ? n : 0);
-  Eigen::Vector2f p(float(n1 % X11.width), float(n1 / X11.width));
-  const Eigen::Vector3f q = unit_ray(X21, n % W, n / W);
-  const bool converged = project_ray(rays, q, p, prm);
+  p = Eigen::Vector2f(float(n1 % X11.width), float(n1 / X11.width));
+  q = unit_ray(X21, n % W, n / W);
+}
+
+/// Steps 3–4 for pixel n after the LM ended at p: rounding, refinement, the occlusion test, the outputs.
+template <class S, class T, int F, class Image1>
+RAYSLAM_HD inline void match_pixel_finish(int n, Eigen::Vector2f p, bool converged, const PointmapView<const S>& X11,
+                                          const PointmapView<const S>& X21, const Image1& D11,
+                                          const ImageView<const T, F>& D21, const MatchParams& prm,
+                                          std::int32_t* idx_out, std::uint8_t* valid_out, float* p_out) {
+  const int W = X21.width;
   const float bias = prm.rounding == MatchParams::Rounding::nearest ? 0.5f : 0.f;  // p ≥ 0 after the clamp
   int u = int(p.x() + bias), v = int(p.y() + bias);
   bool passed = true;
@@ -87,6 +93,41 @@ RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapVi
   idx_out[n] = u + X11.width * v;
   valid_out[n] = (converged && passed) ? 1 : 0;
 }
+
+/// Per-pixel steps 1–4 for pixel n; shared by every policy (and the CUDA kernels, which pass the ray image as
+/// RayPlanes and image 1's descriptors as ChunkedDescriptors). The CPU policies run kLockstepPixels pixels'
+/// LMs at once (project_rays_on_host), the same numbers per pixel.
+template <class S, class T, int F, class Image1 = ImageView<const T, F>, class RayImage = ImageView<const float, 9>>
+RAYSLAM_HD inline void match_pixel(int n, const RayImage& rays, const PointmapView<const S>& X11,
+                                   const PointmapView<const S>& X21, const Image1& D11,
+                                   const ImageView<const T, F>& D21, const std::int32_t* idx_init,
+                                   const MatchParams& prm, std::int32_t* idx_out, std::uint8_t* valid_out,
+                                   float* p_out) {
+  Eigen::Vector2f p;
+  Eigen::Vector3f q;
+  match_pixel_start(n, X11, X21, idx_init, p, q);
+  const bool converged = project_ray(rays, q, p, prm);
+  match_pixel_finish<S, T, F>(n, p, converged, X11, X21, D11, D21, prm, idx_out, valid_out, p_out);
+}
+
+/// Pixels [n, n + K) through steps 1–4 with their LMs in lockstep (host policies).
+template <int K, class S, class T, int F>
+inline void match_pixels_lockstep(int n, const ImageView<const float, 9>& rays, const PointmapView<const S>& X11,
+                                  const PointmapView<const S>& X21, const ImageView<const T, F>& D11,
+                                  const ImageView<const T, F>& D21, const std::int32_t* idx_init,
+                                  const MatchParams& prm, std::int32_t* idx_out, std::uint8_t* valid_out,
+                                  float* p_out) {
+  Eigen::Vector2f p[K];
+  Eigen::Vector3f q[K];
+  bool converged[K];
+  for (int k = 0; k < K; ++k) match_pixel_start(n + k, X11, X21, idx_init, p[k], q[k]);
+  project_rays_on_host<K>(rays, q, p, converged, prm);
+  for (int k = 0; k < K; ++k)
+    match_pixel_finish<S, T, F>(n + k, p[k], converged[k], X11, X21, D11, D21, prm, idx_out, valid_out, p_out);
+}
+
+/// Pixels per lockstep group on the host (the lanes of an AVX2 register).
+constexpr int kLockstepPixels = 8;
 
 /// Matches into caller memory: idx_out and valid_out hold X21.size() entries, p_out (optional) 2·X21.size().
 /// X11 and X21 must have the same size (MASt3R predicts both at the network resolution); descriptors may be
@@ -125,8 +166,15 @@ void match_into(const Policy& policy, const MatchParams& prm, const PointmapView
     const ImageView<const float, 9> rv(rays, W, H);
     const ImageView<const T, F> d11 = refine ? D11 : ImageView<const T, F>();
     const ImageView<const T, F> d21 = refine ? D21 : ImageView<const T, F>();
-    exec::for_each_index(policy, N, [&](std::ptrdiff_t n) {
-      match_pixel<S, T, F>(int(n), rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
+    constexpr int K = kLockstepPixels;
+    exec::for_each_index(policy, (N + K - 1) / K, [&](std::ptrdiff_t g) {
+      const int n = int(g) * K;
+      if (n + K <= N) {
+        match_pixels_lockstep<K, S, T, F>(n, rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
+      } else {
+        for (int m = n; m < N; ++m)
+          match_pixel<S, T, F>(m, rv, X11, X21, d11, d21, idx_init, prm, idx_out, valid_out, p_out);
+      }
     });
   }
 }

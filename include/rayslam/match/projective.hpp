@@ -52,6 +52,10 @@ struct MatchParams {
   /// the best score starting at numeric_limits<T>::min() — the reference's arithmetic bit for bit. false: float sums
   /// of eight interleaved partial sums from 0 (more accurate for fp16, and vectorisable).
   bool reference_arithmetic = false;
+  /// Host refinement of 24-value descriptors on a CPU with AVX2, FMA and F16C (detected at run time) scores eight
+  /// candidates at once, each summed as the CUDA kernel sums it (refine_avx2.hpp); false: the portable per-candidate
+  /// loop on every CPU (float descriptors through Eigen's packet dot, whose summation order is the build's).
+  bool simd = true;
 
   /// MASt3R-SLAM's matching exactly: dist_thresh_rel 0, refined pixel always kept, truncation, the occlusion test
   /// before refinement and the reference's refinement arithmetic.
@@ -176,39 +180,66 @@ RAYSLAM_HD inline float ray_cost(const Img& img, const Eigen::Vector2f& p,
   return err.squaredNorm();
 }
 
-/// LM iterations for one target ray q from the initial pixel p (updated in place). Returns `converged`.
-template <class Img>
-RAYSLAM_HD inline bool project_ray(const Img& img, const Eigen::Vector3f& q,
-                                   Eigen::Vector2f& p, const MatchParams& prm) {
+/// LM iterations for K target rays q[k] from the initial pixels p[k] (updated in place), in lockstep: each lane's
+/// arithmetic is that of K = 1, and the K dependency chains (sample → normalise → solve → sample) overlap on a
+/// CPU core, where one alone leaves it waiting on latency. converged[k] as project_ray returns it.
+template <int K, class Img>
+RAYSLAM_HD inline void project_rays_lockstep(const Img& img, const Eigen::Vector3f (&q)[K], Eigen::Vector2f (&p)[K],
+                                             bool (&converged)[K], const MatchParams& prm) {
   const float umax = float(img.width - 2), vmax = float(img.height - 2);
   const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;
-  p.x() = detail::clampf(p.x(), umin, umax > umin ? umax : umin);
-  p.y() = detail::clampf(p.y(), vmin, vmax > vmin ? vmax : vmin);
-  float lambda = prm.lambda_init;
-  bool converged = false;
-  Eigen::Matrix<float, 3, 2> J;
-  Eigen::Vector3f e;
+  const float uhi = umax > umin ? umax : umin, vhi = vmax > vmin ? vmax : vmin;
+  // The trial point is evaluated with its Jacobian, so an accepted step carries cost, J and e into the next
+  // iteration and a rejected one keeps them: one 9-channel sample per iteration (channels 0–2 of a 9-channel
+  // sample are the 3-channel sample's values, so the numbers are those of evaluating each point afresh).
+  Eigen::Matrix<float, 3, 2> J[K];
+  Eigen::Vector3f e[K];
+  float cost[K], lambda[K];
+  for (int k = 0; k < K; ++k) {
+    converged[k] = false;
+    lambda[k] = prm.lambda_init;
+    p[k].x() = detail::clampf(p[k].x(), umin, uhi);
+    p[k].y() = detail::clampf(p[k].y(), vmin, vhi);
+    if (prm.max_iter > 0) cost[k] = ray_cost(img, p[k], q[k], &J[k], &e[k]);
+  }
   for (int it = 0; it < prm.max_iter; ++it) {
-    const float cost = ray_cost(img, p, q, &J, &e);
-    // (JᵀJ + λI)δ = −Jᵀe in closed form.
-    const float a = J.col(0).squaredNorm() + lambda, b = J.col(0).dot(J.col(1)), d = J.col(1).squaredNorm() + lambda;
-    const float g0 = -J.col(0).dot(e), g1 = -J.col(1).dot(e);
-    const float det = a * d - b * b;
-    Eigen::Vector2f pn((d * g0 - b * g1) / det, (a * g1 - b * g0) / det);
-    pn += p;
-    pn.x() = detail::clampf(pn.x(), umin, umax > umin ? umax : umin);
-    pn.y() = detail::clampf(pn.y(), vmin, vmax > vmin ? vmax : vmin);
-    const float cost_new = ray_cost(img, pn, q);
-    if (cost_new < cost) {
-      p = pn;
-      lambda *= 0.1f;
-      converged = cost_new < prm.convergence_thresh;
-    } else {
-      lambda *= 10.f;
-      converged = cost < prm.convergence_thresh;
+    for (int k = 0; k < K; ++k) {
+      // (JᵀJ + λI)δ = −Jᵀe in closed form.
+      const Eigen::Matrix<float, 3, 2>& Jk = J[k];
+      const float a = Jk.col(0).squaredNorm() + lambda[k], b = Jk.col(0).dot(Jk.col(1));
+      const float d = Jk.col(1).squaredNorm() + lambda[k];
+      const float g0 = -Jk.col(0).dot(e[k]), g1 = -Jk.col(1).dot(e[k]);
+      const float det = a * d - b * b;
+      Eigen::Vector2f pn((d * g0 - b * g1) / det, (a * g1 - b * g0) / det);
+      pn += p[k];
+      pn.x() = detail::clampf(pn.x(), umin, uhi);
+      pn.y() = detail::clampf(pn.y(), vmin, vhi);
+      Eigen::Matrix<float, 3, 2> Jn;
+      Eigen::Vector3f en;
+      const float cost_new = ray_cost(img, pn, q[k], &Jn, &en);
+      if (cost_new < cost[k]) {
+        p[k] = pn;
+        cost[k] = cost_new, J[k] = Jn, e[k] = en;
+        lambda[k] *= 0.1f;
+        converged[k] = cost_new < prm.convergence_thresh;
+      } else {
+        lambda[k] *= 10.f;
+        converged[k] = cost[k] < prm.convergence_thresh;
+      }
     }
   }
-  return converged;
+}
+
+/// LM iterations for one target ray q from the initial pixel p (updated in place). Returns `converged`.
+template <class Img>
+RAYSLAM_HD inline bool project_ray(const Img& img, const Eigen::Vector3f& q, Eigen::Vector2f& p,
+                                   const MatchParams& prm) {
+  const Eigen::Vector3f qs[1] = {q};
+  Eigen::Vector2f ps[1] = {p};
+  bool converged[1];
+  project_rays_lockstep<1>(img, qs, ps, converged, prm);
+  p = ps[0];
+  return converged[0];
 }
 
 }  // namespace match

@@ -19,6 +19,7 @@
 #include "rayslam/core/hd.hpp"
 #include "rayslam/core/image.hpp"
 #include "rayslam/match/projective.hpp"
+#include "rayslam/match/refine_avx2.hpp"
 
 namespace rayslam {
 namespace match {
@@ -207,6 +208,14 @@ template <class T, int F, class Image1>
 RAYSLAM_HD inline void refine_pixel(const Image1& D11, const T* target, int& u, int& v, const MatchParams& prm) {
   static_assert(std::is_same<T, float>::value || std::is_same<T, Eigen::half>::value,
                 "refine_pixel: descriptors are float or Eigen::half");
+#if RAYSLAM_REFINE_AVX2 && !RAYSLAM_DEVICE_PASS
+  if constexpr (F == 24 && std::is_same<Image1, ImageView<const T, F>>::value) {
+    if (!prm.reference_arithmetic && prm.simd && detail::cpu_has_avx2_fma()) {
+      detail::refine_pixel_avx2<T>(D11, target, u, v, prm.radius, prm.dilation_max);
+      return;
+    }
+  }
+#endif
 #if RAYSLAM_DEVICE_PASS
   float t[F];  // the target, read once into registers
 #pragma unroll

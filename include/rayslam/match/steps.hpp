@@ -15,6 +15,7 @@
 #include "rayslam/core/image.hpp"
 #include "rayslam/exec/policy.hpp"
 #include "rayslam/match/projective.hpp"
+#include "rayslam/match/projective_avx2.hpp"
 #include "rayslam/match/refine.hpp"
 
 namespace rayslam {
@@ -52,12 +53,21 @@ void ray_image_into(const Policy& policy, const PointmapView<const S>& X, const 
                        [&](std::ptrdiff_t k) { ray_image_gradients(rays, int(k % W), int(k / W)); });
 }
 
+/// Pixel n's start for project_rays_into: its target ray and its warm start (a non-finite one becomes 0, which the
+/// clamp then puts on the image).
+RAYSLAM_HD inline void project_ray_start(std::ptrdiff_t n, const float* q, const float* p_init, Eigen::Vector3f& qn,
+                                         Eigen::Vector2f& p) {
+  qn = Eigen::Vector3f(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
+  p = Eigen::Vector2f(p_init[2 * n], p_init[2 * n + 1]);
+  if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();
+}
+
 /// Pixel n of project_rays_into (device-callable: the CUDA path, rayslam/cuda/array_kernels.cuh, runs it too).
 RAYSLAM_HD inline void project_ray_at(std::ptrdiff_t n, const MatchParams& prm, const ImageView<const float, 9>& rays,
                                       const float* q, const float* p_init, float* p_out, std::uint8_t* converged_out) {
-  const Eigen::Vector3f qn(q[3 * n], q[3 * n + 1], q[3 * n + 2]);
-  Eigen::Vector2f p(p_init[2 * n], p_init[2 * n + 1]);
-  if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();  // the clamp then puts it on the image
+  Eigen::Vector3f qn;
+  Eigen::Vector2f p;
+  project_ray_start(n, q, p_init, qn, p);
   converged_out[n] = project_ray(rays, qn, p, prm) ? 1 : 0;
   p_out[2 * n] = p.x();
   p_out[2 * n + 1] = p.y();
@@ -89,8 +99,24 @@ void project_rays_into(const Policy& policy, const MatchParams& prm, const Image
   rays.check("project_rays: rays");
   RAYSLAM_CHECK(count >= 0, "project_rays: negative count " << count);
   RAYSLAM_CHECK(count == 0 || (q && p_init && p_out && converged_out), "project_rays: null array");
-  exec::for_each_index(policy, count,
-                       [&](std::ptrdiff_t n) { project_ray_at(n, prm, rays, q, p_init, p_out, converged_out); });
+  constexpr int K = 8;  // pixels per host lockstep group (project_rays_on_host), the same numbers as one by one
+  exec::for_each_index(policy, (count + K - 1) / K, [&](std::ptrdiff_t g) {
+    const std::ptrdiff_t n = g * K;
+    if (n + K > count) {
+      for (std::ptrdiff_t m = n; m < count; ++m) project_ray_at(m, prm, rays, q, p_init, p_out, converged_out);
+      return;
+    }
+    Eigen::Vector3f qs[K];
+    Eigen::Vector2f ps[K];
+    bool conv[K];
+    for (int k = 0; k < K; ++k) project_ray_start(n + k, q, p_init, qs[k], ps[k]);
+    project_rays_on_host<K>(rays, qs, ps, conv, prm);
+    for (int k = 0; k < K; ++k) {
+      converged_out[n + k] = conv[k] ? 1 : 0;
+      p_out[2 * (n + k)] = ps[k].x();
+      p_out[2 * (n + k) + 1] = ps[k].y();
+    }
+  });
 }
 
 /// For n in [0, count): refine_pixel from the integer match p_in[2n..2n+1] = (u, v) in image 1 for the descriptor

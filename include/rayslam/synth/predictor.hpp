@@ -22,7 +22,11 @@
 ///  * outlier_fraction — that fraction of the pixels lies in spatially coherent blobs of hallucinated geometry (the
 ///    range scaled by 1.3–2.3 and the ray tilted by up to 0.05 rad, smoothly), as network failures are regions, not
 ///    salt-and-pepper; confidence is left as it was;
-///  * descriptor_noise — iid noise added to D before normalisation.
+///  * descriptor_noise — iid N(0, σ²/24) added to each component of D before normalisation.
+///
+/// Randomness: a pair's or image's mt19937_64 (seeded from the id) draws the scale factor and the smooth fields'
+/// parameters; every pixel's iid draws come from its own counter-based stream keyed by (image, pixel) (random.hpp),
+/// so the prediction is the same under seq and par for any thread count, and rows or images run in parallel.
 #include <cmath>
 #include <algorithm>
 #include <cstdint>
@@ -34,7 +38,10 @@
 
 #include "rayslam/core/image.hpp"
 #include "rayslam/data/prediction.hpp"
+#include "rayslam/exec/policy.hpp"
+#include "rayslam/synth/random.hpp"
 #include "rayslam/synth/scene.hpp"
+#include "rayslam/synth/sincos.hpp"
 
 namespace rayslam {
 namespace synth {
@@ -76,32 +83,56 @@ class Predictor {
   const ImagingModel& camera() const { return cam_; }
   const NoiseModel& noise() const { return noise_; }
 
-  Render render(const lie::SE3d& T_WC) const { return Render::of(scene_, cam_, T_WC); }
+  Render render(const lie::SE3d& T_WC) const { return render(exec::seq, T_WC); }
+  template <class Policy>
+  Render render(const Policy& policy, const lie::SE3d& T_WC) const {
+    return Render::of(policy, scene_, cam_, T_WC);
+  }
 
-  /// The pair prediction for cameras T_WCi, T_WCj; `pair_id` seeds this pair's noise.
+  /// The pair prediction for cameras T_WCi, T_WCj; `pair_id` seeds this pair's noise. Under exec::par the rows
+  /// are shared among the pool's threads; the result is the same under every policy.
   PairPrediction predict_pair(const lie::SE3d& T_WCi, const lie::SE3d& T_WCj, std::uint64_t pair_id) const {
-    return predict_pair(T_WCi, render(T_WCi), T_WCj, render(T_WCj), pair_id);
+    return predict_pair(exec::seq, T_WCi, render(T_WCi), T_WCj, render(T_WCj), pair_id);
   }
   PairPrediction predict_pair(const lie::SE3d& T_WCi, const Render& ri, const lie::SE3d& T_WCj, const Render& rj,
                               std::uint64_t pair_id) const {
+    return predict_pair(exec::seq, T_WCi, ri, T_WCj, rj, pair_id);
+  }
+  template <class Policy>
+  PairPrediction predict_pair(const Policy& policy, const lie::SE3d& T_WCi, const Render& ri, const lie::SE3d& T_WCj,
+                              const Render& rj, std::uint64_t pair_id) const {
     std::mt19937_64 rng(mix(pair_id));
     std::normal_distribution<double> g(0.0, 1.0);
     PairPrediction p;
     p.scale = std::exp(noise_.scale_sigma * g(rng));
     const lie::SE3d T_iW = T_WCi.inverse();
     const double R = mean_range({&ri, &rj});
-    p.ii = image(ri, T_iW * T_WCi, p.scale, R, rng);
-    p.ji = image(rj, T_iW * T_WCj, p.scale, R, rng);
+    const ImageNoise noise_i(rng), noise_j(rng);
+    auto one = [&](const auto& pol, int k) {
+      if (k == 0) p.ii = image(pol, ri, T_iW * T_WCi, p.scale, R, noise_i);
+      else p.ji = image(pol, rj, T_iW * T_WCj, p.scale, R, noise_j);
+    };
+    if (policy.num_blocks(2) == 2) {  // one image per thread: the allocations and the quantile run in parallel too
+      policy.blocks(2, [&](int, std::ptrdiff_t b, std::ptrdiff_t e) {
+        for (std::ptrdiff_t k = b; k < e; ++k) one(exec::seq, int(k));
+      });
+    } else {
+      one(policy, 0), one(policy, 1);
+    }
     return p;
   }
 
-  /// Mono prediction of one image (the image decoded against itself), in its own frame.
+  /// Mono prediction of one image (the image decoded against itself), in its own frame; `r` is its render when the
+  /// caller has it.
   ImagePrediction predict_mono(const lie::SE3d& T_WC, std::uint64_t id) const {
+    return predict_mono(exec::seq, render(T_WC), id);
+  }
+  template <class Policy>
+  ImagePrediction predict_mono(const Policy& policy, const Render& r, std::uint64_t id) const {
     std::mt19937_64 rng(mix(id) ^ 0x5bd1e995ull);
     std::normal_distribution<double> g(0.0, 1.0);
     const double s = std::exp(noise_.scale_sigma * g(rng));
-    const Render r = render(T_WC);
-    return image(r, lie::SE3d(), s, mean_range({&r}), rng);
+    return image(policy, r, lie::SE3d(), s, mean_range({&r}), ImageNoise(rng));
   }
 
   /// Ground truth: the continuous pixel in image i of pixel n of image j, when it is visible there (in view, not
@@ -122,7 +153,8 @@ class Predictor {
  private:
   std::uint64_t mix(std::uint64_t id) const { return (seed_ * 0x9e3779b97f4a7c15ull) ^ (id + 0x632be59bd9b4e019ull); }
 
-  /// A smooth field over the image: a few random low-frequency sinusoids, unit amplitude on average.
+  /// A smooth field over the image: a few random low-frequency sinusoids, unit amplitude on average,
+  /// F(x, y) = Σ_k a_k sin(2π(fu_k x + fv_k y) + φ_k) with x, y in [0, 1].
   struct SmoothField {
     double a[4], fu[4], fv[4], ph[4];
     template <class Rng>
@@ -135,11 +167,34 @@ class Predictor {
         ph[k] = M_PI * u(rng);
       }
     }
-    double operator()(double x, double y) const {  // x, y in [0, 1]
+  };
+  /// A SmoothField at an image's pixel centres, separated by sin(α + β) = sin α cos β + cos α sin β with
+  /// α = 2π fu x + φ (per column) and β = 2π fv y (per row): 4·(W + H) sines instead of 4 per pixel.
+  struct FieldTable {
+    double a[4];
+    std::vector<double> su, cu, sv, cv;  // [4·u + k], [4·v + k]
+    FieldTable(const SmoothField& f, int W, int H) : su(4 * std::size_t(W)), cu(su.size()), sv(4 * std::size_t(H)),
+                                                     cv(sv.size()) {
+      for (int k = 0; k < 4; ++k) {
+        a[k] = f.a[k];
+        for (int u = 0; u < W; ++u) sincos_fast(2 * M_PI * f.fu[k] * ((u + 0.5) / W) + f.ph[k], &su[4 * u + k], &cu[4 * u + k]);
+        for (int v = 0; v < H; ++v) sincos_fast(2 * M_PI * f.fv[k] * ((v + 0.5) / H), &sv[4 * v + k], &cv[4 * v + k]);
+      }
+    }
+    double operator()(int u, int v) const {
       double s = 0;
-      for (int k = 0; k < 4; ++k) s += a[k] * std::sin(2 * M_PI * (fu[k] * x + fv[k] * y) + ph[k]);
+      for (int k = 0; k < 4; ++k) s += a[k] * (su[4 * u + k] * cv[4 * v + k] + cu[4 * u + k] * sv[4 * v + k]);
       return s;
     }
+  };
+
+  /// One image's noise realisation: the smooth fields' parameters and the key of its per-pixel streams.
+  struct ImageNoise {
+    SmoothField depth, tilt_u, tilt_v, blob, blob_depth, blob_tilt;
+    std::uint64_t key;
+    template <class Rng>
+    explicit ImageNoise(Rng& rng)
+        : depth(rng), tilt_u(rng), tilt_v(rng), blob(rng, 6.0), blob_depth(rng), blob_tilt(rng), key(rng()) {}
   };
 
   /// R̄, the mean range of these renders' pixels (NoiseModel: 2 m when far_ratio is 0 or nothing was hit).
@@ -154,19 +209,20 @@ class Predictor {
   }
 
   /// Prediction of one render: points via T_out_cam (render camera → output frame), confidences from the render's
-  /// own geometry, noise from rng; `mean` is R̄ (NoiseModel).
-  template <class Rng>
-  ImagePrediction image(const Render& r, const lie::SE3d& T_out_cam, double scale, double mean, Rng& rng) const {
+  /// own geometry, noise from `nz`; `mean` is R̄.
+  template <class Policy>
+  ImagePrediction image(const Policy& policy, const Render& r, const lie::SE3d& T_out_cam, double scale, double mean,
+                        const ImageNoise& nz) const {
     const double R = noise_.far_ratio > 0 ? noise_.far_ratio * mean : noise_.far_range;
-    std::normal_distribution<double> g(0.0, 1.0);
-    const SmoothField depth_f(rng), tilt_u(rng), tilt_v(rng);
-    const SmoothField blob_f(rng, 6.0), blob_depth(rng), blob_tilt(rng);
     const int W = r.width, H = r.height, n = W * H;
+    const bool ray_noise = noise_.ray_sigma > 0 || noise_.ray_sigma_iid > 0, blobs = noise_.outlier_fraction > 0;
+    const FieldTable depth_f(nz.depth, W, H), tilt_u(nz.tilt_u, W, H), tilt_v(nz.tilt_v, W, H);
+    const FieldTable blob_f(nz.blob, W, H), blob_depth(nz.blob_depth, W, H), blob_tilt(nz.blob_tilt, W, H);
     // Outlier blobs: the pixels where a higher-frequency field exceeds its (1 − fraction) quantile.
     double blob_thresh = std::numeric_limits<double>::infinity();
-    if (noise_.outlier_fraction > 0) {
+    if (blobs) {
       std::vector<double> vals(static_cast<std::size_t>(n));
-      for (int k = 0; k < n; ++k) vals[std::size_t(k)] = blob_f((k % W + 0.5) / W, (k / W + 0.5) / H);
+      exec::for_each_index(policy, n, [&](std::ptrdiff_t k) { vals[std::size_t(k)] = blob_f(int(k % W), int(k / W)); });
       const std::size_t q = std::min(std::size_t(n) - 1, std::size_t((1.0 - noise_.outlier_fraction) * n));
       std::nth_element(vals.begin(), vals.begin() + std::ptrdiff_t(q), vals.end());
       blob_thresh = vals[q];
@@ -178,51 +234,56 @@ class Predictor {
     p.C.assign(std::size_t(n), 0.f);
     p.Q.assign(std::size_t(n), 0.f);
     p.D.assign(24 * std::size_t(n), 0.f);
-    for (int v = 0; v < H; ++v) {
-      for (int uu = 0; uu < W; ++uu) {
-        const int k = uu + W * v;
-        if (!r.hit[k]) continue;
-        const double x = (uu + 0.5) / W, y = (v + 0.5) / H;
-        // Depth edge: a 4-neighbour's range differs by more than 5 %.
-        bool edge = false;
-        const int nb[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
-        for (const auto& o : nb) {
-          const int a = uu + o[0], b = v + o[1];
-          if (a < 0 || b < 0 || a >= W || b >= H) continue;
-          const int q = a + W * b;
-          if (!r.hit[q] || std::abs(r.range[q] - r.range[k]) > 0.05 * r.range[k]) edge = true;
-        }
-        const double range = r.range[k];
-        const double f = std::exp(-(range / R) * (range / R)) *
-                         std::sqrt(r.cos_incidence[k]) * (edge ? 0.1 : 1.0);
-        // Noisy range and ray, in the render camera's frame.
-        const double rel = noise_.depth_sigma * (0.5 + range / mean) * depth_f(x, y) +
-                           noise_.depth_sigma_iid * (0.5 + range / mean) * g(rng);
-        Vec3 d = r.ray_c[k];
-        if (noise_.ray_sigma > 0 || noise_.ray_sigma_iid > 0) {
-          const Vec3 e1 = d.unitOrthogonal(), e2 = d.cross(e1);
-          d = (d + (noise_.ray_sigma * tilt_u(x, y) + noise_.ray_sigma_iid * g(rng)) * e1 +
-               (noise_.ray_sigma * tilt_v(x, y) + noise_.ray_sigma_iid * g(rng)) * e2)
-                  .normalized();
-        }
-        Vec3 X = T_out_cam.act(range * (1.0 + rel) * d);
-        if (blob_f(x, y) > blob_thresh) {  // hallucinated geometry
-          const Vec3 e1 = d.unitOrthogonal();
-          const Vec3 dd = (d + 0.05 * blob_tilt(x, y) * e1).normalized();
-          X = T_out_cam.act(range * (1.8 + 0.5 * blob_depth(x, y)) * dd);
-        }
-        X *= scale;
-        for (int c = 0; c < 3; ++c) p.X[3 * k + c] = float(X[c]);
-        p.C[k] = float(1.0 + 9.0 * f);
-        p.Q[k] = float(4.0 * f);
-        Eigen::Matrix<double, 24, 1> D = scene_.descriptors(r.world[k]);
-        if (noise_.descriptor_noise > 0) {
-          for (int c = 0; c < 24; ++c) D[c] += noise_.descriptor_noise * g(rng) / std::sqrt(24.0);
-          D.normalize();
-        }
-        for (int c = 0; c < 24; ++c) p.D[24 * k + c] = float(D[c]);
+    const double desc_sigma = noise_.descriptor_noise / std::sqrt(24.0);
+    auto pixel = [&](int uu, int v) {
+      const int k = uu + W * v;
+      if (!r.hit[k]) return;
+      PixelRng g(nz.key, std::uint64_t(k));
+      // Depth edge: a 4-neighbour's range differs by more than 5 %.
+      bool edge = false;
+      const int nb[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+      for (const auto& o : nb) {
+        const int a = uu + o[0], b = v + o[1];
+        if (a < 0 || b < 0 || a >= W || b >= H) continue;
+        const int q = a + W * b;
+        if (!r.hit[q] || std::abs(r.range[q] - r.range[k]) > 0.05 * r.range[k]) edge = true;
       }
-    }
+      const double range = r.range[k];
+      const double f = std::exp(-(range / R) * (range / R)) * std::sqrt(r.cos_incidence[k]) * (edge ? 0.1 : 1.0);
+      // Noisy range and ray, in the render camera's frame.
+      const double growth = 0.5 + range / mean;
+      double rel = noise_.depth_sigma > 0 ? noise_.depth_sigma * growth * depth_f(uu, v) : 0.0;
+      if (noise_.depth_sigma_iid > 0) rel += noise_.depth_sigma_iid * growth * g.normal();
+      Vec3 d = r.ray_c[k];
+      if (ray_noise) {
+        const Vec3 e1 = d.unitOrthogonal(), e2 = d.cross(e1);
+        double t1 = noise_.ray_sigma * tilt_u(uu, v), t2 = noise_.ray_sigma * tilt_v(uu, v);
+        if (noise_.ray_sigma_iid > 0) t1 += noise_.ray_sigma_iid * g.normal(), t2 += noise_.ray_sigma_iid * g.normal();
+        d = (d + t1 * e1 + t2 * e2).normalized();
+      }
+      Vec3 X = T_out_cam.act(range * (1.0 + rel) * d);
+      if (blobs && blob_f(uu, v) > blob_thresh) {  // hallucinated geometry
+        const Vec3 e1 = d.unitOrthogonal();
+        const Vec3 dd = (d + 0.05 * blob_tilt(uu, v) * e1).normalized();
+        X = T_out_cam.act(range * (1.8 + 0.5 * blob_depth(uu, v)) * dd);
+      }
+      X *= scale;
+      for (int c = 0; c < 3; ++c) p.X[3 * std::size_t(k) + c] = float(X[c]);
+      p.C[k] = float(1.0 + 9.0 * f);
+      p.Q[k] = float(4.0 * f);
+      Eigen::Matrix<double, 24, 1> D = scene_.descriptors(r.world[k]);
+      if (desc_sigma > 0) {
+        double e[24];
+        g.normals(e, 24);
+        for (int c = 0; c < 24; ++c) D[c] += desc_sigma * e[c];
+        D.normalize();
+      }
+      for (int c = 0; c < 24; ++c) p.D[24 * std::size_t(k) + c] = float(D[c]);
+    };
+    policy.blocks(H, [&](int, std::ptrdiff_t v0, std::ptrdiff_t v1) {
+      for (int v = int(v0); v < int(v1); ++v)
+        for (int uu = 0; uu < W; ++uu) pixel(uu, v);
+    });
     return p;
   }
 

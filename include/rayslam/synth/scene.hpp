@@ -14,7 +14,9 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/image.hpp"
+#include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/se3.hpp"
+#include "rayslam/synth/sincos.hpp"
 
 namespace rayslam {
 namespace synth {
@@ -104,8 +106,8 @@ struct DescriptorField {
   Eigen::Matrix<double, dim, 1> operator()(const Vec3& p) const {
     const Eigen::Matrix<double, 12, 1> a = freq * p + phase;
     Eigen::Matrix<double, dim, 1> d;
-    d << a.array().cos().matrix(), a.array().sin().matrix();
-    return d / std::sqrt(12.0);
+    sincos_fast<12>(a.data(), d.data() + 12, d.data());
+    return d * (1.0 / std::sqrt(12.0));
   }
 };
 
@@ -236,6 +238,11 @@ struct Render {
   std::vector<unsigned char> hit;
 
   static Render of(const Scene& scene, const ImagingModel& cam, const lie::SE3d& T_WC) {
+    return of(exec::seq, scene, cam, T_WC);
+  }
+  /// Rows in parallel under exec::par; every pixel's result is the same under every policy.
+  template <class Policy>
+  static Render of(const Policy& policy, const Scene& scene, const ImagingModel& cam, const lie::SE3d& T_WC) {
     Render r;
     r.width = cam.width;
     r.height = cam.height;
@@ -247,21 +254,23 @@ struct Render {
     r.hit.assign(n, 0);
     const Eigen::Matrix3d R = T_WC.rotation_matrix();
     const Vec3 o = T_WC.translation();
-    for (int v = 0; v < cam.height; ++v) {
-      for (int u = 0; u < cam.width; ++u) {
-        const int k = u + cam.width * v;
-        Vec3 d;
-        if (!cam.ray(u, v, &d)) continue;
-        r.ray_c[k] = d;
-        const Vec3 dw = R * d;
-        Hit h;
-        if (!scene.cast(o, dw, &h)) continue;
-        r.world[k] = o + h.t * dw;
-        r.range[k] = h.t;
-        r.cos_incidence[k] = std::abs(h.normal.dot(dw));
-        r.hit[k] = 1;
+    policy.blocks(cam.height, [&](int, std::ptrdiff_t v0, std::ptrdiff_t v1) {
+      for (int v = int(v0); v < int(v1); ++v) {
+        for (int u = 0; u < cam.width; ++u) {
+          const int k = u + cam.width * v;
+          Vec3 d;
+          if (!cam.ray(u, v, &d)) continue;
+          r.ray_c[k] = d;
+          const Vec3 dw = R * d;
+          Hit h;
+          if (!scene.cast(o, dw, &h)) continue;
+          r.world[k] = o + h.t * dw;
+          r.range[k] = h.t;
+          r.cos_incidence[k] = std::abs(h.normal.dot(dw));
+          r.hit[k] = 1;
+        }
       }
-    }
+    });
     return r;
   }
 };
