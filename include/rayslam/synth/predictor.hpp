@@ -89,8 +89,9 @@ class Predictor {
     return Render::of(policy, scene_, cam_, T_WC);
   }
 
-  /// The pair prediction for cameras T_WCi, T_WCj; `pair_id` seeds this pair's noise. Under exec::par the rows
-  /// are shared among the pool's threads; the result is the same under every policy.
+  /// The pair prediction for cameras T_WCi, T_WCj; `pair_id` seeds this pair's noise. Under exec::par the two
+  /// images run on two of the pool's threads (a one-thread pool: rows in turn); the result is the same under every
+  /// policy.
   PairPrediction predict_pair(const lie::SE3d& T_WCi, const lie::SE3d& T_WCj, std::uint64_t pair_id) const {
     return predict_pair(exec::seq, T_WCi, render(T_WCi), T_WCj, render(T_WCj), pair_id);
   }
