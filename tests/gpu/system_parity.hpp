@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <sstream>
 #include <vector>
 
 #include "rayslam/eval/trajectory_error.hpp"
@@ -40,6 +41,8 @@ synth::Predictor sweep_predictor(const std::vector<SE3d>& poses) {
 
 struct Run {
   std::vector<lie::Sim3d> frames;
+  std::vector<lie::Sim3d> relative;  ///< each frame's tracked pose in its keyframe (T_kf_f)
+  std::vector<int> keyframe;
   int keyframes = 0, edges = 0;
   double ate = 0;
 };
@@ -60,6 +63,8 @@ Run run(const synth::Predictor& P, const std::vector<SE3d>& poses, const Model& 
   std::vector<io::StampedPose> gt, est;
   for (const auto& f : sys.frame_poses()) {
     r.frames.push_back(f.T_WC);
+    r.relative.push_back(f.T_kf);
+    r.keyframe.push_back(f.keyframe);
     est.push_back({f.timestamp, SE3d(f.T_WC.so3(), f.T_WC.translation())});
   }
   for (std::size_t i = 0; i < poses.size(); ++i) gt.push_back({double(i), poses[i]});
@@ -76,8 +81,14 @@ void compare(const synth::Predictor& P, const std::vector<SE3d>& poses, const Mo
   const Run b = run(P, poses, model, GpuPolicy(ctx), async);
   REQUIRE(a.frames.size() == b.frames.size());
   double worst = 0;
-  for (std::size_t k = 0; k < a.frames.size(); ++k)
-    worst = std::max(worst, (a.frames[k].params() - b.frames[k].params()).cwiseAbs().maxCoeff());
+  std::ostringstream per_frame;  // world pose / pose in its keyframe: tells the backend's share from the front end's
+  for (std::size_t k = 0; k < a.frames.size(); ++k) {
+    const double d = (a.frames[k].params() - b.frames[k].params()).cwiseAbs().maxCoeff();
+    const double r = (a.relative[k].params() - b.relative[k].params()).cwiseAbs().maxCoeff();
+    worst = std::max(worst, d);
+    per_frame << " " << k << ":kf" << a.keyframe[k] << "/" << b.keyframe[k] << ":" << d << "/" << r;
+  }
+  MESSAGE("per frame (keyframe, world / relative difference):" << per_frame.str());
   MESSAGE("keyframes " << a.keyframes << " / " << b.keyframes << ", edges " << a.edges << " / " << b.edges
                        << ", ATE " << a.ate << " / " << b.ate << " m, largest pose parameter difference " << worst);
   CHECK(a.keyframes >= 3);

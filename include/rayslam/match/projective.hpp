@@ -82,6 +82,18 @@ RAYSLAM_HD inline int reflect(int i, int n) {
 
 RAYSLAM_HD inline float clampf(float x, float lo, float hi) { return x > lo ? (x < hi ? x : hi) : lo; }
 
+/// The box the projective LM keeps its pixel in: [1, W − 2] × [1, H − 2], so that the bilinear sample and its
+/// central differences stay inside the image; an image two pixels wide or less collapses its axis to 0 (or 1).
+struct LmBounds {
+  float umin, vmin, umax, vmax;
+};
+template <class Img>
+RAYSLAM_HD inline LmBounds lm_bounds(const Img& img) {
+  const float umax = float(img.width - 2), vmax = float(img.height - 2);
+  const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;
+  return {umin, vmin, umax > umin ? umax : umin, vmax > vmin ? vmax : vmin};
+}
+
 }  // namespace detail
 
 /// The 9-channel ray image as 9 planes: channel c of pixel (u, v) at data[(c·height + v)·width + u].
@@ -186,9 +198,8 @@ RAYSLAM_HD inline float ray_cost(const Img& img, const Eigen::Vector2f& p,
 template <int K, class Img>
 RAYSLAM_HD inline void project_rays_lockstep(const Img& img, const Eigen::Vector3f (&q)[K], Eigen::Vector2f (&p)[K],
                                              bool (&converged)[K], const MatchParams& prm) {
-  const float umax = float(img.width - 2), vmax = float(img.height - 2);
-  const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;
-  const float uhi = umax > umin ? umax : umin, vhi = vmax > vmin ? vmax : vmin;
+  const detail::LmBounds box = detail::lm_bounds(img);
+  const float umin = box.umin, vmin = box.vmin, uhi = box.umax, vhi = box.vmax;
   // The trial point is evaluated with its Jacobian, so an accepted step carries cost, J and e into the next
   // iteration and a rejected one keeps them: one 9-channel sample per iteration (channels 0–2 of a 9-channel
   // sample are the 3-channel sample's values, so the numbers are those of evaluating each point afresh).

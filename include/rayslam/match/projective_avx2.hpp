@@ -74,10 +74,9 @@ RAYSLAM_AVX2_NOFMA_FN __m256 ray_cost8(const ImageView<const float, 9>& img, __m
 RAYSLAM_AVX2_NOFMA_FN void project_rays8_avx2(const ImageView<const float, 9>& img, const Eigen::Vector3f (&q)[8],
                                               Eigen::Vector2f (&p)[8], bool (&converged)[8], int max_iter,
                                               float lambda_init, float convergence_thresh) {
-  const float umax = float(img.width - 2), vmax = float(img.height - 2);
-  const float umin = img.width > 2 ? 1.f : 0.f, vmin = img.height > 2 ? 1.f : 0.f;
-  const __m256 ulo = _mm256_set1_ps(umin), vlo = _mm256_set1_ps(vmin);
-  const __m256 uhi = _mm256_set1_ps(umax > umin ? umax : umin), vhi = _mm256_set1_ps(vmax > vmin ? vmax : vmin);
+  const detail::LmBounds box = detail::lm_bounds(img);
+  const __m256 ulo = _mm256_set1_ps(box.umin), vlo = _mm256_set1_ps(box.vmin);
+  const __m256 uhi = _mm256_set1_ps(box.umax), vhi = _mm256_set1_ps(box.vmax);
   alignas(32) float in[5][8];  // q's three coordinates and p's two, lane by lane
   for (int k = 0; k < 8; ++k) {
     in[0][k] = q[k].x(), in[1][k] = q[k].y(), in[2][k] = q[k].z();
