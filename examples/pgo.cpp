@@ -1,8 +1,12 @@
 // rayslam-pgo — optimise a g2o SE(3) pose graph.
-// rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init file|chordal] [--solver cholmod|cholmod-simplicial|
-//             eigen|dense] [--method auto|gn|lm] [--max-iters N] [--robust none|huber:K|cauchy:K] [--out FILE.g2o]
-// Progress on stderr; the last line of stdout is one JSON object with poses, edges, iterations, initial_sesync,
-// final_sesync, final_chi2, time_s, status (also when the run fails: status "error" and the message).
+// rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init auto|file|chordal] [--solver cholmod|
+//             cholmod-simplicial|eigen|dense] [--method auto|gn|lm] [--max-iters N] [--robust none|huber:K|cauchy:K]
+//             [--out FILE.g2o]
+// --init auto (the default): Gauss–Newton from the chordal initialisation, then from the file's poses, then LM
+// (solve/pose_graph_solver.hpp says when each is taken); "start" in the JSON says which start the result came from.
+// Progress on stderr; the last line of stdout is one JSON object with poses, edges, iterations, runs, start,
+// initial_sesync (at that start), final_sesync, final_chi2, time_s, status (also when the run fails: status "error"
+// and the message).
 // Exit codes: 0 converged; 1 bad arguments, unreadable input or an output that could not be written; 2 the solver
 // did not converge (status stalled, max_iterations, singular, diverged or invalid_input; --out is still written).
 #include <chrono>
@@ -10,7 +14,6 @@
 #include <cstdio>
 #include <string>
 
-#include "rayslam/graph/chordal_init.hpp"
 #include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/io/command_line.hpp"
 #include "rayslam/io/g2o.hpp"
@@ -21,14 +24,14 @@ using namespace rayslam;
 
 int main(int argc, char** argv) {
   try {
-    std::string file, residual = "geodesic", init = "file", solver = "default", method = "auto", robust = "none", out;
+    std::string file, residual = "geodesic", init = "auto", solver = "default", method = "auto", robust = "none", out;
     int max_iters = 100;
     io::CommandLine cl("rayslam-pgo",
-                       "rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init file|chordal] "
+                       "rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init auto|file|chordal] "
                        "[--solver cholmod|cholmod-simplicial|eigen|dense] [--method auto|gn|lm] [--max-iters N] "
                        "[--robust none|huber:K|cauchy:K] [--out FILE.g2o]\n");
     cl.choice("--residual", &residual, {"geodesic", "log", "chordal"})
-        .choice("--init", &init, {"file", "chordal"})
+        .choice("--init", &init, {"auto", "file", "chordal"})
         .choice("--solver", &solver, {"default", "cholmod", "cholmod-simplicial", "eigen", "dense"})
         .choice("--method", &method, {"auto", "gn", "lm"})
         .integer("--max-iters", &max_iters, 0, 1000000)
@@ -46,10 +49,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rayslam-pgo: %d poses, %zu edges, %d information matrices repaired, solver %s\n",
                  g.num_poses(), g.edges.size(), g.num_repaired, solve::to_string(opt.linear_solver));
     const auto t0 = std::chrono::steady_clock::now();
-    std::vector<lie::SE3d> start = g.initial;
-    if (init == "chordal") start = graph::chordal_initialization(g);
-    const double initial_sesync = graph::sesync_objective(g, start);
-    solve::PoseGraphResult<> r = solve::solve_pose_graph_by_name(g, start, opt, residual, robust);
+    solve::PoseGraphResult<> r =
+        solve::solve_pose_graph_by_name(g, solve::initial_estimate_from_string(init), opt, residual, robust);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (const auto& s : r.log)
       std::fprintf(stderr, "iter %3d cost %.9e step %.3e lambda %.2e %s solve %.1f ms linearize %.1f ms\n",
@@ -67,7 +68,9 @@ int main(int argc, char** argv) {
         .add("init", init)
         .add("method", method)
         .add("iterations", r.iterations)
-        .add("initial_sesync", initial_sesync)
+        .add("runs", r.runs)
+        .add("start", solve::to_string(r.start))
+        .add("initial_sesync", graph::sesync_objective(g, r.start_poses))
         .add("final_sesync", graph::sesync_objective(g, r.poses))
         .add("final_chi2", graph::g2o_chi2(g, r.poses))
         .add("final_cost", r.final_cost)

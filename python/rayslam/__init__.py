@@ -103,9 +103,10 @@ class Sim3(_Group):
 def pgo(path: str, **options: Any) -> dict:
     """Optimises the SE(3) pose graph of the g2o file `path` as ``rayslam-pgo`` does.
 
-    Options (keywords): residual ("geodesic" | "log" | "chordal"), init ("file" | "chordal"), solver ("default" |
-    "cholmod" | "cholmod-simplicial" | "eigen" | "dense"), method ("auto" | "gn" | "lm"), max_iters, robust ("none" |
-    "huber:K" | "cauchy:K"), out (a g2o file to write). Returns the program's JSON fields and T_WC (N, 7).
+    Options (keywords): residual ("geodesic" | "log" | "chordal"), init ("auto" | "file" | "chordal"; auto, the
+    default, as rayslam-pgo's), solver ("default" | "cholmod" | "cholmod-simplicial" | "eigen" | "dense"), method
+    ("auto" | "gn" | "lm"), max_iters, robust ("none" | "huber:K" | "cauchy:K"), out (a g2o file to write). Returns
+    the program's JSON fields (start: the start the result came from) and T_WC (N, 7).
     """
     return _rayslam.pgo(path, **options)
 

@@ -7,7 +7,6 @@
 
 #include "arrays.hpp"
 #include "rayslam/eval/trajectory_error.hpp"
-#include "rayslam/graph/chordal_init.hpp"
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/io/trajectory.hpp"
 #include "rayslam/solve/pose_graph_by_name.hpp"
@@ -20,7 +19,12 @@ using namespace rayslam;
 nb::dict pgo(const std::string& path, const std::string& residual, const std::string& init, const std::string& solver,
              const std::string& method, int max_iters, const std::string& robust, const std::string& out) {
   if (max_iters < 0) throw nb::value_error("pgo: max_iters must be non-negative");
-  if (init != "file" && init != "chordal") throw nb::value_error(("pgo: init must be 'file' or 'chordal', not '" + init + "'").c_str());
+  solve::InitialEstimate start;
+  try {
+    start = solve::initial_estimate_from_string(init);
+  } catch (const Error& e) {
+    throw nb::value_error((std::string("pgo: ") + e.what()).c_str());
+  }
   solve::PoseGraphOptions opt;
   opt.max_iterations = max_iters;
   solve::set_pose_graph_names(opt, method, solver);
@@ -32,9 +36,9 @@ nb::dict pgo(const std::string& path, const std::string& residual, const std::st
     const auto file_graph = io::read_g2o(path);
     const graph::PoseGraph g = io::to_pose_graph(file_graph);
     const auto t0 = std::chrono::steady_clock::now();
-    std::vector<lie::SE3d> start = init == "chordal" ? graph::chordal_initialization(g) : g.initial;
-    const double initial_sesync = graph::sesync_objective(g, start);
-    const solve::PoseGraphResult<> r = solve::solve_pose_graph_by_name(g, start, opt, residual, robust);
+    const solve::PoseGraphResult<> r =
+        solve::solve_pose_graph_by_name(g, start, opt, residual, robust);
+    const double initial_sesync = graph::sesync_objective(g, r.start_poses);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!out.empty()) io::write_g2o(out, file_graph, r.poses);
     const double final_sesync = graph::sesync_objective(g, r.poses), chi2 = graph::g2o_chi2(g, r.poses);
@@ -46,6 +50,8 @@ nb::dict pgo(const std::string& path, const std::string& residual, const std::st
     d["init"] = init;
     d["method"] = method;
     d["iterations"] = r.iterations;
+    d["runs"] = r.runs;
+    d["start"] = solve::to_string(r.start);
     d["initial_sesync"] = initial_sesync;
     d["final_sesync"] = final_sesync;
     d["final_chi2"] = chi2;
@@ -150,7 +156,7 @@ void bind_tools(nb::module_& m) {
         nb::arg("strict") = false,
         "Reads a trajectory file (TUM, EuRoC, KITTI, index; auto-detected) into (N, 8) TUM rows "
         "[t, tx, ty, tz, qx, qy, qz, qw], camera to world, sorted by time (duplicate times dropped unless strict).");
-  m.def("pgo", &pgo, nb::arg("path"), nb::kw_only(), nb::arg("residual") = "geodesic", nb::arg("init") = "file",
+  m.def("pgo", &pgo, nb::arg("path"), nb::kw_only(), nb::arg("residual") = "geodesic", nb::arg("init") = "auto",
         nb::arg("solver") = "default", nb::arg("method") = "auto", nb::arg("max_iters") = 100,
         nb::arg("robust") = "none", nb::arg("out") = "",
         "Optimises the SE(3) pose graph of a g2o file as rayslam-pgo does; returns its JSON fields as a dict plus "

@@ -17,15 +17,16 @@ namespace rayslam {
 namespace solve {
 
 namespace detail {
-template <class Model, class Loss>
-PoseGraphResult<> solve_pose_graph_with(const graph::PoseGraph& g, const std::vector<lie::SE3d>& start,
-                                        const PoseGraphOptions& opt, const Loss& loss) {
+// Start: the initial poses (std::vector<lie::SE3d>) or an InitialEstimate.
+template <class Model, class Loss, class Start>
+PoseGraphResult<> solve_pose_graph_with(const graph::PoseGraph& g, const Start& start, const PoseGraphOptions& opt,
+                                        const Loss& loss) {
   PoseGraphSolver<Model, Loss> s(g, opt, Model{}, loss);
   return s.solve(start);
 }
 
-template <class Model>
-PoseGraphResult<> solve_pose_graph_with_loss(const graph::PoseGraph& g, const std::vector<lie::SE3d>& start,
+template <class Model, class Start>
+PoseGraphResult<> solve_pose_graph_with_loss(const graph::PoseGraph& g, const Start& start,
                                              const PoseGraphOptions& opt, const std::string& loss) {
   const io::LossSpec l = io::parse_loss(loss, "robust loss");
   if (l.kind == "huber") return solve_pose_graph_with<Model>(g, start, opt, robust::Huber<double>{l.scale});
@@ -50,10 +51,11 @@ inline void set_pose_graph_names(PoseGraphOptions& opt, const std::string& metho
                                        "not '" << solver << "'");
 }
 
-/// Solves g from `start` with the residual and loss named.
-inline PoseGraphResult<> solve_pose_graph_by_name(const graph::PoseGraph& g, const std::vector<lie::SE3d>& start,
-                                                  const PoseGraphOptions& opt, const std::string& residual,
-                                                  const std::string& loss) {
+/// Solves g from `start` — the initial poses, or an InitialEstimate (pose_graph_solver.hpp) — with the residual and
+/// loss named.
+template <class Start>
+PoseGraphResult<> solve_pose_graph_by_name(const graph::PoseGraph& g, const Start& start, const PoseGraphOptions& opt,
+                                           const std::string& residual, const std::string& loss) {
   if (residual == "geodesic") return detail::solve_pose_graph_with_loss<residual::G2oError>(g, start, opt, loss);
   if (residual == "log") return detail::solve_pose_graph_with_loss<residual::LogError>(g, start, opt, loss);
   RAYSLAM_CHECK(residual == "chordal", "pose graph: residual must be geodesic, log or chordal, not '" << residual << "'");

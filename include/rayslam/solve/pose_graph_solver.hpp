@@ -4,10 +4,26 @@
 /// relative_pose.hpp and any robust loss of robust/loss.hpp: pose_graph_problem.hpp's problem on the one driver
 /// (nonlinear_solver.hpp, which documents the methods and stop rules), with the sparse linear solver of
 /// linear_solver.hpp. Pinned poses fix the gauge (default: the first).
+///
+/// Where the solve starts (solve(InitialEstimate), SE(3) graphs): the graph's initial values, the chordal
+/// initialisation (graph/chordal_init.hpp), or `automatic`, the default of rayslam-pgo:
+///  1. Gauss–Newton from the chordal initialisation, which lies in the global optimum's basin on the benchmark graphs
+///     (Carlone et al., ICRA 2015) — converged: done;
+///  2. otherwise Gauss–Newton from the initial values (odometry, often close on well-behaved graphs where chordal's
+///     rotation-only first stage bends a long chain): kept when it converges to a cost no higher than step 1's;
+///  3. otherwise the method's fallback from step 1's state (Method::automatic and levenberg_marquardt: LM; Method::
+///     gauss_newton: the lower-cost of the two stalled runs, Status::stalled).
+/// A graph whose edges do not connect every pose to the gauge has no chordal initialisation: `automatic` starts it
+/// from the initial values (and reports Status::singular); `chordal` throws rayslam::Error.
+/// With Method::levenberg_marquardt, `automatic` is LM from the chordal initialisation. Each step reuses the symbolic
+/// analysis of the first (one sparsity pattern).
+#include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "rayslam/core/status.hpp"
+#include "rayslam/graph/chordal_init.hpp"
 #include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/solve/linear_solver.hpp"
 #include "rayslam/solve/nonlinear_solver.hpp"
@@ -15,6 +31,30 @@
 
 namespace rayslam {
 namespace solve {
+
+/// Where solve(InitialEstimate) starts; see the file comment for `automatic`.
+enum class InitialEstimate {
+  given,      ///< the graph's initial values (a g2o file's vertices); named "file"
+  chordal,    ///< the chordal initialisation; named "chordal"
+  automatic,  ///< chordal, then the initial values, then the fallback; named "auto"
+};
+
+inline const char* to_string(InitialEstimate s) {
+  switch (s) {
+    case InitialEstimate::given: return "file";
+    case InitialEstimate::chordal: return "chordal";
+    case InitialEstimate::automatic: return "auto";
+  }
+  return "?";
+}
+
+/// "file", "chordal" or "auto" (rayslam-pgo's --init and rayslam.pgo's init=); another name throws rayslam::Error.
+inline InitialEstimate initial_estimate_from_string(const std::string& name) {
+  if (name == "file") return InitialEstimate::given;
+  if (name == "chordal") return InitialEstimate::chordal;
+  RAYSLAM_CHECK(name == "auto", "pose graph: init must be auto, file or chordal, not '" << name << "'");
+  return InitialEstimate::automatic;
+}
 
 struct PoseGraphOptions {
   /// Gauss–Newton while it succeeds, LM from the first failed step: real graphs started from their files' odometry
@@ -42,9 +82,12 @@ template <class Group = lie::SE3d>
 struct PoseGraphResult {
   Status status = Status::ok;
   std::vector<Group> poses;
-  int iterations = 0;
-  double initial_cost = 0, final_cost = 0;
-  std::vector<IterationStats> log;
+  int iterations = 0;  ///< accepted steps, over every run solve(InitialEstimate) made
+  double initial_cost = 0, final_cost = 0;  ///< initial_cost: at the start the returned poses came from
+  std::vector<IterationStats> log;          ///< every run's iterations, numbered on
+  InitialEstimate start = InitialEstimate::given;  ///< the start the returned poses came from
+  std::vector<Group> start_poses;                  ///< its poses (filled by solve(InitialEstimate))
+  int runs = 1;                                    ///< minimisations made (automatic: 1 to 3)
 };
 
 /// The pose graph with Model's residual and Loss on each edge block (robust::Huber<double>{k} for Huber).
@@ -65,18 +108,34 @@ class PoseGraphSolver {
   /// Cost ½Σρ at T (no linearisation).
   double cost(const std::vector<Group>& T) const { return problem_.cost(T); }
 
-  Result solve(std::vector<Group> T) {
-    RAYSLAM_CHECK(int(T.size()) == problem_.num_variables(),
-                  "pose graph: " << T.size() << " initial poses for " << problem_.num_variables() << " vertices");
-    const SolveSummary s = minimize(problem_, T, sys_, linear_, opt_.solver_options());
-    Result res;
-    res.status = s.status;
-    res.iterations = s.iterations;
-    res.initial_cost = s.initial_cost;
-    res.final_cost = s.final_cost;
-    res.log = s.log;
-    res.poses = std::move(T);
-    return res;
+  Result solve(std::vector<Group> T) { return run(std::move(T), opt_.method); }
+
+  /// Solves from the start `init` chooses (SE(3) graphs; the file comment describes `automatic`).
+  Result solve(InitialEstimate init) {
+    static_assert(std::is_same<Graph, graph::PoseGraph>::value,
+                  "PoseGraphSolver::solve(InitialEstimate): the chordal initialisation is for SE(3) pose graphs; "
+                  "pass the initial poses instead");
+    const Graph& g = problem_.graph();
+    // A graph in pieces has no chordal initialisation (and a singular H, which the given start reports as a status).
+    const int anchor = opt_.pinned.empty() ? 0 : opt_.pinned.front();
+    if (init == InitialEstimate::automatic && graph::connectivity(g, anchor).first_unreached >= 0)
+      init = InitialEstimate::given;
+    if (init == InitialEstimate::given) return started(run(g.initial, opt_.method), init, g.initial);
+    const std::vector<Group> chordal = chordal_start(g);
+    if (init == InitialEstimate::chordal || opt_.method == Method::levenberg_marquardt)
+      return started(run(chordal, opt_.method), InitialEstimate::chordal, chordal);
+    Result a = started(run(chordal, Method::gauss_newton), InitialEstimate::chordal, chordal);
+    if (a.status != Status::stalled && a.status != Status::diverged) return a;  // converged, or no start can help
+    Result b = started(run(g.initial, Method::gauss_newton), InitialEstimate::given, g.initial);
+    if (b.status == Status::ok && b.final_cost <= a.final_cost) return merged(std::move(a), std::move(b), true);
+    if (opt_.method == Method::gauss_newton) {
+      if (b.final_cost < a.final_cost) return merged(std::move(a), std::move(b), true);
+      problem_.linearize(a.poses, sys_);  // sys_ at the returned state (marginal_covariance)
+      return merged(std::move(a), std::move(b), false);
+    }
+    Result c = started(run(a.poses, Method::levenberg_marquardt), a.start, a.start_poses);  // on from a's state
+    c.initial_cost = a.initial_cost;
+    return merged(merged(std::move(a), std::move(b), false), std::move(c), true);
   }
 
   /// The DoF×DoF marginal covariance of pose i (a block of H⁻¹ at the last linearisation point); pinned poses: zero.
@@ -89,10 +148,68 @@ class PoseGraphSolver {
   const Problem& problem() const { return problem_; }
 
  private:
+  /// The linear solver with the symbolic analysis of the first run kept for the next (one sparsity pattern).
+  struct AnalyzedOnce {
+    LinearSolver& solver;
+    bool& analyzed;
+    void analyze(const BlockSparseSystem<DoF>& s) {
+      if (!analyzed) solver.analyze(s);
+      analyzed = true;
+    }
+    bool factorize(const BlockSparseSystem<DoF>& s) { return solver.factorize(s); }
+    Eigen::VectorXd solve(const BlockSparseSystem<DoF>& s, const Eigen::VectorXd& b) const { return solver.solve(s, b); }
+  };
+
+  Result run(std::vector<Group> T, Method method) {
+    RAYSLAM_CHECK(int(T.size()) == problem_.num_variables(),
+                  "pose graph: " << T.size() << " initial poses for " << problem_.num_variables() << " vertices");
+    SolverOptions so = opt_.solver_options();
+    so.method = method;
+    AnalyzedOnce linear{linear_, analyzed_};
+    const SolveSummary s = minimize(problem_, T, sys_, linear, so);
+    Result res;
+    res.status = s.status;
+    res.iterations = s.iterations;
+    res.initial_cost = s.initial_cost;
+    res.final_cost = s.final_cost;
+    res.log = s.log;
+    res.poses = std::move(T);
+    return res;
+  }
+
+  /// The chordal initialisation anchored at the first pinned pose, every other pinned pose at its given value.
+  std::vector<Group> chordal_start(const Graph& g) const {
+    const int anchor = opt_.pinned.empty() ? 0 : opt_.pinned.front();
+    std::vector<Group> T = graph::chordal_initialization(g, anchor);
+    for (int p : opt_.pinned) T[std::size_t(p)] = g.initial[std::size_t(p)];
+    return T;
+  }
+
+  static Result started(Result r, InitialEstimate s, const std::vector<Group>& poses) {
+    r.start = s;
+    r.start_poses = poses;
+    return r;
+  }
+
+  /// Two runs as one result: both logs (second's numbered on), iterations and runs summed, the rest from the
+  /// winner (the second run when second_wins).
+  static Result merged(Result first, Result second, bool second_wins) {
+    for (auto& st : second.log) st.iteration += int(first.log.size());
+    Result& w = second_wins ? second : first;
+    Result& l = second_wins ? first : second;
+    std::vector<IterationStats> log = std::move(first.log);
+    log.insert(log.end(), second.log.begin(), second.log.end());
+    w.log = std::move(log);
+    w.iterations += l.iterations;
+    w.runs += l.runs;
+    return std::move(w);
+  }
+
   PoseGraphOptions opt_;
   Problem problem_;
   BlockSparseSystem<DoF> sys_;
   LinearSolver linear_;
+  bool analyzed_ = false;
 };
 
 }  // namespace solve
