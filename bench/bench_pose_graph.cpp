@@ -1,5 +1,9 @@
 // Pose-graph optimisation against Ceres 2.1 on the same files, objective (g2o's error, information as given) and
-// start (the file's initial values), in the same run. Ceres is a benchmark-only dependency.
+// start (the file's initial values), in the same run; rayslam also with its automatic start (rayslam-pgo's default:
+// chordal initialisation included in the time). Two synthetic hard starts (synth/pose_graph_scene.hpp: a
+// sphere_bignoise-like sphere and a torus3D-like torus, their dead-reckoned odometry as the file's poses) compare the
+// automatic start with every solver from the odometry and Ceres from the same chordal start. GTSAM runs from
+// bench/gtsam_pose_graph.py on the same files. Ceres is a benchmark-only dependency.
 //   build/bin/bench_pose_graph --benchmark_repetitions=3
 // Counters: final_chi2 (g2o chi2 at the solution), iterations. After the Google Benchmark table, a summary prints the
 // median time per solve of each configuration and the ratio Ceres / rayslam GN per graph.
@@ -15,10 +19,12 @@
 #include <map>
 #include <string>
 
+#include "rayslam/graph/chordal_init.hpp"
 #include "rayslam/graph/pose_graph.hpp"
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/solve/openmp_serial.hpp"
 #include "rayslam/solve/pose_graph_solver.hpp"
+#include "rayslam/synth/pose_graph_scene.hpp"
 
 using namespace rayslam;
 
@@ -36,10 +42,20 @@ double median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
+constexpr const char* kSphereBig = "synthetic sphere, big noise";
+constexpr const char* kTorus = "synthetic torus";
+
+/// A file of ../shared/data/posegraph, or one of the synthetic graphs by name.
 const graph::PoseGraph& load(const std::string& f) {
   static std::map<std::string, graph::PoseGraph> cache;
   auto it = cache.find(f);
-  if (it == cache.end()) it = cache.emplace(f, io::to_pose_graph(io::read_g2o(data(f)))).first;
+  if (it == cache.end()) {
+    graph::PoseGraph g;
+    if (f == kSphereBig) g = synth::sphere_graph(50, 50, 100, {0.5, 0.2}, 1).graph;  // 2500 poses, 4949 edges
+    else if (f == kTorus) g = synth::torus_graph(100, 50, 30, 10, {0.3, 0.15}, 2).graph;  // 5000 poses, 10001 edges
+    else g = io::to_pose_graph(io::read_g2o(data(f)));
+    it = cache.emplace(f, std::move(g)).first;
+  }
   return it->second;
 }
 
@@ -64,17 +80,19 @@ struct G2oCost {
   }
 };
 
-void BM_ceres(benchmark::State& st, const std::string& file, bool dogleg, bool serial_cholmod) {
+/// Ceres from the file's poses, or (from_chordal) from rayslam's chordal initialisation computed outside the timing.
+void BM_ceres(benchmark::State& st, const std::string& file, bool dogleg, bool serial_cholmod, bool from_chordal) {
   const auto& g = load(file);
+  const std::vector<lie::SE3d> start = from_chordal ? graph::chordal_initialization(g) : g.initial;
   double chi2 = 0;
   int iters = 0;
   for (auto _ : st) {
     st.PauseTiming();
-    std::vector<Eigen::Vector3d> t(g.initial.size());
-    std::vector<Eigen::Quaterniond> q(g.initial.size());
-    for (size_t i = 0; i < g.initial.size(); ++i) {
-      t[i] = g.initial[i].translation();
-      q[i] = g.initial[i].quaternion();
+    std::vector<Eigen::Vector3d> t(start.size());
+    std::vector<Eigen::Quaterniond> q(start.size());
+    for (size_t i = 0; i < start.size(); ++i) {
+      t[i] = start[i].translation();
+      q[i] = start[i].quaternion();
     }
     ceres::Problem problem;
     for (const auto& e : g.edges) {
@@ -100,7 +118,9 @@ void BM_ceres(benchmark::State& st, const std::string& file, bool dogleg, bool s
     }
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     st.PauseTiming();
-    times()[file + "/ceres " + (dogleg ? "dog-leg" : "LM") + (serial_cholmod ? "" : " (CHOLMOD as installed)")].push_back(dt);
+    times()[file + "/ceres " + (dogleg ? "dog-leg" : "LM") + (serial_cholmod ? "" : " (CHOLMOD as installed)") +
+            (from_chordal ? " from chordal" : "")]
+        .push_back(dt);
     std::vector<lie::SE3d> T(g.initial.size());
     for (size_t i = 0; i < T.size(); ++i) T[i] = lie::SE3d(q[i], t[i]);
     chi2 = graph::g2o_chi2(g, T);
@@ -111,19 +131,27 @@ void BM_ceres(benchmark::State& st, const std::string& file, bool dogleg, bool s
   st.counters["iterations"] = iters;
 }
 
-void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m) {
+const char* method_name(solve::Method m) {
+  return m == solve::Method::gauss_newton ? "GN" : m == solve::Method::levenberg_marquardt ? "LM" : "auto";
+}
+
+/// rayslam with the method and start given; InitialEstimate::automatic includes the chordal initialisation's time.
+void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m, solve::InitialEstimate init) {
   const auto& g = load(file);
   double chi2 = 0;
   int iters = 0;
   for (auto _ : st) {
     solve::PoseGraphOptions opt;
     opt.method = m;
+    opt.max_iterations = 200;
     const auto t0 = std::chrono::steady_clock::now();
     solve::PoseGraphSolver<residual::G2oError> s(g, opt);
-    const auto r = s.solve(g.initial);
+    const auto r = s.solve(init);
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     st.PauseTiming();
-    times()[file + std::string("/rayslam ") + (m == solve::Method::gauss_newton ? "GN" : "LM")].push_back(dt);
+    times()[file + "/rayslam " + method_name(m) +
+            (init == solve::InitialEstimate::given ? "" : std::string(", ") + solve::to_string(init) + " start")]
+        .push_back(dt);
     chi2 = graph::g2o_chi2(g, r.poses);
     iters = r.iterations;
     st.ResumeTiming();
@@ -134,21 +162,31 @@ void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m) 
 
 }  // namespace
 
-#define RAYSLAM_PG_BENCH(name, file)                                                                              \
-  BENCHMARK_CAPTURE(BM_rayslam, name##_gn, std::string(file), solve::Method::gauss_newton)                          \
-      ->Unit(benchmark::kMillisecond)->Iterations(3);                                                               \
-  BENCHMARK_CAPTURE(BM_rayslam, name##_lm, std::string(file), solve::Method::levenberg_marquardt)                   \
-      ->Unit(benchmark::kMillisecond)->Iterations(3);                                                               \
-  BENCHMARK_CAPTURE(BM_ceres, name##_lm, std::string(file), false, true)->Unit(benchmark::kMillisecond)->Iterations(3); \
-  BENCHMARK_CAPTURE(BM_ceres, name##_dogleg, std::string(file), true, true)                                         \
-      ->Unit(benchmark::kMillisecond)->Iterations(3);                                                               \
-  BENCHMARK_CAPTURE(BM_ceres, name##_lm_cholmod_as_installed, std::string(file), false, false)                      \
-      ->Unit(benchmark::kMillisecond)->Iterations(3);                                                               \
-  BENCHMARK_CAPTURE(BM_ceres, name##_dogleg_cholmod_as_installed, std::string(file), true, false)                   \
+#define RAYSLAM_PG_RAYSLAM(name, file, method, init)                                                            \
+  BENCHMARK_CAPTURE(BM_rayslam, name, std::string(file), solve::Method::method, solve::InitialEstimate::init)      \
       ->Unit(benchmark::kMillisecond)->Iterations(3);
+#define RAYSLAM_PG_CERES(name, file, dogleg, serial, chordal)                                                     \
+  BENCHMARK_CAPTURE(BM_ceres, name, std::string(file), dogleg, serial, chordal)->Unit(benchmark::kMillisecond)->Iterations(3);
+#define RAYSLAM_PG_BENCH(name, file)                                                                              \
+  RAYSLAM_PG_RAYSLAM(name##_gn, file, gauss_newton, given)                                                        \
+  RAYSLAM_PG_RAYSLAM(name##_lm, file, levenberg_marquardt, given)                                                 \
+  RAYSLAM_PG_RAYSLAM(name##_auto_start, file, automatic, automatic)                                               \
+  RAYSLAM_PG_CERES(name##_lm, file, false, true, false)                                                           \
+  RAYSLAM_PG_CERES(name##_dogleg, file, true, true, false)                                                        \
+  RAYSLAM_PG_CERES(name##_lm_cholmod_as_installed, file, false, false, false)                                     \
+  RAYSLAM_PG_CERES(name##_dogleg_cholmod_as_installed, file, true, false, false)
+#define RAYSLAM_PG_HARD(name, file)                                                                               \
+  RAYSLAM_PG_RAYSLAM(name##_auto_start, file, automatic, automatic)                                               \
+  RAYSLAM_PG_RAYSLAM(name##_auto_from_file, file, automatic, given)                                               \
+  RAYSLAM_PG_RAYSLAM(name##_lm_from_file, file, levenberg_marquardt, given)                                       \
+  RAYSLAM_PG_CERES(name##_dogleg_from_file, file, true, true, false)                                              \
+  RAYSLAM_PG_CERES(name##_dogleg_from_chordal, file, true, true, true)                                            \
+  RAYSLAM_PG_CERES(name##_lm_from_chordal, file, false, true, true)
 
 RAYSLAM_PG_BENCH(sphere2500, "sphere2500.g2o")
 RAYSLAM_PG_BENCH(garage, "parking-garage.g2o")
+RAYSLAM_PG_HARD(sphere_bignoise_synthetic, kSphereBig)
+RAYSLAM_PG_HARD(torus_synthetic, kTorus)
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
@@ -157,9 +195,11 @@ int main(int argc, char** argv) {
               solve::ScopedOpenMPSerial::available() ? "yes" : "no");
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
-  std::printf("\nsummary: median seconds per solve over all timed runs; ratio = time / rayslam GN's\n");
-  for (const char* f : {"sphere2500.g2o", "parking-garage.g2o"}) {
-    const double ref = median(times()[std::string(f) + "/rayslam GN"]);
+  std::printf("\nsummary: median seconds per solve over all timed runs; ratio = time / rayslam GN's (files) or "
+              "rayslam's automatic start's (synthetic)\n");
+  for (const char* f : {"sphere2500.g2o", "parking-garage.g2o", kSphereBig, kTorus}) {
+    const bool file = std::string(f).find(".g2o") != std::string::npos;
+    const double ref = median(times()[std::string(f) + (file ? "/rayslam GN" : "/rayslam auto, auto start")]);
     for (const auto& kv : times()) {
       if (kv.first.rfind(f, 0) != 0) continue;
       const double m = median(kv.second);

@@ -46,12 +46,20 @@ class BlockSparseSystem {
           if (bi != bj || r <= c) trip.emplace_back(bi * D + r, bj * D + c, 0.0);
     };
     for (int i = 0; i < free; ++i) add_block(i, i);
+    pair_blocks_.clear();
+    pair_blocks_.reserve(pairs.size());
     for (const auto& p : pairs) {
       RAYSLAM_CHECK(p.first >= 0 && p.first < n && p.second >= 0 && p.second < n,
                     "BlockSparseSystem: pair (" << p.first << ", " << p.second << ") outside " << n << " variables");
       const int a = col_of_[std::size_t(p.first)], b = col_of_[std::size_t(p.second)];
+      PairBlocks pb;
+      pb.ii = a < 0 ? -1 : block_index_.at((long long)a * (free + 1) + a);
+      pb.jj = b < 0 ? -1 : block_index_.at((long long)b * (free + 1) + b);
+      pb.swap = a > b;
+      pair_blocks_.push_back(pb);
       if (a < 0 || b < 0 || a == b) continue;
       add_block(std::min(a, b), std::max(a, b));
+      pair_blocks_.back().ij = block_index_.at((long long)std::min(a, b) * (free + 1) + std::max(a, b));
     }
     H_.resize(free * D, free * D);
     H_.setFromTriplets(trip.begin(), trip.end());
@@ -117,6 +125,23 @@ class BlockSparseSystem {
       for (int r = 0; r < (e.bi == e.bj ? c + 1 : D); ++r) H_.valuePtr()[e.offset[c] + r] += M(r, c);
   }
 
+  /// Pair k of set_structure's `pairs`, (i, j): H_ii += Hii, H_jj += Hjj and H_ij += Hij (i's rows, j's columns),
+  /// through the blocks found when the structure was set (no lookups); pinned variables are skipped, and i = j adds
+  /// Hii + Hjj + Hij + Hijᵀ to the one diagonal block.
+  void add_pair(int k, const Block& Hii, const Block& Hjj, const Block& Hij) {
+    const PairBlocks& p = pair_blocks_[std::size_t(k)];
+    if (p.ii >= 0 && p.ii == p.jj) {
+      add_block(p.ii, Hii + Hjj + Hij + Hij.transpose());
+      return;
+    }
+    if (p.ii >= 0) add_block(p.ii, Hii);
+    if (p.jj >= 0) add_block(p.jj, Hjj);
+    if (p.ij < 0) return;
+    const Entry& e = blocks_[std::size_t(p.ij)];
+    for (int c = 0; c < D; ++c)
+      for (int r = 0; r < D; ++r) H_.valuePtr()[e.offset[c] + r] += p.swap ? Hij(c, r) : Hij(r, c);
+  }
+
   void add_gradient(int i, const Vec& v) {
     const int a = column(i);
     if (a >= 0) g_.template segment<D>(a * D) += v;
@@ -143,6 +168,11 @@ class BlockSparseSystem {
   const Eigen::VectorXd& g() const { return g_; }
 
  private:
+  struct PairBlocks {  // block ids of a pair's (i, i), (j, j) and (i, j) blocks, −1 where pinned (or i = j)
+    int ii = -1, jj = -1, ij = -1;
+    bool swap = false;  // i's column after j's: the stored block is (j, i)
+  };
+  std::vector<PairBlocks> pair_blocks_;
   struct Entry {
     int bi, bj;
     int offset[D];

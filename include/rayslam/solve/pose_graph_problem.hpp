@@ -87,14 +87,13 @@ class PoseGraphProblem {
     double c = 0;
     Eigen::Matrix<double, Model::Dim, 1> r;
     Eigen::Matrix<double, Model::Dim, DoF> Ja, Jb;
-    for (const auto& e : g_.edges) {
+    for (std::size_t k = 0; k < g_.edges.size(); ++k) {  // edge k is structure()'s pair k
+      const auto& e = g_.edges[k];
       model_.evaluate(e, T[std::size_t(e.a)], T[std::size_t(e.b)], &r, &Ja, &Jb);
       const double s = r.squaredNorm();
       c += 0.5 * loss_(s).rho;
       const double w = loss_.weight(s);
-      sys.add(e.a, e.a, w * Ja.transpose() * Ja);
-      sys.add(e.b, e.b, w * Jb.transpose() * Jb);
-      sys.add(e.a, e.b, w * Ja.transpose() * Jb);
+      sys.add_pair(int(k), w * Ja.transpose() * Ja, w * Jb.transpose() * Jb, w * Ja.transpose() * Jb);
       sys.add_gradient(e.a, w * Ja.transpose() * r);
       sys.add_gradient(e.b, w * Jb.transpose() * r);
     }
