@@ -1,8 +1,8 @@
 #pragma once
 // slam::System on a device policy against exec::seq over the same synthetic sweep: the same keyframes and edges,
-// every frame's pose within 1e-5, and the same ATE within 1e-4 m. The including test defines GpuContext (a context
-// type constructible with no arguments) and GpuPolicy (the policy, constructed from a GpuContext&) before it, and
-// gets the test cases.
+// every frame's pose within kPoseTolerance, and the same ATE within 1e-4 m. The including test defines GpuContext (a
+// context type constructible with no arguments) and GpuPolicy (the policy, constructed from a GpuContext&) before it,
+// and gets the test cases.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -20,6 +20,14 @@ using namespace rayslam;
 using lie::SE3d;
 
 constexpr int W = 160, H = 120;
+
+/// Frame poses of two arithmetics (the device contracts to FMA, the host build does not) agree to what a few
+/// differently matched pixels move an optimum by, not to rounding: the matching parity cases allow 0.1 % of pixels to
+/// match differently (a sub-pixel LM result rounding the other way). Measured on an H200 with this sweep: poses
+/// relative to their keyframes agree to 3e-7, keyframe world poses to 3.5e-5, the gap entering at the second
+/// keyframe's backend solve (its edge's matches: 2 of 19 200 pixels differ, as match_pairs reports). The host alone
+/// moves these poses by up to 6.4e-5 between an FMA-contracted and a plain build of the same code.
+constexpr double kPoseTolerance = 2e-4;
 
 std::vector<SE3d> sweep(int n) {
   std::vector<SE3d> v;
@@ -101,7 +109,7 @@ void compare(const synth::Predictor& P, const std::vector<SE3d>& poses, const Mo
     CHECK(b.keyframes == a.keyframes);
     CHECK(b.edges == a.edges);
     CHECK(std::abs(a.ate - b.ate) < 1e-4);
-    CHECK(worst < 1e-5);
+    CHECK(worst < kPoseTolerance);
   }
 }
 

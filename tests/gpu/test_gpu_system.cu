@@ -206,7 +206,7 @@ TEST_CASE("System on exec::Cuda from device predictions (UploadingPredictor) equ
   CHECK(sys.num_keyframes() == a.keyframes);
   CHECK(int(sys.state().edges.size()) == a.edges);
   CHECK(std::abs(ate - a.ate) < 1e-4);
-  CHECK(worst < 1e-5);
+  CHECK(worst < system_parity::kPoseTolerance);
 }
 
 TEST_CASE("match_pairs on device predictions (one batched launch) equals match_pair on host ones, edge by edge") {

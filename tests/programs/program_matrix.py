@@ -103,6 +103,8 @@ def pgo_defaults_converge():
     need(GARAGE)
     obj = run([PGO, GARAGE], 0, "ok")
     assert obj["final_chi2"] < 1.3, obj  # the optimum (1.2387), not a stalled first step
+    # The automatic start: Gauss-Newton from chordal stalls on the garage, from the file's poses it converges.
+    assert obj["init"] == "auto" and obj["start"] == "file" and obj["runs"] == 2, obj
 
 
 @case
@@ -117,7 +119,7 @@ def pgo_rejects_loose_numbers():
     need(TINY)
     for bad in (["--max-iters", "-1"], ["--max-iters", "1e12"], ["--max-iters", "1.9"], ["--robust", "huber:1abc"],
                 ["--robust", "huber:-1"], ["--robust", "huber:0"], ["--robust", "huber:nan"], ["--method", "newton"],
-                ["--max-iter", "3"], ["--out"]):
+                ["--init", "odometry"], ["--max-iter", "3"], ["--out"]):
         obj = run([PGO, TINY] + bad, 1, "error")
         assert bad[0] in obj["error"], obj  # the message names the option
 

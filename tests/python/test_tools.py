@@ -20,14 +20,19 @@ def test_pgo_equals_rayslam_pgo(shared_data, program, tmp_path):
     out = tmp_path / "out.g2o"
     r = rayslam.pgo(g2o, init="chordal", out=str(out))
     cli = last_json([program("rayslam-pgo"), g2o, "--init", "chordal"])
-    for key, value in cli.items():
-        if key == "time_s":
-            continue
-        assert r[key] == pytest.approx(value, rel=1e-6) if isinstance(value, float) else r[key] == value, key
+    default, cli_default = rayslam.pgo(g2o), last_json([program("rayslam-pgo"), g2o])
+    assert default["init"] == "auto" and default["start"] in ("chordal", "file")
+    for ours, theirs in ((r, cli), (default, cli_default)):
+        for key, value in theirs.items():
+            if key == "time_s":
+                continue
+            assert ours[key] == pytest.approx(value, rel=1e-6) if isinstance(value, float) else ours[key] == value, key
     assert r["T_WC"].shape == (r["poses"], 7)
     assert out.exists() and out.stat().st_size > 0
     with pytest.raises(ValueError, match="method must be auto, gn or lm"):
         rayslam.pgo(g2o, method="newton")
+    with pytest.raises(ValueError, match="init must be auto, file or chordal"):
+        rayslam.pgo(g2o, init="odometry")
     with pytest.raises(ValueError):
         rayslam.pgo(str(shared_data / "no-such-file.g2o"))
 

@@ -172,8 +172,9 @@ class Predictor {
   /// A SmoothField at an image's pixel centres, separated by sin(α + β) = sin α cos β + cos α sin β with
   /// α = 2π fu x + φ (per column) and β = 2π fv y (per row): 4·(W + H) sines instead of 4 per pixel.
   struct FieldTable {
-    double a[4];
+    double a[4] = {0, 0, 0, 0};
     std::vector<double> su, cu, sv, cv;  // [4·u + k], [4·v + k]
+    FieldTable() = default;  // a field the noise model does not use: never evaluated
     FieldTable(const SmoothField& f, int W, int H) : su(4 * std::size_t(W)), cu(su.size()), sv(4 * std::size_t(H)),
                                                      cv(sv.size()) {
       for (int k = 0; k < 4; ++k) {
@@ -217,8 +218,12 @@ class Predictor {
     const double R = noise_.far_ratio > 0 ? noise_.far_ratio * mean : noise_.far_range;
     const int W = r.width, H = r.height, n = W * H;
     const bool ray_noise = noise_.ray_sigma > 0 || noise_.ray_sigma_iid > 0, blobs = noise_.outlier_fraction > 0;
-    const FieldTable depth_f(nz.depth, W, H), tilt_u(nz.tilt_u, W, H), tilt_v(nz.tilt_v, W, H);
-    const FieldTable blob_f(nz.blob, W, H), blob_depth(nz.blob_depth, W, H), blob_tilt(nz.blob_tilt, W, H);
+    auto table = [&](const SmoothField& f, bool used) { return used ? FieldTable(f, W, H) : FieldTable(); };
+    const bool ray_field = noise_.ray_sigma > 0;
+    const FieldTable depth_f = table(nz.depth, noise_.depth_sigma > 0);
+    const FieldTable tilt_u = table(nz.tilt_u, ray_field), tilt_v = table(nz.tilt_v, ray_field);
+    const FieldTable blob_f = table(nz.blob, blobs), blob_depth = table(nz.blob_depth, blobs);
+    const FieldTable blob_tilt = table(nz.blob_tilt, blobs);
     // Outlier blobs: the pixels where a higher-frequency field exceeds its (1 − fraction) quantile.
     double blob_thresh = std::numeric_limits<double>::infinity();
     if (blobs) {
@@ -258,7 +263,8 @@ class Predictor {
       Vec3 d = r.ray_c[k];
       if (ray_noise) {
         const Vec3 e1 = d.unitOrthogonal(), e2 = d.cross(e1);
-        double t1 = noise_.ray_sigma * tilt_u(uu, v), t2 = noise_.ray_sigma * tilt_v(uu, v);
+        double t1 = ray_field ? noise_.ray_sigma * tilt_u(uu, v) : 0.0;
+        double t2 = ray_field ? noise_.ray_sigma * tilt_v(uu, v) : 0.0;
         if (noise_.ray_sigma_iid > 0) t1 += noise_.ray_sigma_iid * g.normal(), t2 += noise_.ray_sigma_iid * g.normal();
         d = (d + t1 * e1 + t2 * e2).normalized();
       }
