@@ -1,9 +1,9 @@
 // rayslam-pgo — optimise a g2o SE(3) pose graph.
 // rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init auto|file|chordal] [--solver cholmod|
-//             cholmod-simplicial|eigen|dense] [--method auto|gn|lm] [--max-iters N] [--robust none|huber:K|cauchy:K]
-//             [--out FILE.g2o]
-// --init auto (the default): Gauss–Newton from the chordal initialisation, then from the file's poses, then LM
-// (solve/pose_graph_solver.hpp says when each is taken); "start" in the JSON says which start the result came from.
+//             cholmod-simplicial|eigen|dense] [--method auto|gn|lm|dogleg] [--max-iters N]
+//             [--robust none|huber:K|cauchy:K] [--out FILE.g2o]
+// --init auto (the default): the chordal initialisation, Gauss–Newton while its steps succeed, dog-leg from the first
+// that fails (solve/pose_graph_solver.hpp); "start" in the JSON says which start the result came from.
 // Progress on stderr; the last line of stdout is one JSON object with poses, edges, iterations, runs, start,
 // initial_sesync (at that start), final_sesync, final_chi2, time_s, status (also when the run fails: status "error"
 // and the message).
@@ -28,12 +28,12 @@ int main(int argc, char** argv) {
     int max_iters = 100;
     io::CommandLine cl("rayslam-pgo",
                        "rayslam-pgo FILE.g2o [--residual geodesic|log|chordal] [--init auto|file|chordal] "
-                       "[--solver cholmod|cholmod-simplicial|eigen|dense] [--method auto|gn|lm] [--max-iters N] "
+                       "[--solver cholmod|cholmod-simplicial|eigen|dense] [--method auto|gn|lm|dogleg] [--max-iters N] "
                        "[--robust none|huber:K|cauchy:K] [--out FILE.g2o]\n");
     cl.choice("--residual", &residual, {"geodesic", "log", "chordal"})
         .choice("--init", &init, {"auto", "file", "chordal"})
         .choice("--solver", &solver, {"default", "cholmod", "cholmod-simplicial", "eigen", "dense"})
-        .choice("--method", &method, {"auto", "gn", "lm"})
+        .choice("--method", &method, {"auto", "gn", "lm", "dogleg"})
         .integer("--max-iters", &max_iters, 0, 1000000)
         .text("--robust", &robust)
         .text("--out", &out)

@@ -105,7 +105,7 @@ def pgo(path: str, **options: Any) -> dict:
 
     Options (keywords): residual ("geodesic" | "log" | "chordal"), init ("auto" | "file" | "chordal"; auto, the
     default, as rayslam-pgo's), solver ("default" | "cholmod" | "cholmod-simplicial" | "eigen" | "dense"), method
-    ("auto" | "gn" | "lm"), max_iters, robust ("none" | "huber:K" | "cauchy:K"), out (a g2o file to write). Returns
+    ("auto" | "gn" | "lm" | "dogleg"), max_iters, robust ("none" | "huber:K" | "cauchy:K"), out (a g2o file to write). Returns
     the program's JSON fields (start: the start the result came from) and T_WC (N, 7).
     """
     return _rayslam.pgo(path, **options)

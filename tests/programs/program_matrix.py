@@ -103,8 +103,8 @@ def pgo_defaults_converge():
     need(GARAGE)
     obj = run([PGO, GARAGE], 0, "ok")
     assert obj["final_chi2"] < 1.3, obj  # the optimum (1.2387), not a stalled first step
-    # The automatic start: Gauss-Newton from chordal stalls on the garage, from the file's poses it converges.
-    assert obj["init"] == "auto" and obj["start"] == "file" and obj["runs"] == 2, obj
+    # The automatic start: Gauss-Newton from chordal stalls on the garage, dog-leg goes on from there.
+    assert obj["init"] == "auto" and obj["start"] == "chordal" and obj["runs"] == 2, obj
 
 
 @case

@@ -29,7 +29,7 @@ def test_pgo_equals_rayslam_pgo(shared_data, program, tmp_path):
             assert ours[key] == pytest.approx(value, rel=1e-6) if isinstance(value, float) else ours[key] == value, key
     assert r["T_WC"].shape == (r["poses"], 7)
     assert out.exists() and out.stat().st_size > 0
-    with pytest.raises(ValueError, match="method must be auto, gn or lm"):
+    with pytest.raises(ValueError, match="method must be auto, gn, lm or dogleg"):
         rayslam.pgo(g2o, method="newton")
     with pytest.raises(ValueError, match="init must be auto, file or chordal"):
         rayslam.pgo(g2o, init="odometry")

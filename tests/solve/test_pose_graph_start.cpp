@@ -1,8 +1,8 @@
 // Where a pose-graph solve starts (PoseGraphSolver::solve(InitialEstimate)): `automatic` on hard starts (the
-// odometry of a noisy sphere and torus, where the file's poses cost hundreds of iterations), on a graph where Gauss–
-// Newton from the chordal start stalls but from the file converges (parking-garage), against chordal + the
-// automatic method over seeded random graphs, on graphs in pieces, and with several pinned poses; and the synthetic
-// benchmark graphs themselves.
+// odometry of a noisy sphere and torus, where the file's poses cost many iterations), on a graph where Gauss–Newton
+// from the chordal start stalls (parking-garage: dog-leg takes over), against the optimum reached from the truth over
+// seeded random graphs, on graphs in pieces, and with several pinned poses; the dog-leg method itself; and the
+// synthetic benchmark graphs.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -74,7 +74,7 @@ TEST_CASE("automatic start on hard starts: the chordal basin where the file's od
                           << std::string(solve::to_string(autom.start)) << ", " << graph::g2o_chi2(g, autom.poses));
     CHECK(autom.status == Status::ok);
     CHECK(autom.start == InitialEstimate::chordal);
-    CHECK(autom.final_cost <= chordal.final_cost * (1 + 1e-9));
+    CHECK(autom.final_cost <= chordal.final_cost * (1 + 1e-6));
     CHECK(autom.final_cost <= file.final_cost * (1 + 1e-6));
     CHECK(autom.iterations < file.iterations);
     CHECK(autom.start_poses.size() == g.initial.size());
@@ -84,7 +84,7 @@ TEST_CASE("automatic start on hard starts: the chordal basin where the file's od
   }
 }
 
-TEST_CASE("automatic start on parking-garage: Gauss-Newton from chordal stalls, from the file it converges") {
+TEST_CASE("automatic start on parking-garage: Gauss-Newton from chordal stalls, dog-leg reaches the optimum") {
   std::ifstream probe(std::string(RAYSLAM_SOURCE_DIR) + "/../shared/data/posegraph/parking-garage.g2o");
   if (!probe) {
     MESSAGE("../shared/data/posegraph/parking-garage.g2o absent: skipped");
@@ -94,31 +94,68 @@ TEST_CASE("automatic start on parking-garage: Gauss-Newton from chordal stalls, 
   const auto r = solve_from(g, InitialEstimate::automatic, solve::Method::automatic);
   const auto file = solve_from(g, InitialEstimate::given, solve::Method::gauss_newton);
   CHECK(r.status == Status::ok);
-  CHECK(r.start == InitialEstimate::given);
+  CHECK(r.start == InitialEstimate::chordal);
   CHECK(r.runs == 2);
+  CHECK(r.iterations <= 8);
+  CHECK(r.final_cost == doctest::Approx(file.final_cost).epsilon(1e-6));  // the optimum GN reaches from the file
   CHECK(graph::g2o_chi2(g, r.poses) == doctest::Approx(1.23869).epsilon(1e-5));
-  CHECK(worst_pose_error(r.poses, file.poses) == 0.0);  // the file's Gauss–Newton run, step for step
-  CHECK(graph::sesync_objective(g, r.start_poses) == doctest::Approx(graph::sesync_objective(g, g.initial)));
-  // Gauss–Newton alone with the automatic start: the converged file run.
+  CHECK(graph::sesync_objective(g, r.start_poses) ==
+        doctest::Approx(graph::sesync_objective(g, graph::chordal_initialization(g))));
+  // Gauss–Newton alone from the chordal start: stalled at its first step.
   const auto gn = solve_from(g, InitialEstimate::automatic, solve::Method::gauss_newton);
-  CHECK(gn.status == Status::ok);
-  CHECK(gn.start == InitialEstimate::given);
+  CHECK(gn.status == Status::stalled);
+  CHECK(gn.iterations == 0);
+  // Dog-leg from the file's poses: the same optimum.
+  const auto dl = solve_from(g, InitialEstimate::given, solve::Method::dogleg);
+  CHECK(dl.status == Status::ok);
+  CHECK(dl.final_cost == doctest::Approx(file.final_cost).epsilon(1e-6));
 }
 
-TEST_CASE("automatic start is never worse than chordal + the automatic method (property)") {
-  check_property("automatic start vs chordal", 1000, [&](auto& rng, int t) {
+TEST_CASE("automatic start reaches the optimum of the truth's basin (property)") {
+  check_property("automatic start vs the truth's optimum", 1000, [&](auto& rng, int t) {
     std::uniform_real_distribution<double> sr(0.005, 0.3), st(0.01, 0.5);
     const std::uint64_t seed = rng();
-    const auto s = t % 2 ? synth::sphere_graph(3, 5, 4, {st(rng), sr(rng)}, seed)
-                         : synth::torus_graph(4, 4, 5, 2, {st(rng), sr(rng)}, seed);
+    auto s = t % 2 ? synth::sphere_graph(3, 5, 4, {st(rng), sr(rng)}, seed)
+                   : synth::torus_graph(4, 4, 5, 2, {st(rng), sr(rng)}, seed);
     const auto a = solve_from(s.graph, InitialEstimate::automatic, solve::Method::automatic);
-    const auto c = solve_from(s.graph, InitialEstimate::chordal, solve::Method::automatic);
-    const double excess = (a.final_cost - c.final_cost) / std::max(c.final_cost, 1e-300);
-    double bad = excess > 1e-9 ? excess : 0.0;
-    if (c.status == Status::ok && a.status != Status::ok) bad += 1.0;
-    if (a.start == InitialEstimate::given && a.status != Status::ok) bad += 1.0;  // the file's run only when converged
-    return Trial{bad, 0.0, "automatic's cost above chordal's (relative), or a worse status"};
+    s.graph.initial = s.truth;  // the reference: the minimum whose basin holds the truth
+    const auto ref = solve_from(s.graph, InitialEstimate::given, solve::Method::automatic);
+    // Both stop at a relative decrease of 1e-6 per step, so the same minimum agrees to about 1e-5 of the cost.
+    const double excess = (a.final_cost - ref.final_cost) / std::max(ref.final_cost, 1e-300);
+    double bad = excess > 1e-5 ? excess : 0.0;
+    if (a.status != Status::ok) bad += 1.0;
+    return Trial{bad, 0.0, "automatic's cost above the truth-started optimum (relative), or not converged"};
   });
+}
+
+TEST_CASE("dog-leg: reaches Gauss-Newton's optimum, reuses its steps after a rejection, reports a singular system") {
+  const auto s = synth::torus_graph(8, 6, 6, 2, {0.2, 0.1}, 5);
+  solve::PoseGraphOptions o;
+  o.method = solve::Method::dogleg;
+  o.max_iterations = 200;
+  solve::PoseGraphSolver<residual::G2oError> dl(s.graph, o);
+  const auto r = dl.solve(s.graph.initial);
+  o.method = solve::Method::automatic;
+  const auto ref = solve::PoseGraphSolver<residual::G2oError>(s.graph, o).solve(s.truth);
+  CHECK(r.status == Status::ok);
+  CHECK(r.final_cost == doctest::Approx(ref.final_cost).epsilon(1e-6));
+  double prev = r.initial_cost;
+  for (const auto& st : r.log) {  // the cost never rises; a rejected step shrinks the radius
+    if (st.accepted) {
+      CHECK(st.cost <= prev);
+      prev = st.cost;
+    }
+    CHECK(st.lambda > 0);
+  }
+  graph::PoseGraph g;
+  g.initial = {lie::SE3d(), lie::SE3d(), lie::SE3d()};
+  graph::PoseEdge e;
+  e.a = 0;
+  e.b = 1;
+  g.edges.push_back(e);
+  CHECK(solve::PoseGraphSolver<residual::G2oError>(g, o).solve(g.initial).status == Status::singular);
+  o.method = solve::Method::dogleg;
+  CHECK(solve::PoseGraphSolver<residual::G2oError>(g, o).solve(g.initial).status == Status::singular);
 }
 
 TEST_CASE("starts on a graph in pieces and with several pinned poses") {

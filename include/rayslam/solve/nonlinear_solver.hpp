@@ -15,6 +15,11 @@
 ///    where Gauss–Newton suffices. A singular H (an ungauged component) is still Status::singular.
 ///  * Levenberg–Marquardt, a trust-region method: D = max(diag H, 10⁻⁶), gain ratio ϱ = (F − F′)/(−gᵀδ − ½δᵀHδ),
 ///    λ ← λ·max(1/3, 1 − (2ϱ − 1)³) on success, λ ← λ·ν, ν ← 2ν on failure (Nielsen 1999).
+///  * Powell's dog-leg, a trust-region method (Nocedal & Wright §4.1) in the Jacobi-scaled variables y = D^½δ,
+///    D = max(diag H, 10⁻¹²): the Gauss–Newton step when it lies within the radius Δ, else the steepest-descent
+///    (Cauchy) step cut at Δ, else the point where the segment between them leaves the region. ϱ as for LM;
+///    ϱ > 3/4: Δ ← max(Δ, 3‖y‖), ϱ < 1/4: Δ ← Δ/2 (also after a rejected step, which reuses both steps: no new
+///    factorisation). Δ starts at the first Gauss–Newton step's scaled length (`trust_radius_init` > 0 overrides).
 /// Stop rules: the relative decrease (F_old − F)/F_old below `relative_decrease` (Ceres's function_tolerance), the
 /// step norm below `step_norm`, the cost at or below `absolute_cost` (when set), the iteration cap (Status::max_iterations, also for max_iterations = 0), and for
 /// Gauss–Newton the decrease the next step would bring, ½gᵀH⁻¹g, below the relative tolerance. A failed factorisation
@@ -45,6 +50,7 @@ enum class Method {
   gauss_newton,
   levenberg_marquardt,
   automatic,  ///< Gauss–Newton (monotone) while its steps succeed, Levenberg–Marquardt from the first failed one
+  dogleg,     ///< Powell's dog-leg trust region (Jacobi-scaled)
 };
 
 inline const char* to_string(Method m) {
@@ -52,6 +58,7 @@ inline const char* to_string(Method m) {
     case Method::gauss_newton: return "gauss_newton";
     case Method::levenberg_marquardt: return "levenberg_marquardt";
     case Method::automatic: return "automatic";
+    case Method::dogleg: return "dogleg";
   }
   return "unknown";
 }
@@ -69,6 +76,7 @@ struct SolverOptions {
   double relative_decrease = 1e-6;  ///< stop when (F_old − F)/F_old falls below; 0 disables
   double step_norm = 1e-10;         ///< stop when ‖δ‖ falls below
   double lambda_init = 1e-5;        ///< Levenberg–Marquardt's initial damping (relative to diag H)
+  double trust_radius_init = 0;     ///< dog-leg's initial radius (scaled variables); 0: the first GN step's length
   bool monotone = true;             ///< Gauss–Newton: reject a step that raises the cost (and stop)
   /// Stop (Status::ok) once F ≤ absolute_cost, as GTSAM's absoluteErrorTol; 0 disables. For zero-residual problems
   /// (noise-free geometry) whose cost reaches the rounding floor, where relative tests only see rounding.
@@ -141,11 +149,90 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
     if (dx.size()) res.last_step = dx;
     if (opt.on_iteration && !opt.on_iteration(st, dx)) caller_stop = true;
   };
+  // Dog-leg's steps at the current linearisation, kept across rejected steps.
+  const bool dogleg = opt.method == Method::dogleg;
+  Eigen::VectorXd dl_gn, dl_sd, dl_scale;  // GN step, Cauchy step (both unscaled), D^½
+  double radius = opt.trust_radius_init;
+  bool dl_fresh = false;
   int it = 0;
   for (; it < opt.max_iterations && !caller_stop; ++it) {
     IterationStats st;
     st.iteration = it + 1;
     const auto t0 = clock::now();
+    if (dogleg) {
+      if (!dl_fresh) {
+        if (!solver.factorize(sys)) {
+          res.status = Status::singular;
+          st.accepted = false;
+          record(st, no_step);
+          break;
+        }
+        const Eigen::VectorXd& g = sys.g();
+        dl_gn = -solver.solve(sys, g);
+        dl_scale = sys.damp(0.0).cwiseMax(1e-12).cwiseSqrt();  // damp(0) changes nothing and returns diag H
+        const Eigen::VectorXd gs = g.cwiseQuotient(dl_scale);     // the scaled gradient D^-½ g
+        const Eigen::VectorXd dir = gs.cwiseQuotient(dl_scale);   // its unscaled direction D^-1 g
+        const double curv = dir.dot(sys.multiply(dir));
+        dl_sd = curv > 0 ? Eigen::VectorXd(-(gs.squaredNorm() / curv) * dir) : Eigen::VectorXd(-dir);
+        if (!(radius > 0)) radius = dl_gn.cwiseProduct(dl_scale).norm();
+        dl_fresh = true;
+      }
+      if (!dl_gn.allFinite() || !dl_sd.allFinite()) {
+        res.status = Status::diverged;
+        st.accepted = false;
+        record(st, no_step);
+        break;
+      }
+      const Eigen::VectorXd ygn = dl_gn.cwiseProduct(dl_scale), ysd = dl_sd.cwiseProduct(dl_scale);
+      Eigen::VectorXd y;
+      if (ygn.norm() <= radius) {
+        y = ygn;
+      } else if (ysd.norm() >= radius) {
+        y = (radius / ysd.norm()) * ysd;
+      } else {  // ‖ysd + β(ygn − ysd)‖ = Δ, β ∈ (0, 1)
+        const Eigen::VectorXd d = ygn - ysd;
+        const double a = d.squaredNorm(), b = 2 * ysd.dot(d), c = ysd.squaredNorm() - radius * radius;
+        const double beta = (-b + std::sqrt(std::max(0.0, b * b - 4 * a * c))) / (2 * a);
+        y = ysd + beta * d;
+      }
+      const Eigen::VectorXd dx = y.cwiseQuotient(dl_scale);
+      st.solve_s = seconds(t0);
+      st.step = dx.norm();
+      const auto t1 = clock::now();
+      const double pred = -sys.g().dot(dx) - 0.5 * dx.dot(sys.multiply(dx));
+      typename Problem::State xn = x;
+      problem.retract(xn, dx, sys);
+      const double Fn = problem.cost(xn);
+      const double gain = pred > 0 && std::isfinite(Fn) ? (F - Fn) / pred : -1.0;
+      const bool accept = gain > 0;
+      if (gain > 0.75) radius = std::max(radius, 3 * y.norm());
+      else if (gain < 0.25) radius = 0.5 * std::min(radius, y.norm());
+      st.lambda = radius;
+      st.accepted = accept;
+      if (accept) {
+        std::swap(x, xn);
+        const double Fold = F;
+        F = problem.linearize(x, sys);
+        dl_fresh = false;
+        st.linearize_s = seconds(t1);
+        st.cost = F;
+        res.iterations = it + 1;
+        record(st, dx);
+        if (caller_stop) break;
+        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm ||
+            small_enough(F))
+          break;
+      } else {
+        st.cost = F;
+        record(st, dx);
+        if (caller_stop) break;
+        if (st.step < opt.step_norm) {  // the region shrank to nothing
+          if (stalled(pred)) res.status = Status::stalled;
+          break;
+        }
+      }
+      continue;
+    }
     Eigen::VectorXd old_diag;
     if (lm) old_diag = sys.damp(lambda);
     const bool ok = solver.factorize(sys);

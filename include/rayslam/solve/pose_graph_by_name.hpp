@@ -2,7 +2,7 @@
 /// \file pose_graph_by_name.hpp
 /// The SE(3) pose-graph solver chosen by the names rayslam-pgo and the Python `rayslam.pgo` take: the residual
 /// ("geodesic" = g2o's error, "log", "chordal"), the robust loss ("none", "huber:K", "cauchy:K" on each edge's
-/// whitened block), the method ("auto", "gn", "lm") and the linear solver ("default", "cholmod",
+/// whitened block), the method ("auto", "gn", "lm", "dogleg") and the linear solver ("default", "cholmod",
 /// "cholmod-simplicial", "eigen", "dense"). An unknown name throws rayslam::Error.
 #include <string>
 #include <vector>
@@ -37,11 +37,12 @@ PoseGraphResult<> solve_pose_graph_with_loss(const graph::PoseGraph& g, const St
 
 /// Sets opt.method and opt.linear_solver from their names.
 inline void set_pose_graph_names(PoseGraphOptions& opt, const std::string& method, const std::string& solver) {
-  RAYSLAM_CHECK(method == "auto" || method == "gn" || method == "lm",
-                "pose graph: method must be auto, gn or lm, not '" << method << "'");
-  opt.method = method == "lm"   ? Method::levenberg_marquardt
-               : method == "gn" ? Method::gauss_newton
-                                : Method::automatic;
+  RAYSLAM_CHECK(method == "auto" || method == "gn" || method == "lm" || method == "dogleg",
+                "pose graph: method must be auto, gn, lm or dogleg, not '" << method << "'");
+  opt.method = method == "lm"       ? Method::levenberg_marquardt
+               : method == "gn"     ? Method::gauss_newton
+               : method == "dogleg" ? Method::dogleg
+                                    : Method::automatic;
   if (solver == "cholmod") opt.linear_solver = LinearSolverKind::cholmod_supernodal;
   else if (solver == "cholmod-simplicial") opt.linear_solver = LinearSolverKind::cholmod_simplicial;
   else if (solver == "eigen") opt.linear_solver = LinearSolverKind::eigen_ldlt;

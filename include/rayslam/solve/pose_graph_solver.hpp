@@ -6,17 +6,14 @@
 /// linear_solver.hpp. Pinned poses fix the gauge (default: the first).
 ///
 /// Where the solve starts (solve(InitialEstimate), SE(3) graphs): the graph's initial values, the chordal
-/// initialisation (graph/chordal_init.hpp), or `automatic`, the default of rayslam-pgo:
-///  1. Gauss–Newton from the chordal initialisation, which lies in the global optimum's basin on the benchmark graphs
-///     (Carlone et al., ICRA 2015) — converged: done;
-///  2. otherwise Gauss–Newton from the initial values (odometry, often close on well-behaved graphs where chordal's
-///     rotation-only first stage bends a long chain): kept when it converges to a cost no higher than step 1's;
-///  3. otherwise the method's fallback from step 1's state (Method::automatic and levenberg_marquardt: LM; Method::
-///     gauss_newton: the lower-cost of the two stalled runs, Status::stalled).
+/// initialisation (graph/chordal_init.hpp), or `automatic`, the default of rayslam-pgo: the chordal initialisation,
+/// which lies in the global optimum's basin on the benchmark graphs (Carlone et al., ICRA 2015), solved by
+/// Gauss–Newton while its steps succeed and by dog-leg from the first that fails (parking-garage rejects Gauss–
+/// Newton's first step from chordal; dog-leg reaches the optimum in 5 steps where LM creeps along the valley in 15).
+/// With Method::gauss_newton, levenberg_marquardt or dogleg, `automatic` is that method from the chordal start.
 /// A graph whose edges do not connect every pose to the gauge has no chordal initialisation: `automatic` starts it
-/// from the initial values (and reports Status::singular); `chordal` throws rayslam::Error.
-/// With Method::levenberg_marquardt, `automatic` is LM from the chordal initialisation. Each step reuses the symbolic
-/// analysis of the first (one sparsity pattern).
+/// from the initial values (and reports Status::singular); `chordal` throws rayslam::Error. Runs after the first
+/// reuse its symbolic analysis (one sparsity pattern).
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -36,7 +33,7 @@ namespace solve {
 enum class InitialEstimate {
   given,      ///< the graph's initial values (a g2o file's vertices); named "file"
   chordal,    ///< the chordal initialisation; named "chordal"
-  automatic,  ///< chordal, then the initial values, then the fallback; named "auto"
+  automatic,  ///< chordal, Gauss–Newton, dog-leg where Gauss–Newton fails; named "auto"
 };
 
 inline const char* to_string(InitialEstimate s) {
@@ -87,7 +84,7 @@ struct PoseGraphResult {
   std::vector<IterationStats> log;          ///< every run's iterations, numbered on
   InitialEstimate start = InitialEstimate::given;  ///< the start the returned poses came from
   std::vector<Group> start_poses;                  ///< its poses (filled by solve(InitialEstimate))
-  int runs = 1;                                    ///< minimisations made (automatic: 1 to 3)
+  int runs = 1;                                    ///< minimisations made (automatic: 1 or 2)
 };
 
 /// The pose graph with Model's residual and Loss on each edge block (robust::Huber<double>{k} for Huber).
@@ -122,20 +119,13 @@ class PoseGraphSolver {
       init = InitialEstimate::given;
     if (init == InitialEstimate::given) return started(run(g.initial, opt_.method), init, g.initial);
     const std::vector<Group> chordal = chordal_start(g);
-    if (init == InitialEstimate::chordal || opt_.method == Method::levenberg_marquardt)
+    if (init == InitialEstimate::chordal || opt_.method != Method::automatic)
       return started(run(chordal, opt_.method), InitialEstimate::chordal, chordal);
     Result a = started(run(chordal, Method::gauss_newton), InitialEstimate::chordal, chordal);
-    if (a.status != Status::stalled && a.status != Status::diverged) return a;  // converged, or no start can help
-    Result b = started(run(g.initial, Method::gauss_newton), InitialEstimate::given, g.initial);
-    if (b.status == Status::ok && b.final_cost <= a.final_cost) return merged(std::move(a), std::move(b), true);
-    if (opt_.method == Method::gauss_newton) {
-      if (b.final_cost < a.final_cost) return merged(std::move(a), std::move(b), true);
-      problem_.linearize(a.poses, sys_);  // sys_ at the returned state (marginal_covariance)
-      return merged(std::move(a), std::move(b), false);
-    }
-    Result c = started(run(a.poses, Method::levenberg_marquardt), a.start, a.start_poses);  // on from a's state
-    c.initial_cost = a.initial_cost;
-    return merged(merged(std::move(a), std::move(b), false), std::move(c), true);
+    if (a.status != Status::stalled && a.status != Status::diverged) return a;  // converged, or no method can help
+    Result b = started(run(a.poses, Method::dogleg), a.start, a.start_poses);  // on from Gauss–Newton's state
+    b.initial_cost = a.initial_cost;
+    return merged(std::move(a), std::move(b), true);
   }
 
   /// The DoF×DoF marginal covariance of pose i (a block of H⁻¹ at the last linearisation point); pinned poses: zero.
