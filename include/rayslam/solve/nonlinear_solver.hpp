@@ -149,6 +149,20 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
     if (dx.size()) res.last_step = dx;
     if (opt.on_iteration && !opt.on_iteration(st, dx)) caller_stop = true;
   };
+  // An accepted step: x ← xn, F ← new_cost() (the cost at the new x, re-linearising where the method needs it),
+  // logged; true when the run stops there (the caller asked, or a convergence test fired).
+  auto accept_step = [&](typename Problem::State& xn, auto&& new_cost, IterationStats& st, const Eigen::VectorXd& dx,
+                         clock::time_point t1, int iteration) {
+    std::swap(x, xn);
+    const double Fold = F;
+    F = new_cost();
+    st.linearize_s = seconds(t1);
+    st.cost = F;
+    res.iterations = iteration;
+    record(st, dx);
+    return caller_stop || (opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) ||
+           st.step < opt.step_norm || small_enough(F);
+  };
   // Dog-leg's steps at the current linearisation, kept across rejected steps.
   const bool dogleg = opt.method == Method::dogleg;
   Eigen::VectorXd dl_gn, dl_sd, dl_scale;  // GN step, Cauchy step (both unscaled), D^½
@@ -210,18 +224,8 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       st.lambda = radius;
       st.accepted = accept;
       if (accept) {
-        std::swap(x, xn);
-        const double Fold = F;
-        F = problem.linearize(x, sys);
         dl_fresh = false;
-        st.linearize_s = seconds(t1);
-        st.cost = F;
-        res.iterations = it + 1;
-        record(st, dx);
-        if (caller_stop) break;
-        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm ||
-            small_enough(F))
-          break;
+        if (accept_step(xn, [&] { return problem.linearize(x, sys); }, st, dx, t1, it + 1)) break;
       } else {
         st.cost = F;
         record(st, dx);
@@ -300,17 +304,7 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
       st.lambda = lambda;
       st.accepted = accept;
       if (accept) {
-        std::swap(x, xn);
-        const double Fold = F;
-        F = lm ? problem.linearize(x, sys) : Fn;
-        st.linearize_s = seconds(t1);
-        st.cost = F;
-        res.iterations = it + 1;
-        record(st, dx);
-        if (caller_stop) break;
-        if ((opt.relative_decrease > 0 && (Fold - F) <= opt.relative_decrease * Fold) || st.step < opt.step_norm ||
-            small_enough(F))
-          break;
+        if (accept_step(xn, [&] { return lm ? problem.linearize(x, sys) : Fn; }, st, dx, t1, it + 1)) break;
         // Gauss–Newton: the decrease the next step would bring, ½gᵀH⁻¹g, estimated with the factorisation still
         // held (of the previous H, close to the new one near convergence) — one solve instead of a factorisation.
         if (!lm && 0.5 * sys.g().dot(solver.solve(sys, sys.g())) <= opt.relative_decrease * F) break;
