@@ -35,15 +35,10 @@ class BlockSparseSystem {
     free_ = free;
     blocks_.clear();
     block_index_.clear();
-    std::vector<Eigen::Triplet<double>> trip;
+    block_index_.reserve(std::size_t(free) + pairs.size());
     auto add_block = [&](int bi, int bj) {  // free block columns, bi ≤ bj
       const long long key = (long long)bi * (free + 1) + bj;
-      if (block_index_.count(key)) return;
-      block_index_[key] = int(blocks_.size());
-      blocks_.push_back({bi, bj, {}});
-      for (int c = 0; c < D; ++c)
-        for (int r = 0; r < D; ++r)
-          if (bi != bj || r <= c) trip.emplace_back(bi * D + r, bj * D + c, 0.0);
+      if (block_index_.emplace(key, int(blocks_.size())).second) blocks_.push_back({bi, bj, {}});
     };
     for (int i = 0; i < free; ++i) add_block(i, i);
     pair_blocks_.clear();
@@ -53,27 +48,42 @@ class BlockSparseSystem {
                     "BlockSparseSystem: pair (" << p.first << ", " << p.second << ") outside " << n << " variables");
       const int a = col_of_[std::size_t(p.first)], b = col_of_[std::size_t(p.second)];
       PairBlocks pb;
-      pb.ii = a < 0 ? -1 : block_index_.at((long long)a * (free + 1) + a);
-      pb.jj = b < 0 ? -1 : block_index_.at((long long)b * (free + 1) + b);
+      pb.ii = a;  // diagonal block i has id i
+      pb.jj = b;
       pb.swap = a > b;
-      pair_blocks_.push_back(pb);
-      if (a < 0 || b < 0 || a == b) continue;
-      add_block(std::min(a, b), std::max(a, b));
-      pair_blocks_.back().ij = block_index_.at((long long)std::min(a, b) * (free + 1) + std::max(a, b));
-    }
-    H_.resize(free * D, free * D);
-    H_.setFromTriplets(trip.begin(), trip.end());
-    H_.makeCompressed();
-    // Offsets: the first stored row of each block in each of its columns (rows of a block are contiguous).
-    for (auto& b : blocks_) {
-      for (int c = 0; c < D; ++c) {
-        const int col = b.bj * D + c;
-        const int* rows = H_.innerIndexPtr() + H_.outerIndexPtr()[col];
-        const int len = H_.outerIndexPtr()[col + 1] - H_.outerIndexPtr()[col];
-        const int* it = std::lower_bound(rows, rows + len, b.bi * D);
-        b.offset[c] = H_.outerIndexPtr()[col] + int(it - rows);
+      if (a >= 0 && b >= 0 && a != b) {
+        add_block(std::min(a, b), std::max(a, b));
+        pb.ij = block_index_.at((long long)std::min(a, b) * (free + 1) + std::max(a, b));
       }
+      pair_blocks_.push_back(pb);
     }
+    // The compressed upper triangle, built directly: block column bj holds its blocks (bi ≤ bj) in row order, each
+    // column c of a block its rows bi·D … bi·D + D − 1 (a diagonal block: up to the diagonal, which ends the column).
+    std::vector<std::vector<std::pair<int, int>>> column_blocks(static_cast<std::size_t>(free));  // (bi, id)
+    for (int id = 0; id < int(blocks_.size()); ++id)
+      column_blocks[std::size_t(blocks_[std::size_t(id)].bj)].emplace_back(blocks_[std::size_t(id)].bi, id);
+    const int N = free * D;
+    H_.resize(N, N);  // compressed, every column empty
+    int* outer = H_.outerIndexPtr();
+    outer[0] = 0;
+    for (int bj = 0; bj < free; ++bj) {
+      auto& list = column_blocks[std::size_t(bj)];
+      std::sort(list.begin(), list.end());
+      const int above = int(list.size()) - 1;  // off-diagonal blocks above the diagonal one
+      for (int c = 0; c < D; ++c) outer[bj * D + c + 1] = outer[bj * D + c] + above * D + c + 1;
+    }
+    H_.resizeNonZeros(outer[N]);
+    int* inner = H_.innerIndexPtr();
+    for (int bj = 0; bj < free; ++bj)
+      for (int c = 0; c < D; ++c) {
+        int k = outer[bj * D + c];
+        for (const auto& bl : column_blocks[std::size_t(bj)]) {
+          blocks_[std::size_t(bl.second)].offset[c] = k;
+          const int last = bl.first == bj ? c : D - 1;
+          for (int r = 0; r <= last; ++r) inner[k++] = bl.first * D + r;
+        }
+      }
+    std::fill(H_.valuePtr(), H_.valuePtr() + H_.nonZeros(), 0.0);
     diag_.resize(std::size_t(free) * D);
     for (int col = 0; col < free * D; ++col) diag_[std::size_t(col)] = H_.outerIndexPtr()[col + 1] - 1;
     g_.setZero(free * D);
