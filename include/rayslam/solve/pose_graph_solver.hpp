@@ -114,8 +114,7 @@ class PoseGraphSolver {
                   "pass the initial poses instead");
     const Graph& g = problem_.graph();
     // A graph in pieces has no chordal initialisation (and a singular H, which the given start reports as a status).
-    const int anchor = opt_.pinned.empty() ? 0 : opt_.pinned.front();
-    if (init == InitialEstimate::automatic && graph::connectivity(g, anchor).first_unreached >= 0)
+    if (init == InitialEstimate::automatic && graph::connectivity(g, anchor()).first_unreached >= 0)
       init = InitialEstimate::given;
     if (init == InitialEstimate::given) return started(run(g.initial, opt_.method), init, g.initial);
     const std::vector<Group> chordal = chordal_start(g);
@@ -123,9 +122,8 @@ class PoseGraphSolver {
       return started(run(chordal, opt_.method), InitialEstimate::chordal, chordal);
     Result a = started(run(chordal, Method::gauss_newton), InitialEstimate::chordal, chordal);
     if (a.status != Status::stalled && a.status != Status::diverged) return a;  // converged, or no method can help
-    Result b = started(run(a.poses, Method::dogleg), a.start, a.start_poses);  // on from Gauss–Newton's state
-    b.initial_cost = a.initial_cost;
-    return merged(std::move(a), std::move(b), true);
+    Result b = run(a.poses, Method::dogleg);  // on from Gauss–Newton's state
+    return continued(std::move(a), std::move(b));
   }
 
   /// The DoF×DoF marginal covariance of pose i (a block of H⁻¹ at the last linearisation point); pinned poses: zero.
@@ -167,10 +165,12 @@ class PoseGraphSolver {
     return res;
   }
 
-  /// The chordal initialisation anchored at the first pinned pose, every other pinned pose at its given value.
+  /// The gauge pose the chordal initialisation keeps: the first pinned pose.
+  int anchor() const { return opt_.pinned.empty() ? 0 : opt_.pinned.front(); }
+
+  /// The chordal initialisation anchored at anchor(), every other pinned pose at its given value.
   std::vector<Group> chordal_start(const Graph& g) const {
-    const int anchor = opt_.pinned.empty() ? 0 : opt_.pinned.front();
-    std::vector<Group> T = graph::chordal_initialization(g, anchor);
+    std::vector<Group> T = graph::chordal_initialization(g, anchor());
     for (int p : opt_.pinned) T[std::size_t(p)] = g.initial[std::size_t(p)];
     return T;
   }
@@ -181,18 +181,18 @@ class PoseGraphSolver {
     return r;
   }
 
-  /// Two runs as one result: both logs (second's numbered on), iterations and runs summed, the rest from the
-  /// winner (the second run when second_wins).
-  static Result merged(Result first, Result second, bool second_wins) {
-    for (auto& st : second.log) st.iteration += int(first.log.size());
-    Result& w = second_wins ? second : first;
-    Result& l = second_wins ? first : second;
-    std::vector<IterationStats> log = std::move(first.log);
-    log.insert(log.end(), second.log.begin(), second.log.end());
-    w.log = std::move(log);
-    w.iterations += l.iterations;
-    w.runs += l.runs;
-    return std::move(w);
+  /// `first` continued by `next` (run from first's poses) as one result: next's outcome, first's start and initial
+  /// cost, both logs (next's numbered on), iterations and runs summed.
+  static Result continued(Result first, Result next) {
+    for (auto& st : next.log) st.iteration += int(first.log.size());
+    first.log.insert(first.log.end(), next.log.begin(), next.log.end());
+    next.log = std::move(first.log);
+    next.iterations += first.iterations;
+    next.runs += first.runs;
+    next.start = first.start;
+    next.start_poses = std::move(first.start_poses);
+    next.initial_cost = first.initial_cost;
+    return next;
   }
 
   PoseGraphOptions opt_;
