@@ -70,13 +70,15 @@ void run_match(benchmark::State& st, const Policy& pol, bool simd = true) {
 }
 
 template <class Policy>
-void run_track(benchmark::State& st, const Policy& pol) {
+void run_track(benchmark::State& st, const Policy& pol, bool simd = true) {
   auto& f = fixture();
   track::TrackWorkspace ws;
+  track::TrackParams prm;
+  prm.simd = simd;
   int iters = 0;
   for (auto _ : st) {
-    const auto r = track::track(pol, track::TrackParams{}, residual::RayDistance<double>{}, robust::Huber<double>{},
-                                f.input(), lie::Sim3d(), &ws);
+    const auto r = track::track(pol, prm, residual::RayDistance<double>{}, robust::Huber<double>{}, f.input(),
+                                lie::Sim3d(), &ws);
     iters = r.iterations;
     benchmark::DoNotOptimize(r.T_kf.data());
   }
@@ -90,6 +92,9 @@ void BM_match_seq_portable(benchmark::State& st) { run_match(st, exec::seq, fals
 void BM_match_par_portable(benchmark::State& st) { run_match(st, exec::Par(rayslam_bench::all_cores()), false); }
 void BM_track_seq(benchmark::State& st) { run_track(st, exec::seq); }
 void BM_track_par(benchmark::State& st) { run_track(st, exec::Par(rayslam_bench::all_cores())); }
+/// TrackParams::simd off: the portable per-correspondence accumulation (the peer of the AVX2 lanes, same run).
+void BM_track_seq_portable(benchmark::State& st) { run_track(st, exec::seq, false); }
+void BM_track_par_portable(benchmark::State& st) { run_track(st, exec::Par(rayslam_bench::all_cores()), false); }
 
 }  // namespace
 
@@ -99,4 +104,6 @@ BENCHMARK(BM_match_seq_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_par_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_seq)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_track_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_track_seq_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_track_par_portable)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

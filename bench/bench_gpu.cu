@@ -5,6 +5,7 @@
 //   build/bin/bench_gpu --benchmark_min_time=0.5
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cstdio>
 #include <memory>
 #include <random>
@@ -296,31 +297,110 @@ void BM_track_par(benchmark::State& st) {
 }
 
 // --- backend: one Gauss–Newton iteration (linearise all edges, assemble, factorise, solve) ---
+/// One iteration over the layout of (kfs, edges) at poses T, with lin linearising the layout's active edges in
+/// order. Counters: edges, and the factorisation + solve's share of the iteration (solve_ms, solve_frac).
 template <class Linearizer>
-void backend_iterations(benchmark::State& st, const Linearizer& lin) {
-  Fixture& f = fx();
-  solve::DenseBackendParams prm;
-  const auto kfs = f.host_keyframes();
-  std::vector<const solve::DenseEdge*> ptrs;
-  for (const auto& e : f.edges) ptrs.push_back(&e);
-  const auto L = solve::detail::dense_layout(prm, kfs, ptrs, f.T_init.size());
+void backend_iterations(benchmark::State& st, const Linearizer& lin, const solve::DenseBackendParams& prm,
+                        const std::vector<solve::DenseKeyframe>& kfs, const std::vector<const solve::DenseEdge*>& ptrs,
+                        const std::vector<Sim3d>& T) {
+  const auto L = solve::detail::dense_layout(prm, kfs, ptrs, T.size());
   solve::BlockSparseSystem<7> sys;
   sys.set_structure(L.n, L.pairs, L.fixed);
   const residual::RayDistance<double> model;
   const robust::Huber<double> loss;
   solve::LinearSolver solver(prm.linear_solver);
-  solve::detail::assemble_dense(lin, model, loss, f.T_init, L.active, sys, nullptr);
+  solve::detail::assemble_dense(lin, model, loss, T, L.active, sys, nullptr);
   solver.analyze(sys);
+  double solve_s = 0.0, total_s = 0.0;
   for (auto _ : st) {
+    const auto t0 = std::chrono::steady_clock::now();
     int used = 0;
-    const double cost = solve::detail::assemble_dense(lin, model, loss, f.T_init, L.active, sys, &used);
+    const double cost = solve::detail::assemble_dense(lin, model, loss, T, L.active, sys, &used);
+    const auto t1 = std::chrono::steady_clock::now();
     const bool ok = solver.factorize(sys);
     const Eigen::VectorXd dx = -solver.solve(sys, sys.g());
+    const auto t2 = std::chrono::steady_clock::now();
+    solve_s += std::chrono::duration<double>(t2 - t1).count();
+    total_s += std::chrono::duration<double>(t2 - t0).count();
     benchmark::DoNotOptimize(cost);
     benchmark::DoNotOptimize(dx.data());
-    if (!ok || used != int(f.edges.size())) st.SkipWithError("backend iteration failed");
+    if (!ok || used != int(L.active.size())) st.SkipWithError("backend iteration failed");
   }
-  st.counters["edges"] = double(f.edges.size());
+  st.counters["edges"] = double(L.active.size());
+  st.counters["solve_ms"] = 1e3 * solve_s / double(st.iterations());
+  st.counters["solve_frac"] = solve_s / total_s;
+}
+
+template <class Linearizer>
+void backend_iterations(benchmark::State& st, const Linearizer& lin) {
+  Fixture& f = fx();
+  std::vector<const solve::DenseEdge*> ptrs;
+  for (const auto& e : f.edges) ptrs.push_back(&e);
+  backend_iterations(st, lin, solve::DenseBackendParams{}, f.host_keyframes(), ptrs, f.T_init);
+}
+
+/// K keyframes reusing the fixture's 20 (device memory shared, no copies) in a chain with a loop edge from every
+/// other keyframe, both directions (≈ 3 directed edges per keyframe, the fixture's 58 / 20); each directed edge
+/// reuses one of the fixture's edges' matches. Poses: the fixture's, repeated.
+struct GrowthGraph {
+  std::vector<solve::DenseKeyframe> kfs;
+  std::vector<solve::DenseEdge> edges;
+  std::vector<int> source;  ///< the fixture edge each one reuses
+  std::vector<Sim3d> T;
+};
+
+GrowthGraph growth_graph(int K) {
+  Fixture& f = fx();
+  GrowthGraph g;
+  for (int k = 0; k < K; ++k) {
+    const auto& kf = f.kfs[std::size_t(k % kKeyframes)];
+    g.kfs.push_back({kf.points(), kf.conf()});
+    g.T.push_back(f.T_init[std::size_t(k % kKeyframes)]);
+  }
+  std::vector<std::pair<int, int>> pairs;
+  for (int k = 0; k + 1 < K; ++k) pairs.emplace_back(k, k + 1);
+  for (int k = 0; k < K; k += 2)
+    if (k + 2 + (k % 3) < K) pairs.emplace_back(k, k + 2 + (k % 3));
+  for (const auto& ij : pairs)
+    for (int dir = 0; dir < 2; ++dir) {
+      const int src = int(g.edges.size() % f.edges.size());
+      const auto& e = f.edges[std::size_t(src)];
+      g.edges.push_back(solve::DenseEdge::viewing(dir ? ij.second : ij.first, dir ? ij.first : ij.second,
+                                                  {e.idx.data(), e.valid.data(), e.q.data(), nullptr}));
+      g.source.push_back(src);
+    }
+  return g;
+}
+
+/// Args: keyframes K, window (0: all keyframes free; > 0: the newest `window`, System's windowed backend).
+void BM_backend_growth_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  const GrowthGraph g = growth_graph(int(st.range(0)));
+  solve::DenseBackendParams prm;
+  prm.window = int(st.range(1));
+  std::vector<const solve::DenseEdge*> ptrs;
+  for (const auto& e : g.edges) ptrs.push_back(&e);
+  const auto L = solve::detail::dense_layout(prm, g.kfs, ptrs, g.T.size());
+  const auto fixture_views = f.device_edges();
+  std::vector<cuda::DeviceEdgeView> views;
+  for (const solve::DenseEdge* e : L.active) {
+    const std::size_t n = std::size_t(e - g.edges.data());
+    const cuda::DeviceEdgeView& src = fixture_views[std::size_t(g.source[n])];
+    cuda::DeviceEdgeView v = src;
+    v.i = e->i;
+    v.j = e->j;
+    v.kf_i = {PointmapView<const float>(f.kX[std::size_t(e->i % kKeyframes)].data(), W, H),
+              ImageView<const float, 1>(f.kC[std::size_t(e->i % kKeyframes)].data(), W, H)};
+    v.kf_j = {PointmapView<const float>(f.kX[std::size_t(e->j % kKeyframes)].data(), W, H),
+              ImageView<const float, 1>(f.kC[std::size_t(e->j % kKeyframes)].data(), W, H)};
+    views.push_back(v);
+  }
+  const cuda::DenseLinearizer lin(ctx(), prm, std::move(views));
+  backend_iterations(st, lin, prm, g.kfs, ptrs, g.T);
+  st.counters["keyframes"] = double(g.kfs.size());
+  st.counters["us_per_edge"] = benchmark::Counter(double(L.active.size()) * 1e-6,
+                                                  benchmark::Counter::kIsIterationInvariantRate |
+                                                      benchmark::Counter::kInvert);
 }
 
 /// Arg: the linearisation kernel's register budget (cuda::DenseLinearizer's min_blocks_per_sm: 1 the compiler's
@@ -427,12 +507,27 @@ void BM_backend_optimize_gpu(benchmark::State& st) {
   const exec::Cuda gpu(ctx());
   const solve::DenseBackendParams prm;
   int iters = 0;
+  // Where the time goes, from the driver's log: the iterations' linearisations (after the first) and solves; the
+  // rest is the setup (layout, uploads, preparation) and the first linearisation.
+  double lin_s = 0.0, solve_s = 0.0, total_s = 0.0;
+  std::vector<solve::IterationStats> log;
   for (auto _ : st) {
+    const auto t0 = std::chrono::steady_clock::now();
     std::vector<Sim3d> T = f.T_init;
-    const auto r = solve::optimize_dense(gpu, prm, residual::RayDistance<double>{}, robust::Huber<double>{}, kfs, ptrs, T);
+    const auto r = solve::optimize_dense(gpu, prm, residual::RayDistance<double>{}, robust::Huber<double>{}, kfs, ptrs,
+                                         T, &log);
+    total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    for (const auto& x : log) {
+      lin_s += x.linearize_s;
+      solve_s += x.solve_s;
+    }
     iters = r.iterations;
   }
+  const double n = double(st.iterations());
   st.counters["gn_iterations"] = iters;
+  st.counters["relinearize_ms"] = 1e3 * lin_s / n;
+  st.counters["solve_ms"] = 1e3 * solve_s / n;
+  st.counters["setup_first_ms"] = 1e3 * (total_s - lin_s - solve_s) / n;
   ctx().resident().clear();
 }
 
@@ -453,6 +548,8 @@ BENCHMARK(BM_backend_linearize_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecon
 BENCHMARK(BM_backend_linearize_gpu_double)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_iteration_gpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_iteration_par)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_growth_gpu)->Args({100, 0})->Args({100, 20})->Args({500, 0})->Args({500, 20})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(20);
 
 int main(int argc, char** argv) {
   if (!cuda::device_available()) {

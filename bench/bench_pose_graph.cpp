@@ -136,13 +136,15 @@ const char* method_name(solve::Method m) {
 }
 
 /// rayslam with the method and start given; InitialEstimate::automatic includes the chordal initialisation's time.
-void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m, solve::InitialEstimate init) {
+void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m, solve::InitialEstimate init,
+                solve::LinearSolverKind kind = solve::default_linear_solver()) {
   const auto& g = load(file);
   double chi2 = 0;
   int iters = 0;
   for (auto _ : st) {
     solve::PoseGraphOptions opt;
     opt.method = m;
+    opt.linear_solver = kind;
     opt.max_iterations = 200;
     const auto t0 = std::chrono::steady_clock::now();
     solve::PoseGraphSolver<residual::G2oError> s(g, opt);
@@ -150,7 +152,8 @@ void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m, 
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     st.PauseTiming();
     times()[file + "/rayslam " + method_name(m) +
-            (init == solve::InitialEstimate::given ? "" : std::string(", ") + solve::to_string(init) + " start")]
+            (init == solve::InitialEstimate::given ? "" : std::string(", ") + solve::to_string(init) + " start") +
+            (kind == solve::default_linear_solver() ? "" : std::string(", ") + solve::to_string(kind))]
         .push_back(dt);
     chi2 = graph::g2o_chi2(g, r.poses);
     iters = r.iterations;
@@ -165,12 +168,18 @@ void BM_rayslam(benchmark::State& st, const std::string& file, solve::Method m, 
 #define RAYSLAM_PG_RAYSLAM(name, file, method, init)                                                            \
   BENCHMARK_CAPTURE(BM_rayslam, name, std::string(file), solve::Method::method, solve::InitialEstimate::init)      \
       ->Unit(benchmark::kMillisecond)->Iterations(3);
+#define RAYSLAM_PG_RAYSLAM_SOLVER(name, file, method, init, kind)                                               \
+  BENCHMARK_CAPTURE(BM_rayslam, name, std::string(file), solve::Method::method, solve::InitialEstimate::init,      \
+                    solve::LinearSolverKind::kind)                                                                \
+      ->Unit(benchmark::kMillisecond)->Iterations(3);
 #define RAYSLAM_PG_CERES(name, file, dogleg, serial, chordal)                                                     \
   BENCHMARK_CAPTURE(BM_ceres, name, std::string(file), dogleg, serial, chordal)->Unit(benchmark::kMillisecond)->Iterations(3);
 #define RAYSLAM_PG_BENCH(name, file)                                                                              \
   RAYSLAM_PG_RAYSLAM(name##_gn, file, gauss_newton, given)                                                        \
   RAYSLAM_PG_RAYSLAM(name##_lm, file, levenberg_marquardt, given)                                                 \
   RAYSLAM_PG_RAYSLAM(name##_auto_start, file, automatic, automatic)                                               \
+  RAYSLAM_PG_RAYSLAM_SOLVER(name##_gn_simplicial, file, gauss_newton, given, cholmod_simplicial)                  \
+  RAYSLAM_PG_RAYSLAM_SOLVER(name##_auto_start_simplicial, file, automatic, automatic, cholmod_simplicial)         \
   RAYSLAM_PG_CERES(name##_lm, file, false, true, false)                                                           \
   RAYSLAM_PG_CERES(name##_dogleg, file, true, true, false)                                                        \
   RAYSLAM_PG_CERES(name##_lm_cholmod_as_installed, file, false, false, false)                                     \

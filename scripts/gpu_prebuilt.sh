@@ -2,7 +2,7 @@
 # Runs GPU binaries built on the development machine (scripts/make_device_carry.sh --prebuilt BUILD_DIR copies them,
 # with every shared library they load and the dynamic loader, into .device-carry), so a short device lease is spent
 # running rather than compiling. Steps in priority order; each step's logs reach ${OUT:-gpu-out}/logs.tgz as soon as it ends.
-#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize|profile]...
+#   scripts/gpu_prebuilt.sh [test|bench|demo|sanitize|profile|timeline]...
 # The carry (≈ 67 MB with OpenBLAS) exceeds the device tool's 64 MiB: send it packed, `tar -czf .device-carry.tgz
 # .device-carry` (≈ 24 MB), carry .device-carry.tgz and unpack it first (`tar -xzf .device-carry.tgz && ...`).   (default: test bench demo sanitize)
 set -u
@@ -58,12 +58,26 @@ for s in "${steps[@]}"; do
       # The limiting factor of the kernels behind the targets (Speed Of Light, memory workload, occupancy).
       for k in match_pixels edge_linearize track_linearize; do
         ncu --clock-control none --section SpeedOfLight --section MemoryWorkloadAnalysis --section Occupancy \
+          --section LaunchStats --section ComputeWorkloadAnalysis --section WarpStateStats \
           -k "regex:$k" -c 1 "$C/lib/ld-linux-x86-64.so.2" --library-path "$LP" "$C/bin/bench_gpu" \
-          --benchmark_filter="BM_match_gpu_float/1|BM_backend_linearize_gpu/1|BM_track_gpu/real_time$" \
+          --benchmark_filter="BM_match_gpu_half/2|BM_backend_linearize_gpu/1|BM_track_gpu/real_time$" \
           --benchmark_min_time=0.01 > "$OUT/ncu_$k.txt" 2>&1
         echo "ncu $k: exit $?"
-        grep -E "Throughput|Duration|Achieved Occupancy|Theoretical Occupancy|Registers|Bottleneck|bound" "$OUT/ncu_$k.txt" | head -20
+        grep -E "Throughput|Duration|Achieved Occupancy|Theoretical Occupancy|Registers Per|Stall|Issue Slots Busy|Bottleneck|bound" "$OUT/ncu_$k.txt" | head -24
       done ;;
+    timeline)
+      # Kernel, copy and API time of a backend optimisation and of tracking (nsys, when the device has it).
+      if command -v nsys > /dev/null; then
+        nsys profile --force-overwrite true -o "$OUT/timeline" --trace cuda "$C/lib/ld-linux-x86-64.so.2" \
+          --library-path "$LP" "$C/bin/bench_gpu" --benchmark_filter='BM_backend_optimize_gpu/1$|BM_track_gpu/real_time$' \
+          --benchmark_min_time=0.2 > "$OUT/nsys_run.txt" 2>&1
+        echo "nsys: exit $?"
+        nsys stats --report cuda_gpu_kern_sum --report cuda_api_sum --report cuda_gpu_mem_time_sum "$OUT/timeline.nsys-rep" \
+          > "$OUT/nsys_stats.txt" 2>&1
+        head -60 "$OUT/nsys_stats.txt"
+      else
+        echo "timeline: no nsys on this machine"
+      fi ;;
   esac
   tar -czf "$DEST/logs.tgz" -C "$OUT" .
 done

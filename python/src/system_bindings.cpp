@@ -250,7 +250,8 @@ void bind_system(nb::module_& m) {
       .def_rw("dilation_max", &match::MatchParams::dilation_max)
       .def_rw("keep_projective_within", &match::MatchParams::keep_projective_within)
       .def_rw("validate_after_refinement", &match::MatchParams::validate_after_refinement)
-      .def_rw("reference_arithmetic", &match::MatchParams::reference_arithmetic);
+      .def_rw("reference_arithmetic", &match::MatchParams::reference_arithmetic)
+      .def_rw("simd", &match::MatchParams::simd, "AVX2 refinement and projective LM where the CPU has them.");
   nb::class_<track::TrackParams>(m, "TrackParams", "IRLS tracking (MASt3R-SLAM §3).")
       .def(nb::init<>())
       .def_rw("max_iters", &track::TrackParams::max_iters)
@@ -258,7 +259,8 @@ void bind_system(nb::module_& m) {
       .def_rw("delta_norm", &track::TrackParams::delta_norm)
       .def_rw("C_conf", &track::TrackParams::C_conf)
       .def_rw("Q_conf", &track::TrackParams::Q_conf)
-      .def_rw("min_match_frac", &track::TrackParams::min_match_frac);
+      .def_rw("min_match_frac", &track::TrackParams::min_match_frac)
+      .def_rw("simd", &track::TrackParams::simd, "AVX2 lanes for RayDistance where the CPU has them.");
   nb::class_<solve::DenseBackendParams>(m, "BackendParams", "The dense keyframe backend (MASt3R-SLAM §5).")
       .def(nb::init<>())
       .def_rw("max_iters", &solve::DenseBackendParams::max_iters)

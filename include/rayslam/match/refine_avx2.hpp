@@ -15,13 +15,9 @@
 #include <Eigen/Core>
 
 #include "rayslam/core/image.hpp"
+#include "rayslam/core/x86_simd.hpp"
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(__CUDA_ARCH__)
-#define RAYSLAM_REFINE_AVX2 1
-#include <immintrin.h>
-#else
-#define RAYSLAM_REFINE_AVX2 0
-#endif
+#define RAYSLAM_REFINE_AVX2 RAYSLAM_X86_SIMD
 
 namespace rayslam {
 namespace match {
@@ -30,11 +26,7 @@ namespace match {
 namespace detail {
 
 /// True when this CPU runs AVX2, FMA and F16C (checked once).
-inline bool cpu_has_avx2_fma() {
-  static const bool ok = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-                         __builtin_cpu_supports("f16c");
-  return ok;
-}
+inline bool cpu_has_avx2_fma() { return cpu::has_avx2_fma_f16c(); }
 
 #define RAYSLAM_AVX2_FN __attribute__((target("avx2,fma,f16c"))) inline
 

@@ -279,19 +279,27 @@ RAYSLAM_HD inline bool accumulate_pose_moments(const Model& model, const Loss& l
   return true;
 }
 
-/// Σ over k ∈ [0, n) of fn(k, acc) (which adds correspondence k to the moment accumulator acc), split into the
-/// policy's blocks with one local accumulator each (no false sharing) and combined in block order (deterministic).
-template <class Policy, class Fn>
-NormalEquations7<double> reduce_normal_equations(const Policy& policy, std::ptrdiff_t n, Fn&& fn) {
+/// The normal equations of [0, n) from moments summed per block: block(lo, hi) returns the MomentNormalEquations7
+/// of [lo, hi); the policy's blocks (one local accumulator each, no false sharing) are combined in block order
+/// (deterministic).
+template <class Policy, class BlockFn>
+NormalEquations7<double> reduce_moment_blocks(const Policy& policy, std::ptrdiff_t n, BlockFn&& block) {
   std::vector<MomentNormalEquations7<double>> part(std::size_t(policy.num_blocks(n)));
-  policy.blocks(n, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) {
-    MomentNormalEquations7<double> acc;
-    for (std::ptrdiff_t k = lo; k < hi; ++k) fn(k, acc);
-    part[std::size_t(b)] = acc;
-  });
+  policy.blocks(n, [&](int b, std::ptrdiff_t lo, std::ptrdiff_t hi) { part[std::size_t(b)] = block(lo, hi); });
   MomentNormalEquations7<double> sum;
   for (const auto& p : part) sum.add(p);
   return sum.finalize();
+}
+
+/// Σ over k ∈ [0, n) of fn(k, acc) (which adds correspondence k to the moment accumulator acc), through
+/// reduce_moment_blocks.
+template <class Policy, class Fn>
+NormalEquations7<double> reduce_normal_equations(const Policy& policy, std::ptrdiff_t n, Fn&& fn) {
+  return reduce_moment_blocks(policy, n, [&](std::ptrdiff_t lo, std::ptrdiff_t hi) {
+    MomentNormalEquations7<double> acc;
+    for (std::ptrdiff_t k = lo; k < hi; ++k) fn(k, acc);
+    return acc;
+  });
 }
 
 }  // namespace residual

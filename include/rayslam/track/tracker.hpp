@@ -7,14 +7,12 @@
 /// frame, image 2 = the keyframe predicted in the frame's coordinates), the match flag and the match confidence q[n]
 /// (MASt3R-SLAM: √(Q_f[idx]·Q_k[n])). A correspondence is used when
 /// match ∧ C_f[idx] > C_conf ∧ C_k[n] > C_conf ∧ q > Q_conf and the model accepts it.
-/// Convergence: relative cost decrease < rel_error or ‖δ‖ < delta_norm, at most max_iters iterations.
+/// Convergence: relative cost decrease < rel_error or ‖δ‖ < delta_norm, at most max_iters iterations (track_loop.hpp).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <type_traits>
 #include <vector>
-
-#include <Eigen/Cholesky>
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/core/image.hpp"
@@ -27,6 +25,8 @@
 #include "rayslam/residual/models.hpp"
 #include "rayslam/robust/loss.hpp"
 #include "rayslam/robust/weighting.hpp"
+#include "rayslam/track/ray_lanes_avx2.hpp"
+#include "rayslam/track/track_loop.hpp"
 
 namespace rayslam {
 namespace track {
@@ -43,6 +43,9 @@ struct TrackParams {
   /// at the initial pose and halve μ every iteration down to 1; convergence is tested only at μ = 1. Off in the reference (Huber
   /// from a close start needs none); it lets redescending kernels (Tukey, Geman–McClure, Cauchy) start far away.
   bool anneal_robust_scale = false;
+  /// On x86-64 CPUs with AVX2 and FMA, RayDistance<double> correspondences are linearised four at a time
+  /// (ray_lanes_avx2.hpp: the same normal equations to rounding). false: the portable path everywhere.
+  bool simd = true;
 };
 
 struct TrackResult {
@@ -85,6 +88,7 @@ struct TrackWorkspace {
   std::vector<Eigen::Vector3d> Xs, Xm;
   std::vector<Eigen::Vector2d> uv_m;
   std::vector<double> q;
+  detail::RayLaneData lanes;  ///< the same correspondences for the AVX2 lanes, when they run
 };
 
 /// Keyframe pixel n's correspondence if the tracker uses it: the prepared source / measurement points, the
@@ -141,49 +145,33 @@ RAYSLAM_HD inline bool abs_whitened_rows(const Model& model, const lie::Sim3d& T
   return true;
 }
 
-/// The IRLS Gauss–Newton iterations from T_init, shared by every policy. `linearize(T, μ²)` returns the normal
-/// equations of all usable correspondences at T with the loss scaled by μ². Fills res (T_kf, status, costs,
-/// iterations); res's match fractions are the caller's.
-template <class Linearize>
-void track_iterations(const TrackParams& prm, const lie::Sim3d& T_init, double mu, Linearize&& linearize,
-                      TrackResult& res) {
-  if (mu > 1.0) res.initial_cost = linearize(T_init, 1.0).cost;  // at μ = 1 (otherwise the first iteration's)
-  double prev_cost = -1.0;
-  lie::Sim3d T = T_init;
-  for (int it = 0; it < prm.max_iters; ++it) {
-    const residual::NormalEquations7<double> ne = linearize(T, mu * mu);
-    if (it == 0 && mu == 1.0) res.initial_cost = ne.cost;
-    if (!std::isfinite(ne.cost) || !ne.H.allFinite()) {
-      res.status = Status::diverged;
-      return;
-    }
-    res.cost = ne.cost;
-    // Singular (or too few usable rows): a status, never a crash or a silent zero step.
-    const Eigen::LDLT<Eigen::Matrix<double, 7, 7>> ldlt(ne.H);
-    const auto D = ldlt.vectorD();
-    if (ldlt.info() != Eigen::Success || ne.rows < 3 || !(D.minCoeff() > 1e-12 * std::max(1.0, D.maxCoeff()))) {
-      res.status = Status::singular;
-      return;
-    }
-    const Eigen::Matrix<double, 7, 1> delta = -ldlt.solve(ne.g);
-    if (!delta.allFinite()) {
-      res.status = Status::diverged;
-      return;
-    }
-    T = lie::Sim3d::exp(delta) * T;
-    res.iterations = it + 1;
-    res.T_kf = T;
-    const bool annealing = mu > 1.0;
-    const bool small_step = delta.norm() < prm.delta_norm;
-    const bool small_change = prev_cost > 0 && std::abs(prev_cost - ne.cost) / prev_cost < prm.rel_error;
-    prev_cost = annealing ? -1.0 : ne.cost;
-    mu = std::max(1.0, mu / 2.0);
-    if (!annealing && (small_step || small_change)) break;
-  }
-  if (!(T.scale() > 0) || !T.params().allFinite()) {
+/// The loop's stop rules from the tracker's parameters.
+inline TrackLoopRules loop_rules(const TrackParams& prm) { return {prm.max_iters, prm.rel_error, prm.delta_norm}; }
+
+/// res's pose, status, costs and iterations from the loop's final state; a final pose that is not a valid Sim(3)
+/// is `diverged` and gives back T_init.
+inline void finish_track(const TrackLoop& s, const lie::Sim3d& T_init, TrackResult& res) {
+  res.T_kf = s.pose();
+  res.status = s.status;
+  res.initial_cost = s.initial_cost;
+  res.cost = s.cost;
+  res.iterations = s.iterations;
+  if (res.status == Status::ok && (!(res.T_kf.scale() > 0) || !res.T_kf.params().allFinite())) {
     res.status = Status::diverged;
     res.T_kf = T_init;
   }
+}
+
+/// The IRLS Gauss–Newton iterations from T_init on the host (track_loop.hpp's steps, which the device runs too).
+/// `linearize(T, μ²)` returns the normal equations of all usable correspondences at T with the loss scaled by μ².
+/// Fills res (T_kf, status, costs, iterations); res's match fractions are the caller's.
+template <class Linearize>
+void track_iterations(const TrackParams& prm, const lie::Sim3d& T_init, double mu, Linearize&& linearize,
+                      TrackResult& res) {
+  TrackLoop s = TrackLoop::start(T_init, mu, prm.max_iters);
+  const TrackLoopRules rules = loop_rules(prm);
+  while (!s.done) track_step(rules, linearize(s.pose(), s.mu2()), s);
+  finish_track(s, T_init, res);
 }
 
 }  // namespace detail
@@ -213,6 +201,12 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     ws.Xm.clear();
     ws.uv_m.clear();
     ws.q.clear();
+    ws.lanes.clear();
+#if RAYSLAM_X86_SIMD
+    const bool lanes = detail::has_ray_lanes<Model> && prm.simd && cpu::has_avx2_fma();
+#else
+    const bool lanes = false;
+#endif
     std::vector<std::uint8_t> seen(std::size_t(N), 0);
     int n_kf = 0, n_unique = 0;
     for (int n = 0; n < N; ++n) {
@@ -231,7 +225,10 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
       ws.Xm.push_back(xm);
       ws.uv_m.emplace_back(um, vm);
       ws.q.push_back(in.q[n]);
+      if constexpr (detail::has_ray_lanes<Model>)
+        if (lanes) ws.lanes.push(model, xs, xm, double(in.q[n]));
     }
+    if (lanes) ws.lanes.pad();
     res.kf_match_frac = double(n_kf) / N;
     res.unique_frac = double(n_unique) / N;
     res.match_frac = double(ws.Xs.size()) / N;
@@ -254,6 +251,13 @@ TrackResult track(const Policy& policy, const TrackParams& prm, const Model& mod
     }
     detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
       const robust::Scaled<Loss> scaled{loss, Scalar(mu2)};
+#if RAYSLAM_X86_SIMD
+      if constexpr (detail::has_ray_lanes<Model>)
+        if (lanes)
+          return residual::reduce_moment_blocks(policy, ws.lanes.size, [&](std::ptrdiff_t lo, std::ptrdiff_t hi) {
+            return detail::ray_moments_avx2(model, scaled, prm.weighting, T, ws.lanes, lo, hi);
+          });
+#endif
       return residual::reduce_normal_equations(policy, M, [&](std::ptrdiff_t k, auto& acc) {
         residual::accumulate_pose_moments(model, scaled, prm.weighting, T, ws.Xs[k], ws.Xm[k], ws.uv_m[k].x(),
                                           ws.uv_m[k].y(), ws.q[k], acc);
