@@ -1,6 +1,5 @@
 // rayslam.pgo and rayslam.ate: the rayslam-pgo and rayslam-ate programs as functions returning the dict of their
 // JSON line (plus the optimised poses / nothing else), on files or on arrays.
-#include <chrono>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -9,7 +8,7 @@
 #include "rayslam/eval/trajectory_error.hpp"
 #include "rayslam/io/g2o.hpp"
 #include "rayslam/io/trajectory.hpp"
-#include "rayslam/solve/pose_graph_by_name.hpp"
+#include "rayslam/io/pose_graph_report.hpp"
 
 namespace rayslam_py {
 namespace {
@@ -18,49 +17,26 @@ using namespace rayslam;
 
 nb::dict pgo(const std::string& path, const std::string& residual, const std::string& init, const std::string& solver,
              const std::string& method, int max_iters, const std::string& robust, const std::string& out) {
-  if (max_iters < 0) throw nb::value_error("pgo: max_iters must be non-negative");
-  solve::InitialEstimate start;
-  try {
-    start = solve::initial_estimate_from_string(init);
-  } catch (const Error& e) {
-    throw nb::value_error((std::string("pgo: ") + e.what()).c_str());
-  }
-  solve::PoseGraphOptions opt;
-  opt.max_iterations = max_iters;
-  solve::set_pose_graph_names(opt, method, solver);
-  io::parse_loss(robust, "robust");
+  io::PoseGraphRunArgs args;
+  args.path = path;
+  args.residual = residual;
+  args.init = init;
+  args.solver = solver;
+  args.method = method;
+  args.max_iters = max_iters;
+  args.robust = robust;
+  args.out = out;
   nb::dict d;
   double* poses = nullptr;
   {
     nb::gil_scoped_release release;
-    const auto file_graph = io::read_g2o(path);
-    const graph::PoseGraph g = io::to_pose_graph(file_graph);
-    const auto t0 = std::chrono::steady_clock::now();
-    const solve::PoseGraphResult<> r =
-        solve::solve_pose_graph_by_name(g, start, opt, residual, robust);
-    const double initial_sesync = graph::sesync_objective(g, r.start_poses);
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!out.empty()) io::write_g2o(out, file_graph, r.poses);
-    const double final_sesync = graph::sesync_objective(g, r.poses), chi2 = graph::g2o_chi2(g, r.poses);
+    const io::PoseGraphReport rep = io::run_pose_graph_file(args);
     nb::gil_scoped_acquire acquire;
-    d["poses"] = g.num_poses();
-    d["edges"] = g.edges.size();
-    d["repaired_information"] = g.num_repaired;
-    d["residual"] = residual;
-    d["init"] = init;
-    d["method"] = method;
-    d["iterations"] = r.iterations;
-    d["runs"] = r.runs;
-    d["start"] = solve::to_string(r.start);
-    d["initial_sesync"] = initial_sesync;
-    d["final_sesync"] = final_sesync;
-    d["final_chi2"] = chi2;
-    d["final_cost"] = r.final_cost;
-    d["time_s"] = secs;
-    d["status"] = to_string(r.status);
-    d["T_WC"] = new_array<double>({r.poses.size(), 7}, &poses);
-    for (std::size_t k = 0; k < r.poses.size(); ++k)
-      for (int c = 0; c < 7; ++c) poses[7 * k + c] = r.poses[k].params()[c];
+    rep.for_each_field([&](const char* name, const auto& value) { d[name] = value; });
+    const auto& T = rep.result.poses;
+    d["T_WC"] = new_array<double>({T.size(), 7}, &poses);
+    for (std::size_t k = 0; k < T.size(); ++k)
+      for (int c = 0; c < 7; ++c) poses[7 * k + c] = T[k].params()[c];
   }
   return d;
 }

@@ -170,6 +170,12 @@ class BlockSparseSystem {
   void undo_damping(const Eigen::VectorXd& old) {
     for (int k = 0; k < dim(); ++k) H_.valuePtr()[diag_[std::size_t(k)]] = old[k];
   }
+  /// diag H (dog-leg's scaling).
+  Eigen::VectorXd diagonal() const {
+    Eigen::VectorXd d(dim());
+    for (int k = 0; k < dim(); ++k) d[k] = H_.valuePtr()[diag_[std::size_t(k)]];
+    return d;
+  }
 
   /// H·v with the full symmetric H (the driver's model decrease).
   Eigen::VectorXd multiply(const Eigen::VectorXd& v) const { return H_.template selfadjointView<Eigen::Upper>() * v; }

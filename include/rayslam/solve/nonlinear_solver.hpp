@@ -109,7 +109,7 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
                 "solve::minimize: Problem needs State, System, structure(), linearize(), cost() and retract() "
                 "(solve/problem.hpp)");
   static_assert(is_linear_system<System>::value,
-                "solve::minimize: Problem::System needs dim(), g(), damp(), undo_damping(), multiply() and offset() "
+                "solve::minimize: Problem::System needs dim(), g(), damp(), undo_damping(), diagonal(), multiply() and offset() "
                 "(solve/problem.hpp)");
   static_assert(is_linear_solver_for<LinearSolverT, System>::value,
                 "solve::minimize: the linear solver needs analyze(sys), factorize(sys) and solve(sys, b) for "
@@ -183,7 +183,7 @@ SolveSummary minimize(Problem& problem, typename Problem::State& x, typename Pro
         }
         const Eigen::VectorXd& g = sys.g();
         dl_gn = -solver.solve(sys, g);
-        dl_scale = sys.damp(0.0).cwiseMax(1e-12).cwiseSqrt();  // damp(0) changes nothing and returns diag H
+        dl_scale = sys.diagonal().cwiseMax(1e-12).cwiseSqrt();
         const Eigen::VectorXd gs = g.cwiseQuotient(dl_scale);     // the scaled gradient D^-½ g
         const Eigen::VectorXd dir = gs.cwiseQuotient(dl_scale);   // its unscaled direction D^-1 g
         const double curv = dir.dot(sys.multiply(dir));

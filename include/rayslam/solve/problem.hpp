@@ -16,6 +16,7 @@
 ///
 ///   int dim() const;  const Eigen::VectorXd& g() const;
 ///   Eigen::VectorXd damp(double λ);  void undo_damping(const Eigen::VectorXd&);   // Levenberg–Marquardt
+///   Eigen::VectorXd diagonal() const;                                             // diag H (dog-leg's scaling)
 ///   Eigen::VectorXd multiply(const Eigen::VectorXd&) const;                       // H·v (the model decrease)
 ///   int offset(int variable) const;               // first row of a variable in δ, −1 when pinned (covariances)
 ///
@@ -44,6 +45,7 @@ struct is_linear_system<
               decltype(Eigen::VectorXd(std::declval<const S&>().g())),
               decltype(Eigen::VectorXd(std::declval<S&>().damp(1.0))),
               decltype(std::declval<S&>().undo_damping(std::declval<const Eigen::VectorXd&>())),
+              decltype(Eigen::VectorXd(std::declval<const S&>().diagonal())),
               decltype(Eigen::VectorXd(std::declval<const S&>().multiply(std::declval<const Eigen::VectorXd&>()))),
               decltype(int(std::declval<const S&>().offset(0)))>> : std::true_type {};
 

@@ -167,6 +167,16 @@ class SchurSystem {
     for (auto& B : V_)
       for (int r = 0; r < 3; ++r) B(r, r) = old[k++];
   }
+  /// diag H: U's blocks, then V's (dog-leg's scaling).
+  Eigen::VectorXd diagonal() const {
+    Eigen::VectorXd d(dim());
+    int k = 0;
+    for (const auto& B : U_)
+      for (int r = 0; r < Dc; ++r) d[k++] = B(r, r);
+    for (const auto& B : V_)
+      for (int r = 0; r < 3; ++r) d[k++] = B(r, r);
+    return d;
+  }
 
   /// H·v with the full symmetric H.
   Eigen::VectorXd multiply(const Eigen::VectorXd& v) const {

@@ -55,6 +55,7 @@ class SmallDenseSystem {
     return old;
   }
   void undo_damping(const Eigen::VectorXd& old) { H_.diagonal() = old; }
+  Eigen::VectorXd diagonal() const { return H_.diagonal(); }
   Eigen::VectorXd multiply(const Eigen::VectorXd& v) const { return H_ * v; }
 
  private:
