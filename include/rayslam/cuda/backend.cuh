@@ -15,6 +15,7 @@
 /// that (block, edge, H_m = MᵀHM) is summed in double. On the CPU tests' problems that keeps H within ~3e-8
 /// relative and the Gauss–Newton step within ~1e-6 relative of all-double (the issue allows 1e-4 on blocks), with
 /// fewer registers and half the memory traffic. A loss without cast<float>() is evaluated all in double.
+#include <algorithm>
 #include <cstdint>
 #include <type_traits>
 #include <typeinfo>
@@ -181,9 +182,16 @@ class DenseLinearizer {
     const int by_rounding = int((std::int64_t(maxN) + per_block - 1) / per_block);
     bpe_ = std::max(1, std::min(int(blocks_for(maxN)), std::max(by_rounding, (2 * ctx.sm_count() + E - 1) / E)));
     const auto lock = ctx.acquire();
-    dedges_.upload(edges_.data(), edges_.size(), ctx.stream());
-    dsizes_.upload(sizes_, ctx.stream());
-    ctx.synchronize();
+    // Pooled device memory (the context's stream-ordered pool keeps it between optimisations): a linearizer per
+    // optimisation then costs no cudaMalloc and no synchronising cudaFree, the prepared correspondences included.
+    dedges_ = PooledBuffer<DeviceEdgeView>(ctx, std::max<std::size_t>(edges_.size(), 1));
+    dsizes_ = PooledBuffer<int>(ctx, std::max<std::size_t>(sizes_.size(), 1));
+    if (!edges_.empty())
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dedges_.data(), edges_.data(), edges_.size() * sizeof(DeviceEdgeView),
+                                         cudaMemcpyHostToDevice, ctx.stream()));
+    if (!sizes_.empty())
+      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dsizes_.data(), sizes_.data(), sizes_.size() * sizeof(int),
+                                         cudaMemcpyHostToDevice, ctx.stream()));
   }
   DenseLinearizer(DenseLinearizer&&) = default;
 
@@ -269,8 +277,8 @@ class DenseLinearizer {
         *corr_type_ == typeid(Corr))
       return corr;
     const std::size_t total = edges_.size() * std::size_t(maxN_);
-    corr_.reserve(total * sizeof(Corr));
-    usable_.reserve(total);
+    if (corr_.capacity() < total * sizeof(Corr)) corr_ = PooledBuffer<unsigned char>(*ctx_, total * sizeof(Corr));
+    if (usable_.capacity() < total) usable_ = PooledBuffer<std::uint8_t>(*ctx_, total);
     corr = reinterpret_cast<Corr*>(corr_.data());
     const cudaStream_t st = ctx_->stream();
     kernels::edge_prepare<Model, Corr><<<dim3(blocks_for(maxN_), unsigned(edges_.size())), kThreads, 0, st>>>(
@@ -286,14 +294,14 @@ class DenseLinearizer {
   Context* ctx_;
   solve::DenseBackendParams prm_;
   std::vector<DeviceEdgeView> edges_;
-  DeviceBuffer<DeviceEdgeView> dedges_;
+  PooledBuffer<DeviceEdgeView> dedges_;
   std::vector<int> sizes_;
-  DeviceBuffer<int> dsizes_;
+  PooledBuffer<int> dsizes_;
   std::vector<ResidentStore::Buffer> owned_;
   int bpe_ = 1, maxN_ = 0, min_blocks_ = 1;
   // The prepared correspondences (mutable: linearize() is logically const and prepares on first use).
-  mutable DeviceBuffer<unsigned char> corr_;  // TrackCorrespondence or EdgeCorrespondenceF (cudaMalloc aligns for both)
-  mutable DeviceBuffer<std::uint8_t> usable_;
+  mutable PooledBuffer<unsigned char> corr_;  // TrackCorrespondence or EdgeCorrespondenceF (the pool aligns for both)
+  mutable PooledBuffer<std::uint8_t> usable_;
   mutable std::vector<unsigned char> model_key_;
   mutable const std::type_info* model_type_ = nullptr;
   mutable const std::type_info* corr_type_ = nullptr;

@@ -3,9 +3,10 @@
 /// Frame-to-keyframe tracking on the GPU. The correspondences are prepared once per call (tracker.hpp's
 /// track_correspondence, per keyframe pixel), then every IRLS iteration evaluates all of them on the device
 /// (residual::accumulate_pose_packed: the model, the robust weights and JᵀWJ in double, the same per-correspondence
-/// functions as the CPU) and reduces them to the 7×7 system in two deterministic passes. Only those 37 numbers
-/// cross PCIe per iteration; the 7×7 LDLT and the update run on the host in track::detail::track_iterations, the
-/// loop every policy shares.
+/// functions as the CPU), reduces them to the 7×7 system in two deterministic passes, and takes the Gauss–Newton step
+/// in a one-thread tail of the second pass (track_loop.hpp's track_step, the step every policy takes). The loop's
+/// state stays in device memory: iterations are queued in chunks without a host round trip, and the host reads the
+/// state (and the preparation's counts) once per chunk — once per call when tracking converges within the first.
 #include <math_constants.h>
 
 #include <climits>
@@ -95,15 +96,37 @@ __device__ inline void accumulate_correspondences(const Model& model, const Loss
   }
 }
 
+/// One linearisation at the loop state's pose and robust scale (nothing once the loop is done).
 template <class Model, class Loss>
-__global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode, Sim3Params Tp,
+__global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode,
+                                                             const track::detail::TrackLoop* state,
                                                              const TrackCorrespondence* corr, const std::uint8_t* usable,
                                                              int N, double* partials) {
+  if (state->done) return;
+  const robust::Scaled<Loss> scaled{loss, typename Loss::Scalar(state->mu2())};
   residual::PackedNormalEquations7<double> acc;
   acc.set_zero();
-  accumulate_correspondences(model, loss, mode, Tp.get(), corr, usable, blockIdx.x * blockDim.x + threadIdx.x, N,
-                             gridDim.x * blockDim.x, acc);
+  accumulate_correspondences(model, scaled, mode, state->pose(), corr, usable, blockIdx.x * blockDim.x + threadIdx.x,
+                             N, gridDim.x * blockDim.x, acc);
   block_sum_to<residual::PackedNormalEquations7<double>::kSize>(acc.v, partials + std::size_t(blockIdx.x) * 37);
+}
+
+/// The partials summed in block order (sum_partials' sums), then the loop's step on one thread.
+template <int Unused = 0>  // a template, so the header can be included by several translation units
+__global__ void track_step(track::detail::TrackLoopRules rules, const double* partials, int nparts,
+                           track::detail::TrackLoop* state) {
+  __shared__ double sum[37];
+  if (state->done) return;
+  for (int k = threadIdx.x; k < 37; k += blockDim.x) {
+    double x = 0.0;
+    for (int b = 0; b < nparts; ++b) x += partials[std::size_t(b) * 37 + k];
+    sum[k] = x;
+  }
+  __syncthreads();
+  if (threadIdx.x != 0) return;
+  residual::PackedNormalEquations7<double> p;
+  for (int k = 0; k < 37; ++k) p.v[k] = sum[k];
+  track::detail::track_step(rules, p.unpack(), *state);
 }
 
 /// |whitened residual rows| at T (NaN where unusable), Model::Dim per correspondence, for the robust-scale start.
@@ -126,7 +149,13 @@ __global__ void track_abs_rows(Model model, Sim3Params Tp, const TrackCorrespond
 /// The tracker's device scratch (Context::workspace): the host-view entry point's uploads, the prepared
 /// correspondences, their counts, the robust-scale rows and the reduction.
 struct TrackScratch {
-  Scratch xf, xk, cf, ck, idx, valid, q, psub, seen, corr, usable, counts, partials, result, rows;
+  Scratch xf, xk, cf, ck, idx, valid, q, psub, seen, corr, usable, status, partials, rows;
+};
+
+/// What the host reads back: track_prepare's counts and the loop's state (one copy each way).
+struct TrackStatus {
+  int counts[4];
+  track::detail::TrackLoop loop;
 };
 
 namespace detail {
@@ -138,6 +167,9 @@ inline int reduction_blocks(const Context& ctx, std::ptrdiff_t n) {
   return want < cap ? want : cap;
 }
 
+/// Linearisations queued before the host first looks at the loop's state, and after that per look.
+constexpr int kFirstChunk = 4, kLaterChunk = 8;
+
 template <class Model, class Loss>
 track::TrackResult track_on_device(Context& ctx, const track::TrackParams& prm, const Model& model, const Loss& loss,
                                    const track::TrackInput& in, const lie::Sim3d& T_init) {
@@ -147,60 +179,77 @@ track::TrackResult track_on_device(Context& ctx, const track::TrackParams& prm, 
   unsigned* seen = ws.seen.get<unsigned>(std::size_t(N));
   auto* corr = ws.corr.get<TrackCorrespondence>(std::size_t(N));
   auto* usable = ws.usable.get<std::uint8_t>(std::size_t(N));
-  int* counts = ws.counts.get<int>(4);
-  const int counts0[4] = {0, 0, 0, INT_MAX};
+  TrackStatus* dstatus = ws.status.get<TrackStatus>(1);
+  TrackStatus* hstatus = ctx.pinned<TrackStatus>(1);
+  *hstatus = TrackStatus{{0, 0, 0, INT_MAX}, track::detail::TrackLoop::start(T_init, 1.0, prm.max_iters)};
   RAYSLAM_CUDA_CHECK(cudaMemsetAsync(seen, 0, std::size_t(N) * sizeof(unsigned), st));
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(counts, counts0, sizeof(counts0), cudaMemcpyHostToDevice, st));
-  kernels::track_prepare<Model><<<blocks_for(N), kThreads, 0, st>>>(model, prm, in, N, seen, corr, usable, counts);
+  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dstatus, hstatus, sizeof(TrackStatus), cudaMemcpyHostToDevice, st));
+  kernels::track_prepare<Model>
+      <<<blocks_for(N), kThreads, 0, st>>>(model, prm, in, N, seen, corr, usable, dstatus->counts);
   RAYSLAM_CUDA_CHECK_LAUNCH("track: track_prepare kernel");
-  int* hc = ctx.pinned<int>(4);
-  RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(hc, counts, 4 * sizeof(int), cudaMemcpyDeviceToHost, st));
-  ctx.synchronize();
-  if (hc[3] != INT_MAX) {
-    const int bad = hc[3];
-    std::int32_t j = 0;
-    RAYSLAM_CUDA_CHECK(cudaMemcpy(&j, in.idx + bad, sizeof(j), cudaMemcpyDeviceToHost));
-    RAYSLAM_CHECK(false, "track: idx[" << bad << "] = " << j << " is outside the frame (" << N << " pixels)");
-  }
+  auto read_status = [&] {
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(hstatus, dstatus, sizeof(TrackStatus), cudaMemcpyDeviceToHost, st));
+    ctx.synchronize();
+  };
+  // The preparation's verdicts, once its counts are on the host: a bad index throws, too few matches is a status
+  // (the iterations queued meanwhile are then discarded).
   track::TrackResult res;
   res.T_kf = T_init;
-  res.kf_match_frac = double(hc[0]) / N;
-  res.unique_frac = double(hc[1]) / N;
-  res.match_frac = double(hc[2]) / N;
-  if (res.match_frac < prm.min_match_frac || hc[2] == 0) {
-    res.status = Status::too_few_matches;
-    return res;
-  }
+  auto counts_fail = [&] {
+    const int* hc = hstatus->counts;
+    if (hc[3] != INT_MAX) {
+      const int bad = hc[3];
+      std::int32_t j = 0;
+      RAYSLAM_CUDA_CHECK(cudaMemcpy(&j, in.idx + bad, sizeof(j), cudaMemcpyDeviceToHost));
+      RAYSLAM_CHECK(false, "track: idx[" << bad << "] = " << j << " is outside the frame (" << N << " pixels)");
+    }
+    res.kf_match_frac = double(hc[0]) / N;
+    res.unique_frac = double(hc[1]) / N;
+    res.match_frac = double(hc[2]) / N;
+    if (res.match_frac < prm.min_match_frac || hc[2] == 0) {
+      res.status = Status::too_few_matches;
+      return true;
+    }
+    return false;
+  };
 
-  double mu = 1.0;
-  if (prm.anneal_robust_scale) {
+  if (prm.anneal_robust_scale) {  // μ₀ from the rows at T_init: the counts and the rows come back first
+    read_status();
+    if (counts_fail()) return res;
     double* rows = ws.rows.get<double>(std::size_t(N) * Model::Dim);
     kernels::track_abs_rows<Model><<<blocks_for(N), kThreads, 0, st>>>(model, Sim3Params::of(T_init), corr, usable, N, rows);
     RAYSLAM_CUDA_CHECK_LAUNCH("track: track_abs_rows kernel");
     std::vector<double> a(std::size_t(N) * Model::Dim);
     ctx.download(a.data(), rows, a.size());
     ctx.synchronize();
-    mu = track::detail::anneal_start(a);
+    hstatus->loop = track::detail::TrackLoop::start(T_init, track::detail::anneal_start(a), prm.max_iters);
+    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(&dstatus->loop, &hstatus->loop, sizeof(track::detail::TrackLoop),
+                                       cudaMemcpyHostToDevice, st));
   }
 
   const int nb = reduction_blocks(ctx, N);
   double* partials = ws.partials.get<double>(std::size_t(nb) * 37);
-  double* result = ws.result.get<double>(37);
-  double* hres = ctx.pinned<double>(37);
-  using Scalar = typename Loss::Scalar;
-  track::detail::track_iterations(prm, T_init, mu, [&](const lie::Sim3d& T, double mu2) {
-    const robust::Scaled<Loss> scaled{loss, Scalar(mu2)};
-    kernels::track_linearize<Model, robust::Scaled<Loss>>
-        <<<nb, kThreads, 0, st>>>(model, scaled, prm.weighting, Sim3Params::of(T), corr, usable, N, partials);
-    RAYSLAM_CUDA_CHECK_LAUNCH("track: track_linearize kernel");
-    kernels::sum_partials<37><<<1, 64, 0, st>>>(partials, nb, result);
-    RAYSLAM_CUDA_CHECK_LAUNCH("track: sum_partials kernel");
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(hres, result, 37 * sizeof(double), cudaMemcpyDeviceToHost, st));
-    ctx.synchronize();
-    residual::PackedNormalEquations7<double> p;
-    for (int k = 0; k < 37; ++k) p.v[k] = hres[k];
-    return p.unpack();
-  }, res);
+  const track::detail::TrackLoopRules rules = track::detail::loop_rules(prm);
+  // At most max_iters steps plus the initial-cost linearisation of the graduated scale.
+  int left = prm.max_iters + (hstatus->loop.initial_pending ? 1 : 0), chunk = kFirstChunk;
+  bool counted = prm.anneal_robust_scale;
+  while (true) {
+    for (int k = 0; k < chunk && left > 0; ++k, --left) {
+      kernels::track_linearize<Model, Loss>
+          <<<nb, kThreads, 0, st>>>(model, loss, prm.weighting, &dstatus->loop, corr, usable, N, partials);
+      RAYSLAM_CUDA_CHECK_LAUNCH("track: track_linearize kernel");
+      kernels::track_step<><<<1, 64, 0, st>>>(rules, partials, nb, &dstatus->loop);
+      RAYSLAM_CUDA_CHECK_LAUNCH("track: track_step kernel");
+    }
+    read_status();
+    if (!counted) {
+      counted = true;
+      if (counts_fail()) return res;
+    }
+    if (hstatus->loop.done || left <= 0) break;
+    chunk = kLaterChunk;
+  }
+  track::detail::finish_track(hstatus->loop, T_init, res);
   return res;
 }
 

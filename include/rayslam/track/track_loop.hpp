@@ -1,9 +1,9 @@
 #pragma once
 /// \file track_loop.hpp
-/// The tracker's IRLS Gauss–Newton loop as a state machine between linearisations: every policy's host loop
-/// (tracker.hpp's track_iterations) calls track_step after each linearisation. It is device-callable and its state
-/// trivially copyable, so that a device loop could keep the state in device memory and run linearisation, reduction
-/// and step without a host round trip; cuda/track.cuh does not do that yet (it runs the host loop).
+/// The tracker's IRLS Gauss–Newton loop as a state machine between linearisations, device-callable so that the host
+/// policies and the CUDA policy run the same steps: the host calls track_step after each linearisation; the device
+/// keeps the state in its memory and runs linearisation, reduction and track_step back to back without a host round
+/// trip (cuda/track.cuh).
 ///
 /// One step, from the normal equations (H, g) at the state's pose T: δ = −H⁻¹g through an unpivoted LDLᵀ (the system
 /// is singular when a pivot is ≤ 10⁻¹²·max(1, largest pivot) or fewer than 3 correspondences contributed), then
@@ -29,7 +29,7 @@ struct TrackLoopRules {
   double rel_error, delta_norm;
 };
 
-/// Everything the loop carries between linearisations (trivially copyable, device-storable).
+/// Everything the loop carries between linearisations (trivially copyable: it lives in device memory on the GPU).
 struct TrackLoop {
   double T[8];                ///< the current pose's parameters (translation, quaternion, scale)
   double mu = 1.0;            ///< the robust scale of the next linearisation

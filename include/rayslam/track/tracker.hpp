@@ -162,7 +162,7 @@ inline void finish_track(const TrackLoop& s, const lie::Sim3d& T_init, TrackResu
   }
 }
 
-/// The IRLS Gauss–Newton iterations from T_init on the host, for every policy (track_loop.hpp's steps).
+/// The IRLS Gauss–Newton iterations from T_init on the host (track_loop.hpp's steps, which the device runs too).
 /// `linearize(T, μ²)` returns the normal equations of all usable correspondences at T with the loss scaled by μ².
 /// Fills res (T_kf, status, costs, iterations); res's match fractions are the caller's.
 template <class Linearize>
