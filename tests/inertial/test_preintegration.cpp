@@ -157,6 +157,88 @@ TEST_CASE_TEMPLATE("preintegration: the bias correction is re-integration to fir
                  });
 }
 
+TEST_CASE_TEMPLATE("preintegration: the step's Exp and J_r equal SO(3)'s on every branch (series, longer series, sin/cos)",
+                   S, float, double) {
+  check_property(std::string("exp and J_r ") + (sizeof(S) == 8 ? "double" : "float"), 1000,
+                 [](std::mt19937_64& rng, int) {
+                   std::normal_distribution<double> g(0, 1);
+                   std::uniform_real_distribution<double> lg(-9, std::log10(3.0));  // θ from 1e-9 to 3 rad
+                   const Vec3<S> phi = (Vec3<double>(g(rng), g(rng), g(rng)).normalized() *
+                                        std::pow(10.0, lg(rng))).template cast<S>();
+                   Eigen::Matrix<S, 3, 3> Jr;
+                   const lie::SO3<S> R = inertial::detail::exp_and_right_jacobian<S>(phi, &Jr);
+                   const double eR = double((R.matrix() - lie::SO3<S>::exp(phi).matrix()).cwiseAbs().maxCoeff());
+                   const double eJ =
+                       double((Jr - lie::SO3<S>::right_jacobian(phi)).cwiseAbs().maxCoeff());
+                   return Trial{std::max(eR, eJ), tol<S>(2e-15, 2e-6),
+                                "theta " + std::to_string(double(phi.norm()))};
+                 });
+}
+
+namespace {
+/// Forster's recursion as written in preintegration.hpp's header, with dense 9×9 matrices: Σ ← A Σ Aᵀ + (σ_a²/δt)
+/// B Bᵀ + (σ_g²/δt) C Cᵀ and J ← A J − [B, C], in the error state [δθ, δp, δv].
+struct DenseForster {
+  lie::SO3d R;
+  Eigen::Vector3d p = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();
+  Eigen::Matrix<double, 9, 9> cov = Eigen::Matrix<double, 9, 9>::Zero();
+  Eigen::Matrix<double, 9, 6> J = Eigen::Matrix<double, 9, 6>::Zero();
+
+  void step(const Eigen::Vector3d& w, const Eigen::Vector3d& a, double dt, bool mid, const ImuNoise& nz) {
+    using M3 = Eigen::Matrix3d;
+    const M3 I = M3::Identity(), Rm = R.matrix();
+    const M3 E = lie::SO3d::exp(w * dt).matrix(), Jr = lie::SO3d::right_jacobian(w * dt);
+    const M3 Em = mid ? lie::SO3d::exp(0.5 * w * dt).matrix() : I;
+    const M3 Jrm = lie::SO3d::right_jacobian(0.5 * w * dt);
+    const Eigen::Vector3d am = Em * a;
+    const M3 ahat = lie::SO3d::hat(am);
+    Eigen::Matrix<double, 9, 9> A = Eigen::Matrix<double, 9, 9>::Identity();
+    A.block<3, 3>(0, 0) = E.transpose();
+    A.block<3, 3>(3, 0) = -0.5 * dt * dt * Rm * ahat;
+    A.block<3, 3>(3, 6) = dt * I;
+    A.block<3, 3>(6, 0) = -dt * Rm * ahat;
+    Eigen::Matrix<double, 9, 3> B = Eigen::Matrix<double, 9, 3>::Zero(), C = Eigen::Matrix<double, 9, 3>::Zero();
+    B.block<3, 3>(3, 0) = 0.5 * dt * dt * Rm * Em;
+    B.block<3, 3>(6, 0) = dt * Rm * Em;
+    C.block<3, 3>(0, 0) = dt * Jr;
+    if (mid) {
+      const M3 G = Rm * ahat * Em * Jrm;
+      C.block<3, 3>(3, 0) = -0.25 * dt * dt * dt * G;
+      C.block<3, 3>(6, 0) = -0.5 * dt * dt * G;
+    }
+    const double sa = nz.accel_noise_density * nz.accel_noise_density, sg = nz.gyro_noise_density * nz.gyro_noise_density;
+    cov = (A * cov * A.transpose() + sa / dt * B * B.transpose() + sg / dt * C * C.transpose()).eval();
+    Eigen::Matrix<double, 9, 6> BC;
+    BC << B, C;
+    J = (A * J - BC).eval();
+    p += dt * v + 0.5 * dt * dt * Rm * am;
+    v += dt * Rm * am;
+    R = R.compose(lie::SO3d::exp(w * dt));
+  }
+};
+}  // namespace
+
+TEST_CASE("preintegration: over long intervals (to 40 s, kilometres of Δp) the recursion equals Forster's dense one") {
+  // The step keeps the covariance and bias Jacobians in left error coordinates and reads them out through T; here
+  // the read-out's cancellation (Δp × θ terms) is checked where it is largest, against the dense 9×9 recursion.
+  check_property("long intervals against the dense recursion", 1000, [](std::mt19937_64& rng, int) {
+    const Steps<double> st = random_steps<double>(rng, 20, 2000);
+    const ImuBias<double> b = random_bias<double>(rng);
+    const ImuPreintegration<double> pre = integrate_steps(st, b);
+    DenseForster ref;
+    for (std::size_t k = 0; k < st.dt.size(); ++k)
+      ref.step(st.gyro[k] - b.gyro, st.accel[k] - b.accel, st.dt[k], st.mode == ImuIntegration::midpoint,
+               test_noise());
+    const double e_cov = relative((pre.covariance() - ref.cov).eval(), double(ref.cov.cwiseAbs().maxCoeff()));
+    const double e_J =
+        relative((pre.bias_jacobian() - ref.J).eval(), std::max(1.0, double(ref.J.cwiseAbs().maxCoeff())));
+    const double e_p = (pre.delta_p() - ref.p).norm() / std::max(1.0, ref.p.norm());
+    return Trial{std::max({e_cov, e_J, e_p}), 1e-10,
+                 "steps " + std::to_string(st.dt.size()) + ", |Δp| " + std::to_string(ref.p.norm()) + " m" +
+                     (st.mode == ImuIntegration::midpoint ? " midpoint" : " euler")};
+  });
+}
+
 TEST_CASE_TEMPLATE("preintegration: constant rates integrate to their closed forms", S, float, double) {
   // ΔR = Exp(ωT) for constant ω with any step lengths; with ω = 0, Δv = aT and Δp = ½aT² exactly.
   check_property(std::string("constant rates ") + (sizeof(S) == 8 ? "double" : "float"), 1000,

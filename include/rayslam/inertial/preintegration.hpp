@@ -17,6 +17,17 @@
 /// there, ΔR·E_m with E_m = Exp(½ω δt) (second order in δt for a turning body): a becomes E_m a in A and in the means,
 /// B gains the factor E_m, and C gains position and velocity rows −(¼δt³, ½δt²)·ΔR E_m a^ J_r(½ω δt).
 ///
+/// The recursions run in left error coordinates, where the step's transition is a pure time shift. With the deltas as
+/// X = (ΔR, Δp, Δv), a step is X' = Γ(X)·U (Γ(R, p, v) = (R, p + δt v, v), an automorphism of SE₂(3), and U the
+/// step's own increment), so the left error ξ of X = Exp(ξ)·X̂ moves as ξ' = G ξ + (input), G = [[I,0,0],[0,I,δt I],
+/// [0,0,I]]. The error above relates to it by x = T ξ, T = [[ΔRᵀ,0,0],[−Δp^,I,0],[−Δv^,0,I]], and T'⁻¹ A T = G exactly,
+/// so the step keeps W = cov(ξ) and L = ∂ξ/∂b:
+///   W ← G W Gᵀ + (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ,   L ← G L − [B, δt ℓ],   ℓ = T'⁻¹ C/δt = [K; Δp'^ K; Δv'^ K] (+ C's
+/// midpoint rows), K = ΔR' J_r(ω δt),
+/// (T'⁻¹ leaves B unchanged: its θ rows are zero, and B Bᵀ's blocks are multiples of I since ΔR ΔRᵀ = I); the read-outs
+/// covariance() = T W Tᵀ and bias_jacobian() = T L are formed when asked for. A step is then about 400 flops instead
+/// of the ≈ 900 of A Σ Aᵀ and A J, with the same values to rounding.
+///
 /// GTSAM's ManifoldPreintegration integrates the same means (euler steps); it keeps the covariance of the position and velocity
 /// rows in the frame of ΔR instead of the first keyframe's, Σ_gtsam = D Σ Dᵀ with D = diag(I, ΔRᵀ, ΔRᵀ).
 #include <algorithm>
@@ -65,9 +76,19 @@ template <class S>
 RAYSLAM_HD inline lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1>& phi, Eigen::Matrix<S, 3, 3>* Jr) {
   const S t2 = phi.squaredNorm();
   S hs, ch;  // sin(θ/2)/θ, cos(θ/2)
-  if (t2 < sm::sqrt(sm::epsilon<S>())) {
-    hs = S(0.5) - t2 / S(48) + t2 * t2 / S(3840);
-    ch = S(1) - t2 / S(8) + t2 * t2 / S(384);
+  if (t2 < S(1e-2)) {  // θ < 0.1 (a step of a few ms): the series below to 5 terms, < 1e-19 relative
+    const S x = S(0.25) * t2;
+    const S x2 = x * x;  // Estrin's scheme: a shorter dependency chain than Horner's
+    hs = (S(0.5) + x * S(-0.5 / 6.0)) + x2 * ((S(0.5 / 120.0) + x * S(-0.5 / 5040.0)) + x2 * S(0.5 / 362880.0));
+    ch = (S(1) + x * S(-0.5)) + x2 * ((S(1.0 / 24.0) + x * S(-1.0 / 720.0)) + x2 * S(1.0 / 40320.0));
+  } else if (t2 < S(0.25)) {  // their series in x = (θ/2)² ≤ 1/16, 8 terms each: < 1e-19 relative
+    const S x = S(0.25) * t2;
+    const S ks[8] = {S(0.5),        S(-0.5 / 6.0),           S(0.5 / 120.0),          S(-0.5 / 5040.0),
+                     S(0.5 / 362880.0), S(-0.5 / 39916800.0), S(0.5 / 6227020800.0), S(-0.5 / 1307674368000.0)};
+    const S kc[8] = {S(1),         S(-1.0 / 2.0),          S(1.0 / 24.0),           S(-1.0 / 720.0),
+                     S(1.0 / 40320.0), S(-1.0 / 3628800.0), S(1.0 / 479001600.0),   S(-1.0 / 87178291200.0)};
+    hs = ks[7], ch = kc[7];
+    for (int i = 6; i >= 0; --i) hs = ks[i] + x * hs, ch = kc[i] + x * ch;
   } else {
     const S t = sm::sqrt(t2);
     hs = sm::sin(t / S(2)) / t;
@@ -75,7 +96,11 @@ RAYSLAM_HD inline lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1
   }
   const S b = S(2) * hs * hs;
   S c;
-  if (t2 < S(0.25)) {  // Σ (−1)^k θ^{2k}/(2k+3)!, 8 terms: < 1e-19 relative at θ = 0.5
+  if (t2 < S(1e-2)) {  // 5 terms of the series below: < 1e-19 relative
+    const S t4 = t2 * t2;
+    c = (S(1.0 / 6.0) + t2 * S(-1.0 / 120.0)) +
+        t4 * ((S(1.0 / 5040.0) + t2 * S(-1.0 / 362880.0)) + t4 * S(1.0 / 39916800.0));
+  } else if (t2 < S(0.25)) {  // Σ (−1)^k θ^{2k}/(2k+3)!, 8 terms: < 1e-19 relative at θ = 0.5
     const S k[8] = {S(1.0 / 6.0),           S(-1.0 / 120.0),          S(1.0 / 5040.0),
                     S(-1.0 / 362880.0),     S(1.0 / 39916800.0),      S(-1.0 / 6227020800.0),
                     S(1.0 / 1307674368000.0), S(-1.0 / 355687428096000.0)};
@@ -84,8 +109,12 @@ RAYSLAM_HD inline lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1
   } else {
     c = (S(1) - S(2) * hs * ch) / t2;  // sin θ/θ = 2 hs ch
   }
-  const Eigen::Matrix<S, 3, 3> P = lie::details::hat3(phi);
-  *Jr = Eigen::Matrix<S, 3, 3>::Identity() - b * P + c * (P * P);
+  // φ^² = φφᵀ − θ² I, so J_r = (1 − c θ²) I − b φ^ + c φφᵀ.
+  *Jr = c * (phi * phi.transpose());
+  Jr->diagonal().array() += S(1) - c * t2;
+  (*Jr)(0, 1) += b * phi.z(), (*Jr)(1, 0) -= b * phi.z();
+  (*Jr)(0, 2) -= b * phi.y(), (*Jr)(2, 0) += b * phi.y();
+  (*Jr)(1, 2) += b * phi.x(), (*Jr)(2, 1) -= b * phi.x();
   return lie::SO3<S>::from_params_unchecked(hs * phi.x(), hs * phi.y(), hs * phi.z(), ch);
 }
 /// A·B for 3×3 matrices, written out so that it inlines (Eigen's product kernel is an out-of-line call at -O3 here,
@@ -95,6 +124,25 @@ RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> mul3(const Eigen::Matrix<S, 3, 3>& A, c
   Eigen::Matrix<S, 3, 3> C;
   for (int j = 0; j < 3; ++j)
     for (int i = 0; i < 3; ++i) C(i, j) = A(i, 0) * B(0, j) + A(i, 1) * B(1, j) + A(i, 2) * B(2, j);
+  return C;
+}
+/// v^ A: v × each column of A.
+template <class S>
+RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> cross_columns(const Eigen::Matrix<S, 3, 1>& v, const Eigen::Matrix<S, 3, 3>& A) {
+  Eigen::Matrix<S, 3, 3> C;
+  for (int j = 0; j < 3; ++j) {
+    C(0, j) = v.y() * A(2, j) - v.z() * A(1, j);
+    C(1, j) = v.z() * A(0, j) - v.x() * A(2, j);
+    C(2, j) = v.x() * A(1, j) - v.y() * A(0, j);
+  }
+  return C;
+}
+/// A·Bᵀ for 3×3 matrices.
+template <class S>
+RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> mul3t(const Eigen::Matrix<S, 3, 3>& A, const Eigen::Matrix<S, 3, 3>& B) {
+  Eigen::Matrix<S, 3, 3> C;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) C(i, j) = A(i, 0) * B(j, 0) + A(i, 1) * B(j, 1) + A(i, 2) * B(j, 2);
   return C;
 }
 }  // namespace detail
@@ -122,10 +170,11 @@ class ImuPreintegration {
     bias_hat_ = bias_hat;
     dt_ = S(0);
     R_ = lie::SO3<S>();
+    Rm_.setIdentity();
     p_.setZero();
     v_.setZero();
-    cov_.setZero();
-    J_.setZero();
+    Wtt_.setZero(), Wtp_.setZero(), Wtv_.setZero(), Wpp_.setZero(), Wpv_.setZero(), Wvv_.setZero();
+    Lpa_.setZero(), Lva_.setZero(), Ltg_.setZero(), Lpg_.setZero(), Lvg_.setZero();
     steps_ = 0;
   }
 
@@ -229,88 +278,59 @@ class ImuPreintegration {
 
   /// One step without the argument checks (device-callable; the readings must be finite and dt > 0).
   RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt, ImuIntegration mode) {
-    const auto mul = [](const Mat3& A, const Mat3& B) { return detail::mul3<S>(A, B); };
+    using detail::cross_columns;
+    using detail::mul3;
+    using detail::mul3t;
     const Vec3 a = accel - bias_hat_.accel;
     const Vec3 w = gyro - bias_hat_.gyro;
     Mat3 Jr;
     const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(w * dt, &Jr);
-    const Mat3 E = dR.matrix(), Et = E.transpose();
-    const Mat3 R = R_.matrix();
+    const Mat3& R = Rm_;  // ΔR before the step
     const bool mid = mode == ImuIntegration::midpoint;
-    Mat3 Jrm = Mat3::Identity(), Em = Mat3::Identity();
-    if (mid) Em = detail::exp_and_right_jacobian<S>(S(0.5) * dt * w, &Jrm).matrix();
-    const Vec3 am = mid ? Vec3(Em * a) : a;        // the reading in the frame it acts in
+    Vec3 am = a;          // the reading in the frame it acts in
+    Mat3 RE = R, G = Mat3::Zero();  // B's rotation; the midpoint's C rows ΔR E_m a^ J_r(½ω δt)
+    if (mid) {
+      Mat3 Jrm;
+      const Mat3 Em = detail::exp_and_right_jacobian<S>(S(0.5) * dt * w, &Jrm).matrix();
+      am = Em * a;
+      RE = mul3(R, Em);
+      G = mul3(mul3(mul3(R, lie::details::hat3(am)), Em), Jrm);
+    }
     const Vec3 Ra = R * am;
-    const Mat3 M = mul(R, lie::details::hat3(am));  // ΔR (E_m a)^ = ΔR E_m a^ E_mᵀ
-    const Mat3 RE = mid ? mul(R, Em) : R;           // B's rotation
-    const Mat3 G = mid ? mul(mul(M, Em), Jrm) : Mat3::Zero();  // ΔR E_m a^ J_r(½ω δt): the midpoint's C rows
     const S h = S(0.5) * dt * dt;
-    // J ← A J − [B, C]; the accelerometer columns have no θ rows. The p and v rows use the old θ rows.
-    {
-      const Mat3 Jtg = J_.template block<3, 3>(0, 3);
-      const Mat3 MJ = mul(M, Jtg);
-      J_.template block<3, 3>(3, 0) += dt * J_.template block<3, 3>(6, 0) - h * RE;
-      J_.template block<3, 3>(6, 0) -= dt * RE;
-      J_.template block<3, 3>(3, 3) += dt * J_.template block<3, 3>(6, 3) - h * MJ;
-      J_.template block<3, 3>(6, 3) -= dt * MJ;
-      if (mid) {
-        J_.template block<3, 3>(3, 3) += S(0.5) * h * dt * G;
-        J_.template block<3, 3>(6, 3) += h * G;
-      }
-      J_.template block<3, 3>(0, 3) = mul(Et, Jtg) - dt * Jr;
-    }
-    // Σ ← A Σ Aᵀ on the 3×3 blocks of the upper triangle: Y = A Σ, then Σ' = Y Aᵀ.
-    {
-      const Mat3 Ptt = cov_.template block<3, 3>(0, 0), Ptp = cov_.template block<3, 3>(0, 3),
-                 Ptv = cov_.template block<3, 3>(0, 6), Ppp = cov_.template block<3, 3>(3, 3),
-                 Ppv = cov_.template block<3, 3>(3, 6), Pvv = cov_.template block<3, 3>(6, 6);
-      const Mat3 MPtt = mul(M, Ptt), MPtp = mul(M, Ptp), MPtv = mul(M, Ptv);
-      const Mat3 Ytt = mul(Et, Ptt), Ytp = mul(Et, Ptp), Ytv = mul(Et, Ptv);
-      const Mat3 Ypt = Ptp.transpose() + dt * Ptv.transpose() - h * MPtt;
-      const Mat3 Ypp = Ppp + dt * Ppv.transpose() - h * MPtp;
-      const Mat3 Ypv = Ppv + dt * Pvv - h * MPtv;
-      const Mat3 Yvt = Ptv.transpose() - dt * MPtt;
-      const Mat3 Yvv = Pvv - dt * MPtv;
-      const Mat3 Mt = M.transpose();
-      const Mat3 YttMt = mul(Ytt, Mt);
-      Mat3 Ntt = mul(Ytt, E), Ntp = Ytp + dt * Ytv - h * YttMt, Ntv = Ytv - dt * YttMt;
-      const Mat3 YptMt = mul(Ypt, Mt);
-      Mat3 Npp = Ypp + dt * Ypv - h * YptMt, Npv = Ypv - dt * YptMt;
-      Mat3 Nvv = Yvv - dt * mul(Yvt, Mt);
-      // (σ²/δt)·B Bᵀ with ΔR ΔRᵀ = I, and (σ²/δt)·C Cᵀ, written as σ²·δt·(…) so a tiny δt cannot overflow.
-      const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
-      const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
-      Ntt += qg * mul(Jr, Mat3(Jr.transpose()));
-      if (mid) {  // (σ²/δt) C Cᵀ = σ² δt c cᵀ with c = C/δt = [J_r; −¼δt² G; −½δt G]
-        const Mat3 cp = -S(0.5) * h * G, cv = -S(0.5) * dt * G;
-        const Mat3 cpT = cp.transpose(), cvT = cv.transpose();
-        Ntp += qg * mul(Jr, cpT);
-        Ntv += qg * mul(Jr, cvT);
-        Npp += qg * mul(cp, cpT);
-        Npv += qg * mul(cp, cvT);
-        Nvv += qg * mul(cv, cvT);
-      }
-      Npp.diagonal().array() += qa * S(0.25) * dt * dt;
-      Npv.diagonal().array() += qa * S(0.5) * dt;
-      Nvv.diagonal().array() += qa;
-      const Mat3 Stt = S(0.5) * (Ntt + Ntt.transpose()), Spp = S(0.5) * (Npp + Npp.transpose()),
-                 Svv = S(0.5) * (Nvv + Nvv.transpose());
-      cov_.template block<3, 3>(0, 0) = Stt;
-      cov_.template block<3, 3>(0, 3) = Ntp;
-      cov_.template block<3, 3>(0, 6) = Ntv;
-      cov_.template block<3, 3>(3, 3) = Spp;
-      cov_.template block<3, 3>(3, 6) = Npv;
-      cov_.template block<3, 3>(6, 6) = Svv;
-      cov_.template block<3, 3>(3, 0) = Ntp.transpose();
-      cov_.template block<3, 3>(6, 0) = Ntv.transpose();
-      cov_.template block<3, 3>(6, 3) = Npv.transpose();
-    }
     // The means (eq. 35).
     p_ += dt * v_ + h * Ra;
     v_ += dt * Ra;
     R_ = R_.compose(dR);
     if ((++steps_ & 63) == 0) R_.normalize();
+    Rm_ = R_.matrix();
     dt_ += dt;
+    // ℓ = T'⁻¹ C/δt at the new deltas.
+    const Mat3 K = mul3(Rm_, Jr);
+    Mat3 lp = cross_columns<S>(p_, K), lv = cross_columns<S>(v_, K);
+    if (mid) lp -= (S(0.5) * h) * G, lv -= (S(0.5) * dt) * G;
+    // W ← G W Gᵀ: the p rows gain δt × the v rows (p uses the old pv and vv).
+    Wpp_ += dt * (Wpv_ + Wpv_.transpose()) + (dt * dt) * Wvv_;
+    Wpv_ += dt * Wvv_;
+    Wtp_ += dt * Wtv_;
+    // + (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ, written with σ²·δt so a tiny δt cannot overflow.
+    const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
+    const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
+    Wtt_ += qg * mul3t(K, K);
+    Wtp_ += qg * mul3t(K, lp);
+    Wtv_ += qg * mul3t(K, lv);
+    Wpp_ += qg * mul3t(lp, lp);
+    Wpv_ += qg * mul3t(lp, lv);
+    Wvv_ += qg * mul3t(lv, lv);
+    Wpp_.diagonal().array() += qa * S(0.25) * dt * dt;
+    Wpv_.diagonal().array() += qa * S(0.5) * dt;
+    Wvv_.diagonal().array() += qa;
+    // L ← G L − [B, δt ℓ].
+    Lpa_ += dt * Lva_ - h * RE;
+    Lva_ -= dt * RE;
+    Lpg_ += dt * Lvg_ - dt * lp;
+    Lvg_ -= dt * lv;
+    Ltg_ -= dt * K;
   }
 
   /// The deltas corrected to first order for the bias b (eq. 44). J_delta_b (optional) is their Jacobian with
@@ -320,15 +340,16 @@ class ImuPreintegration {
     const Vec3 dba = b.accel - bias_hat_.accel, dbg = b.gyro - bias_hat_.gyro;
     ImuDelta<S> d;
     Mat3 Jr;
-    const Mat3 Jtg = J_.template block<3, 3>(0, 3);
-    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Jtg * dbg, &Jr));
-    d.p = p_ + J_.template block<3, 3>(3, 0) * dba + J_.template block<3, 3>(3, 3) * dbg;
-    d.v = v_ + J_.template block<3, 3>(6, 0) * dba + J_.template block<3, 3>(6, 3) * dbg;
+    // J δb = T (L δb): L's θ rows (gyroscope columns only) times δb_g, then the read-out's rotation and cross terms.
+    const Vec3 lt = Ltg_ * dbg;
+    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Vec3(Rm_.transpose() * lt), &Jr));
+    d.p = p_ + Lpa_ * dba + Lpg_ * dbg - p_.cross(lt);
+    d.v = v_ + Lva_ * dba + Lvg_ * dbg - v_.cross(lt);
     d.dt = dt_;
     if (J_delta_b) {
-      *J_delta_b = J_;
+      *J_delta_b = bias_jacobian();
       // ΔR(b + ε) = ΔR(b)·Exp(J_r J_θ,bg ε) = Exp(ΔR(b) J_r J_θ,bg ε)·ΔR(b).
-      J_delta_b->template block<3, 3>(0, 3) = d.R.matrix() * Jr * Jtg;
+      J_delta_b->template block<3, 3>(0, 3) = d.R.matrix() * Jr * J_delta_b->template block<3, 3>(0, 3);
     }
     return d;
   }
@@ -350,22 +371,55 @@ class ImuPreintegration {
   RAYSLAM_HD const lie::SO3<S>& delta_R() const { return R_; }
   RAYSLAM_HD const Vec3& delta_p() const { return p_; }
   RAYSLAM_HD const Vec3& delta_v() const { return v_; }
-  /// Covariance of the deltas' error [δθ, δp, δv] (9×9).
-  RAYSLAM_HD const Mat9& covariance() const { return cov_; }
-  /// ∂[θ, p, v]/∂[b_a, b_g] at the integration bias (the θ row a right perturbation of ΔR, as in eq. 44).
-  RAYSLAM_HD const Mat96& bias_jacobian() const { return J_; }
+  /// Covariance of the deltas' error [δθ, δp, δv] (9×9): T W Tᵀ, formed on each call (≈ 500 flops).
+  RAYSLAM_HD Mat9 covariance() const {
+    Mat9 W;
+    W.template block<3, 3>(0, 0) = Wtt_, W.template block<3, 3>(0, 3) = Wtp_, W.template block<3, 3>(0, 6) = Wtv_;
+    W.template block<3, 3>(3, 3) = Wpp_, W.template block<3, 3>(3, 6) = Wpv_, W.template block<3, 3>(6, 6) = Wvv_;
+    W.template block<3, 3>(3, 0) = Wtp_.transpose(), W.template block<3, 3>(6, 0) = Wtv_.transpose();
+    W.template block<3, 3>(6, 3) = Wpv_.transpose();
+    const Mat9 TW = from_left<9>(W);
+    const Mat9 C = from_left<9>(Mat9(TW.transpose()));
+    return S(0.5) * (C + C.transpose());
+  }
+  /// ∂[θ, p, v]/∂[b_a, b_g] at the integration bias (the θ row a right perturbation of ΔR, as in eq. 44): T L,
+  /// formed on each call.
+  RAYSLAM_HD Mat96 bias_jacobian() const {
+    Mat96 J;  // the accelerometer columns have no θ rows, so T leaves them as they are
+    J.template block<3, 3>(0, 0).setZero(), J.template block<3, 3>(3, 0) = Lpa_, J.template block<3, 3>(6, 0) = Lva_;
+    J.template block<3, 3>(0, 3) = detail::mul3<S>(Rm_.transpose(), Ltg_);
+    J.template block<3, 3>(3, 3) = Lpg_ - detail::cross_columns<S>(p_, Ltg_);
+    J.template block<3, 3>(6, 3) = Lvg_ - detail::cross_columns<S>(v_, Ltg_);
+    return J;
+  }
   RAYSLAM_HD const ImuBias<S>& bias_hat() const { return bias_hat_; }
   const ImuNoise& noise() const { return noise_; }
 
  private:
+  /// T X for the left-coordinate columns X: θ → ΔRᵀ θ, p → p − Δp × θ, v → v − Δv × θ.
+  template <int N>
+  RAYSLAM_HD Eigen::Matrix<S, 9, N> from_left(const Eigen::Matrix<S, 9, N>& X) const {
+    Eigen::Matrix<S, 9, N> Y;
+    for (int j = 0; j < N; ++j) {
+      const Vec3 t = X.template block<3, 1>(0, j);
+      Y.template block<3, 1>(0, j) = Rm_.transpose() * t;
+      Y.template block<3, 1>(3, j) = X.template block<3, 1>(3, j) - p_.cross(t);
+      Y.template block<3, 1>(6, j) = X.template block<3, 1>(6, j) - v_.cross(t);
+    }
+    return Y;
+  }
+
   ImuNoise noise_;
   ImuBias<S> bias_hat_;
   S dt_ = S(0);
   lie::SO3<S> R_;
+  Mat3 Rm_ = Mat3::Identity();  // R_'s matrix
   Vec3 p_ = Vec3::Zero();
   Vec3 v_ = Vec3::Zero();
-  Mat9 cov_ = Mat9::Zero();
-  Mat96 J_ = Mat96::Zero();
+  // W = cov(ξ) by its upper 3×3 blocks, and L = ∂ξ/∂b by its blocks (the accelerometer columns' θ rows are zero).
+  Mat3 Wtt_ = Mat3::Zero(), Wtp_ = Mat3::Zero(), Wtv_ = Mat3::Zero(), Wpp_ = Mat3::Zero(), Wpv_ = Mat3::Zero(),
+       Wvv_ = Mat3::Zero();
+  Mat3 Lpa_ = Mat3::Zero(), Lva_ = Mat3::Zero(), Ltg_ = Mat3::Zero(), Lpg_ = Mat3::Zero(), Lvg_ = Mat3::Zero();
   int steps_ = 0;
 };
 
