@@ -341,10 +341,14 @@ class ImuPreintegration {
     ImuDelta<S> d;
     Mat3 Jr;
     // J δb = T (L δb): L's θ rows (gyroscope columns only) times δb_g, then the read-out's rotation and cross terms.
-    const Vec3 lt = Ltg_ * dbg;
-    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Vec3(Rm_.transpose() * lt), &Jr));
-    d.p = p_ + Lpa_ * dba + Lpg_ * dbg - p_.cross(lt);
-    d.v = v_ + Lva_ * dba + Lvg_ * dbg - v_.cross(lt);
+    Eigen::Matrix<S, 9, 1> l;
+    l.template head<3>() = Ltg_ * dbg;
+    l.template segment<3>(3) = Lpa_ * dba + Lpg_ * dbg;
+    l.template tail<3>() = Lva_ * dba + Lvg_ * dbg;
+    const Eigen::Matrix<S, 9, 1> x = from_left<1>(l);
+    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Vec3(x.template head<3>()), &Jr));
+    d.p = p_ + x.template segment<3>(3);
+    d.v = v_ + x.template tail<3>();
     d.dt = dt_;
     if (J_delta_b) {
       *J_delta_b = bias_jacobian();
@@ -387,9 +391,9 @@ class ImuPreintegration {
   RAYSLAM_HD Mat96 bias_jacobian() const {
     Mat96 J;  // the accelerometer columns have no θ rows, so T leaves them as they are
     J.template block<3, 3>(0, 0).setZero(), J.template block<3, 3>(3, 0) = Lpa_, J.template block<3, 3>(6, 0) = Lva_;
-    J.template block<3, 3>(0, 3) = detail::mul3<S>(Rm_.transpose(), Ltg_);
-    J.template block<3, 3>(3, 3) = Lpg_ - detail::cross_columns<S>(p_, Ltg_);
-    J.template block<3, 3>(6, 3) = Lvg_ - detail::cross_columns<S>(v_, Ltg_);
+    Eigen::Matrix<S, 9, 3> Lg;
+    Lg.template block<3, 3>(0, 0) = Ltg_, Lg.template block<3, 3>(3, 0) = Lpg_, Lg.template block<3, 3>(6, 0) = Lvg_;
+    J.template rightCols<3>() = from_left<3>(Lg);
     return J;
   }
   RAYSLAM_HD const ImuBias<S>& bias_hat() const { return bias_hat_; }
