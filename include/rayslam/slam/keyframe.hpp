@@ -66,8 +66,10 @@ struct Keyframe {
     for (std::size_t n = 0; n < conf_avg.size(); ++n) conf_avg[n] = map.average_conf(int(n));
   }
   solve::DenseKeyframe view() const {
-    return {PointmapView<const float>(map.X.data(), map.width, map.height),
-            ImageView<const float, 1>(conf_avg.data(), map.width, map.height), uid, map_version};
+    return {{PointmapView<const float>(map.X.data(), map.width, map.height),
+             ImageView<const float, 1>(conf_avg.data(), map.width, map.height)},
+            uid,
+            map_version};
   }
 };
 

@@ -63,7 +63,7 @@ struct KeyframeGraph {
   }
   /// The stand-in alone; it reads no shared state, so a snapshot may use it outside the state mutex.
   solve::DenseKeyframe culled_view() const {
-    return {PointmapView<const float>(stub_X_, 1, 1), ImageView<const float, 1>(stub_C_, 1, 1)};
+    return {{PointmapView<const float>(stub_X_, 1, 1), ImageView<const float, 1>(stub_C_, 1, 1)}};
   }
 
   /// Whether a running optimisation reads keyframe k's map in place.
