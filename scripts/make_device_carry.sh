@@ -4,7 +4,7 @@
 #                                                    Benchmark's library (≈ 11 MB, in prefix/), which the GPU machine
 #                                                    lacks; run scripts/gpu_check.sh there (it builds on the device)
 #   scripts/make_device_carry.sh --prebuilt BUILD    the GPU binaries of BUILD (a build made here with RAYSLAM_CUDA=ON
-#                                                    for sm_90), every shared library they load (OpenBLAS included:
+#                                                    and RAYSLAM_GPU_TESTS=ON, for sm_90), every shared library they load (OpenBLAS included:
 #                                                    the binaries link it) and the dynamic loader, in bin/ and lib/
 #                                                    (≈ 67 MB), packed as .device-carry.tgz (≈ 24 MB; carry that and
 #                                                    unpack it first); run scripts/gpu_prebuilt.sh there — no device
@@ -19,7 +19,7 @@ if [ "${1:-}" = "--prebuilt" ]; then
   mkdir -p "$C/bin" "$C/lib"
   for t in bench_gpu rayslam-demo test_gpu_foundation_smoke test_gpu_parity test_gpu_system test_cuda_host; do
     f=$(find "$B" -name $t -type f -executable | head -1)
-    [ -n "$f" ] || { echo "make_device_carry: $t is not built in $B" >&2; exit 1; }
+    [ -n "$f" ] || { echo "make_device_carry: $t is not built in $B (the GPU tests need -DRAYSLAM_GPU_TESTS=ON on a machine without a GPU)" >&2; exit 1; }
     cp "$f" "$C/bin/"
   done
   strip "$C/bin/"*

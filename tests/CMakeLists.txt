@@ -53,8 +53,15 @@ else()
 endif()
 
 add_subdirectory(consumer)
-if(RAYSLAM_WITH_CUDA)
+if(RAYSLAM_WITH_CUDA AND RAYSLAM_WITH_GPU_TESTS)
   add_subdirectory(gpu)
+elseif(RAYSLAM_WITH_CUDA)
+  # Without a GPU here the GPU tests are not compiled (≈ 10 CPU-minutes of nvcc) unless -DRAYSLAM_GPU_TESTS=ON asks
+  # for them (to carry to a GPU machine: scripts/make_device_carry.sh); CTest reports them as skipped.
+  add_test(NAME "gpu: the GPU tests (tests/gpu/) are not built: no GPU on this machine (-DRAYSLAM_GPU_TESTS=ON builds them)"
+           COMMAND ${CMAKE_COMMAND} -E false)
+  set_tests_properties("gpu: the GPU tests (tests/gpu/) are not built: no GPU on this machine (-DRAYSLAM_GPU_TESTS=ON builds them)"
+                       PROPERTIES SKIP_RETURN_CODE 1 LABELS gpu)
 endif()
 rayslam_add_test(test_match match/test_match.cpp match/test_match_simd.cpp)
 rayslam_add_test(test_match_steps match/test_match_steps.cpp)

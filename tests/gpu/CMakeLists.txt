@@ -1,5 +1,5 @@
-# GPU tests: compiled whenever nvcc is found (also on CI machines without a GPU); they exit 77 without a device and
-# CTest reports them as skipped.
+# GPU tests: compiled when nvcc is found and the machine has a GPU, or with -DRAYSLAM_GPU_TESTS=ON (to carry the
+# binaries to a GPU machine); they exit 77 without a device and CTest reports them as skipped.
 function(rayslam_add_gpu_test name source)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE rayslam::rayslam rayslam_cuda_flags ${ARGN})
