@@ -5,7 +5,7 @@ that own their memory, returned as tensors when the inputs were tensors. CUDA te
 build has the CUDA path (``cuda_available()``); all arrays of one call must be on one device.
 
 * ``SO3``, ``SE3``, ``Sim3``: batched Lie groups on rows ``[qx, qy, qz, qw]``, ``[t, q]``, ``[t, q, s]`` (the
-  lietorch / MASt3R-SLAM layout), tangent order ``[τ, ω, σ]``, over any batch shape.
+  lietorch / MASt3R-SLAM layout), tangent order ``[τ, ω, σ]``, over any batch shape (up to 8 batch dimensions).
 * ``rayslam.mast3r``: MASt3R-SLAM's extension kernels, function for function.
 * ``pgo``: a g2o pose graph, as ``rayslam-pgo``; ``ate``: ATE/RPE of a trajectory, as ``rayslam-ate``;
   ``read_trajectory``: TUM, EuRoC, KITTI and index files as (N, 8) TUM rows.

@@ -5,8 +5,11 @@
 #define DOCTEST_CONFIG_IMPLEMENT
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <random>
+#include <type_traits>
 
 #include "rayslam/cuda_host.hpp"
 #include "support/synth_pairs.hpp"
@@ -107,6 +110,102 @@ TEST_CASE("cuda_host: matching, tracking (Cauchy, PointError) and backend blocks
                   Error);
   CHECK(idx[0] == -7);
   CHECK(valid[0] == 9);
+}
+
+namespace {
+
+/// Every group and operation of LieBatch in scalar S over a broadcast, strided batch: the device's output equals the
+/// host's lie_batch_item on the same description (the same function, compiled for each side).
+template <template <class> class G, class S>
+void check_lie_batch_on_device(lie::LieBatch::Group group, std::mt19937& rng) {
+  using LB = lie::LieBatch;
+  constexpr int P = G<S>::num_parameters, D = G<S>::DoF;
+  constexpr int A = 5, B = 4;  // batch (A, B): operand 0 of shape (A, 1, ·) with row stride 2·P, operand 1 (1, B, ·)
+  std::normal_distribution<double> nd(0.0, 0.4);
+  std::vector<S> xi(std::size_t(A) * D), el(std::size_t(A) * 2 * P), el2(std::size_t(B) * P), pts(std::size_t(B) * 3);
+  for (int a = 0; a < A; ++a) {
+    Eigen::Matrix<S, D, 1> x;
+    for (int c = 0; c < D; ++c) x[c] = S(nd(rng));
+    for (int c = 0; c < D; ++c) xi[std::size_t(a * D + c)] = x[c];
+    const auto p = G<S>::exp(x).params();
+    for (int c = 0; c < P; ++c) el[std::size_t(a * 2 * P + c)] = p[c], el[std::size_t(a * 2 * P + P + c)] = S(-99);
+  }
+  for (int b = 0; b < B; ++b) {
+    Eigen::Matrix<S, D, 1> x;
+    for (int c = 0; c < D; ++c) x[c] = S(nd(rng));
+    const auto p = G<S>::exp(x).params();
+    for (int c = 0; c < P; ++c) el2[std::size_t(b * P + c)] = p[c];
+    for (int c = 0; c < 3; ++c) pts[std::size_t(b * 3 + c)] = S(3 * nd(rng));
+  }
+  const GpuPolicy policy(context());
+  auto to_device = [&](const std::vector<S>& v) {
+    void* d = cuda_host::device_allocate(policy, v.size() * sizeof(S));
+    cuda_host::device_copy(policy, d, v.data(), v.size() * sizeof(S));
+    return d;
+  };
+  void* dxi = to_device(xi);
+  void* del = to_device(el);
+  void* del2 = to_device(el2);
+  void* dpts = to_device(pts);
+  const int M = G<S>::num_parameters == 4 ? 3 : 4;
+  const struct {
+    LB::Op op;
+    int out_size;
+    bool binary;
+  } ops[] = {{LB::exp, P, false},      {LB::log, D, false},         {LB::inverse, P, false}, {LB::compose, P, true},
+             {LB::act, 3, true},       {LB::adjoint, D * D, false}, {LB::matrix, M * M, false}};
+  for (const auto& o : ops) {
+    CAPTURE(int(group));
+    CAPTURE(int(o.op));
+    LB L;
+    L.group = group;
+    L.op = o.op;
+    L.is_double = std::is_same<S, double>::value;
+    L.ndim = o.binary ? 2 : 1;
+    L.shape[0] = A;
+    L.shape[1] = B;
+    L.count = o.binary ? A * B : A;
+    L.out_size = o.out_size;
+    L.in[0].data = o.op == LB::exp ? static_cast<const void*>(xi.data()) : el.data();
+    L.in[0].batch_stride[0] = o.op == LB::exp ? D : 2 * P;
+    if (o.binary) {
+      L.in[1].data = o.op == LB::act ? static_cast<const void*>(pts.data()) : el2.data();
+      L.in[1].batch_stride[1] = o.op == LB::act ? 3 : P;
+    }
+    std::vector<S> host(std::size_t(L.count) * std::size_t(L.out_size)), dev(host.size(), S(7));
+    L.out = host.data();
+    for (long long i = 0; i < L.count; ++i) lie::lie_batch_item<G, S>(L, i);
+    LB Ld = L;
+    Ld.in[0].data = o.op == LB::exp ? dxi : del;
+    if (o.binary) Ld.in[1].data = o.op == LB::act ? dpts : del2;
+    void* dout = cuda_host::device_allocate(policy, host.size() * sizeof(S));
+    Ld.out = dout;
+    cuda_host::device_lie_batch(policy, Ld);
+    cuda_host::device_copy(policy, dev.data(), dout, dev.size() * sizeof(S));
+    cuda_host::device_free(dout);
+    double worst = 0;
+    for (std::size_t k = 0; k < host.size(); ++k)
+      worst = std::max(worst, std::abs(double(host[k]) - double(dev[k])) / (1.0 + std::abs(double(host[k]))));
+    // The same expressions; the device may contract a·b + c into one rounding where the host does not.
+    CHECK(worst <= (std::is_same<S, double>::value ? 1e-12 : 1e-5));
+  }
+  for (void* d : {dxi, del, del2, dpts}) cuda_host::device_free(d);
+}
+
+}  // namespace
+
+TEST_CASE("cuda_host: batched SO3/SE3/Sim3 operations on device arrays equal the host's lie_batch_item") {
+  std::mt19937 rng(20261224);
+  check_lie_batch_on_device<lie::SO3, float>(lie::LieBatch::so3, rng);
+  check_lie_batch_on_device<lie::SO3, double>(lie::LieBatch::so3, rng);
+  check_lie_batch_on_device<lie::SE3, float>(lie::LieBatch::se3, rng);
+  check_lie_batch_on_device<lie::SE3, double>(lie::LieBatch::se3, rng);
+  check_lie_batch_on_device<lie::Sim3, float>(lie::LieBatch::sim3, rng);
+  check_lie_batch_on_device<lie::Sim3, double>(lie::LieBatch::sim3, rng);
+  // A description out of range is an error, not a launch.
+  lie::LieBatch bad;
+  bad.ndim = 9;
+  CHECK_THROWS_AS(cuda_host::device_lie_batch(GpuPolicy(context()), bad), Error);
 }
 
 int main(int argc, char** argv) {

@@ -147,6 +147,10 @@ def test_bad_input_names_the_argument():
         SO3.act(SO3.identity(), np.zeros(4))
     with pytest.raises(TypeError):
         Sim3.exp("not an array")
+    # up to 8 batch dimensions (CPU and CUDA run the same batch description)
+    assert Sim3.log(Sim3.identity(1).reshape((1,) * 8 + (8,))).shape == (1,) * 8 + (7,)
+    with pytest.raises(ValueError, match=r"log: at most 8 batch dimensions, got 9"):
+        Sim3.log(Sim3.identity(1).reshape((1,) * 9 + (8,)))
 
 
 def test_torch_tensors_in_and_out(rng):

@@ -33,43 +33,11 @@ __global__ void refine_matches(match::MatchParams prm, ImageView<const T, 24> D1
   if (n < count) match::refine_match_at<T, 24>(n, prm, D11, D21, p_in, p_out);
 }
 
-template <class S, int N>
-__device__ inline Eigen::Matrix<S, N, 1> lie_load(const LieBatch& b, int k, long long item) {
-  long long off = 0;
-  for (int d = b.ndim - 1; d >= 0; --d) {
-    off += (item % b.shape[d]) * b.in[k].batch_stride[d];
-    item /= b.shape[d];
-  }
-  const S* p = static_cast<const S*>(b.in[k].data) + off;
-  Eigen::Matrix<S, N, 1> v;
-  for (int c = 0; c < N; ++c) v[c] = p[c * b.in[k].last_stride];
-  return v;
-}
-
-template <class M>
-__device__ inline void lie_store(const M& m, typename M::Scalar* out) {
-  for (int r = 0; r < int(m.rows()); ++r)
-    for (int c = 0; c < int(m.cols()); ++c) out[r * m.cols() + c] = m(r, c);
-}
-
-template <template <class> class G, class S, int P, int D>
+/// One thread per batch item (rayslam/lie/batch.hpp: the same function the host runs per item).
+template <template <class> class G, class S>
 __global__ void lie_batch(LieBatch b) {
   const long long i = blockIdx.x * (long long)blockDim.x + threadIdx.x;
-  if (i >= b.count) return;
-  S* out = static_cast<S*>(b.out) + i * b.out_size;
-  auto group = [&](int k) {
-    const Eigen::Matrix<S, P, 1> p = lie_load<S, P>(b, k, i);
-    return G<S>(lie::Map<const G<S>>(p.data()));
-  };
-  switch (b.op) {
-    case LieBatch::exp: lie_store(G<S>::exp(lie_load<S, D>(b, 0, i)).params(), out); break;
-    case LieBatch::log: lie_store(group(0).log(), out); break;
-    case LieBatch::inverse: lie_store(group(0).inverse().params(), out); break;
-    case LieBatch::compose: lie_store((group(0) * group(1)).params(), out); break;
-    case LieBatch::act: lie_store(group(0).act(lie_load<S, 3>(b, 1, i)), out); break;
-    case LieBatch::adjoint: lie_store(group(0).Adj(), out); break;
-    case LieBatch::matrix: lie_store(group(0).matrix(), out); break;
-  }
+  if (i < b.count) lie::lie_batch_item<G, S>(b, i);
 }
 
 }  // namespace kernels
@@ -104,9 +72,8 @@ void refine_matches_device(Context& ctx, const match::MatchParams& prm, const Im
 
 /// One batched group operation over device memory.
 inline void lie_batch_device(Context& ctx, const LieBatch& b) {
-  RAYSLAM_CHECK(b.ndim >= 0 && b.ndim <= LieBatch::kMaxDims, "lie batch: " << b.ndim << " batch dimensions (at most 8)");
-  RAYSLAM_CHECK(int(b.group) >= 0 && int(b.group) <= 2 && int(b.op) >= 0 && int(b.op) <= 6,
-                "lie batch: group " << int(b.group) << ", operation " << int(b.op) << " out of range");
+  RAYSLAM_CHECK(lie::lie_batch_valid(b), "lie batch: group " << int(b.group) << ", operation " << int(b.op) << ", "
+                                                               << b.ndim << " batch dimensions (at most 8): out of range");
   if (b.count == 0) return;
   const auto lock = ctx.acquire();
   const unsigned g = blocks_for_count(b.count);
@@ -114,9 +81,9 @@ inline void lie_batch_device(Context& ctx, const LieBatch& b) {
   auto launch = [&](auto s) {
     using S = decltype(s);
     switch (b.group) {
-      case LieBatch::so3: kernels::lie_batch<lie::SO3, S, 4, 3><<<g, kThreads, 0, st>>>(b); break;
-      case LieBatch::se3: kernels::lie_batch<lie::SE3, S, 7, 6><<<g, kThreads, 0, st>>>(b); break;
-      case LieBatch::sim3: kernels::lie_batch<lie::Sim3, S, 8, 7><<<g, kThreads, 0, st>>>(b); break;
+      case LieBatch::so3: kernels::lie_batch<lie::SO3, S><<<g, kThreads, 0, st>>>(b); break;
+      case LieBatch::se3: kernels::lie_batch<lie::SE3, S><<<g, kThreads, 0, st>>>(b); break;
+      case LieBatch::sim3: kernels::lie_batch<lie::Sim3, S><<<g, kThreads, 0, st>>>(b); break;
     }
   };
   if (b.is_double)

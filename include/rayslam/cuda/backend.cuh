@@ -186,12 +186,8 @@ class DenseLinearizer {
     // optimisation then costs no cudaMalloc and no synchronising cudaFree, the prepared correspondences included.
     dedges_ = PooledBuffer<DeviceEdgeView>(ctx, std::max<std::size_t>(edges_.size(), 1));
     dsizes_ = PooledBuffer<int>(ctx, std::max<std::size_t>(sizes_.size(), 1));
-    if (!edges_.empty())
-      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dedges_.data(), edges_.data(), edges_.size() * sizeof(DeviceEdgeView),
-                                         cudaMemcpyHostToDevice, ctx.stream()));
-    if (!sizes_.empty())
-      RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dsizes_.data(), sizes_.data(), sizes_.size() * sizeof(int),
-                                         cudaMemcpyHostToDevice, ctx.stream()));
+    dedges_.upload(edges_, ctx.stream());
+    dsizes_.upload(sizes_, ctx.stream());
   }
   DenseLinearizer(DenseLinearizer&&) = default;
 
@@ -221,8 +217,7 @@ class DenseLinearizer {
     const auto lock = ctx.acquire();
     const cudaStream_t st = ctx.stream();
     EdgeScratch& ws = ctx.workspace<EdgeScratch>();
-    auto* dposes = ws.poses.get<EdgePoses>(E);
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(dposes, poses.data(), E * sizeof(EdgePoses), cudaMemcpyHostToDevice, st));
+    const EdgePoses* dposes = ctx.upload(ws.poses, poses.data(), E);
     double* partials = ws.partials.get<double>(E * std::size_t(bpe_) * 37);
     double* dout = ws.out.get<double>(E * kEdgeOut);
     const dim3 grid{static_cast<unsigned>(bpe_), static_cast<unsigned>(E)};
@@ -247,7 +242,7 @@ class DenseLinearizer {
     kernels::edge_finalize<><<<unsigned(E), 64, 0, st>>>(partials, bpe_, dposes, dout);
     RAYSLAM_CUDA_CHECK_LAUNCH("dense backend: edge_finalize kernel");
     double* h = ctx.pinned<double>(E * kEdgeOut);
-    RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(h, dout, E * kEdgeOut * sizeof(double), cudaMemcpyDeviceToHost, st));
+    ctx.download(h, dout, E * kEdgeOut);
     ctx.synchronize();
     for (std::size_t k = 0; k < E; ++k) {
       const double* o = h + k * kEdgeOut;
