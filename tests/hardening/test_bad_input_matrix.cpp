@@ -332,7 +332,7 @@ struct TwoKeyframes {
   std::vector<solve::DenseKeyframe> kfs;
   solve::DenseEdge e;
   TwoKeyframes() {
-    kfs = {{f.pair.ii.points(), f.pair.ii.conf()}, {f.pair.ji.points(), f.pair.ji.conf()}};
+    kfs = {{{f.pair.ii.points(), f.pair.ii.conf()}}, {{f.pair.ji.points(), f.pair.ji.conf()}}};
     e.i = 0;
     e.j = 1;
     e.idx = f.idx;
