@@ -1,5 +1,4 @@
-# The demo's System runs compile in parallel, one translation unit per policy (demo_run.hpp).
-add_executable(rayslam-demo demo.cpp demo_seq.cpp demo_par.cpp)
+add_executable(rayslam-demo demo.cpp)
 target_link_libraries(rayslam-demo PRIVATE rayslam::rayslam)
 target_compile_definitions(rayslam-demo PRIVATE RAYSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(rayslam-demo PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
@@ -21,9 +20,9 @@ add_executable(rayslam-ate ate.cpp)
 target_link_libraries(rayslam-ate PRIVATE rayslam::rayslam)
 set_target_properties(rayslam-ate PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
-# With nvcc, the demo's --policy cuda run is compiled as CUDA (demo_cuda.cu); the rest stays C++.
+# With nvcc, the demo is compiled as CUDA so that --policy cuda runs the System on exec::Cuda.
 if(RAYSLAM_WITH_CUDA)
-  target_sources(rayslam-demo PRIVATE demo_cuda.cu)
+  set_source_files_properties(demo.cpp PROPERTIES LANGUAGE CUDA)
   target_compile_definitions(rayslam-demo PRIVATE RAYSLAM_DEMO_CUDA=1)
   target_link_libraries(rayslam-demo PRIVATE rayslam_cuda_flags)
   set_target_properties(rayslam-demo PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON)
