@@ -1,7 +1,7 @@
 // Batched Lie groups for Python: SO3 [qx qy qz qw], SE3 [t, q], Sim3 [t, q, s] rows (the lietorch layout) over
-// arrays of any batch shape (up to 8 batch dimensions), float32 or float64, any strides; binary operations broadcast their batch dimensions
-// as NumPy does. Each element runs lie::lie_batch_item (rayslam/lie/batch.hpp), on the CPU or, for CUDA arrays, in
-// the CUDA policy's kernel.
+// arrays of any batch shape (up to 8 batch dimensions), float32 or float64, any strides; binary operations
+// broadcast their batch dimensions as NumPy does. Each element runs lie::lie_batch_item (rayslam/lie/batch.hpp), on
+// the CPU or, for CUDA arrays, in the CUDA policy's kernel.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -93,7 +93,7 @@ inline void check_float_vector(const char* fn, const char* name, const In& a, in
 /// Operation `op` of group G on the operands `in` (rows of trailing[k] dims), into a new array of the broadcast batch
 /// shape × out_tail: on the CPU, or on the GPU for CUDA arrays — each item through lie::lie_batch_item either way.
 template <template <class> class G>
-nb::object run(const char* fn, LieBatch::Group group, LieBatch::Op op, const std::vector<const In*>& in,
+nb::object run(const char* fn, LieBatch::Op op, const std::vector<const In*>& in,
                const std::vector<const char*>& names, const std::vector<std::size_t>& trailing,
                const std::vector<std::size_t>& out_tail) {
   const Kind k = kind_of(in[0]->dtype());
@@ -107,9 +107,11 @@ nb::object run(const char* fn, LieBatch::Group group, LieBatch::Op op, const std
   const Placement where_ = place(fn, ws);
   const Broadcast b = broadcast(fn, in, names, trailing);
   if (b.shape.size() > std::size_t(LieBatch::kMaxDims))
-    throw nb::value_error((std::string(fn) + ": at most 8 batch dimensions, got " + std::to_string(b.shape.size())).c_str());
+    throw nb::value_error((std::string(fn) + ": at most " + std::to_string(LieBatch::kMaxDims) +
+                           " batch dimensions, got " + std::to_string(b.shape.size()))
+                              .c_str());
   LieBatch L;
-  L.group = group;
+  L.group = Info<G>::group;
   L.op = op;
   L.is_double = k == Kind::f64;
   L.ndim = int(b.shape.size());
@@ -123,29 +125,23 @@ nb::object run(const char* fn, LieBatch::Group group, LieBatch::Op op, const std
     tail *= t;
   }
   L.out_size = int(tail);
-  if (where_.cuda) {
-#if RAYSLAM_PY_CUDA
-    nb::object out;
-    if (L.is_double) {
-      double* d;
-      out = new_device_array<double>(where_.device, shape, &d);
-      L.out = d;
-    } else {
-      float* f;
-      out = new_device_array<float>(where_.device, shape, &f);
-      L.out = f;
-    }
-    const auto policy = cuda_policy(where_.device);
-    nb::gil_scoped_release release;
-    rayslam::cuda_host::device_synchronize(policy);  // the caller's work that made the inputs
-    rayslam::cuda_host::device_lie_batch(policy, L);
-    return out;
-#else
-    throw nb::value_error((std::string(fn) + ": this build has no CUDA path").c_str());
-#endif
-  }
-  auto go = [&](auto s) {
+  // The output in the inputs' memory (host or device) and scalar, then every item through lie_batch_item.
+  auto go = [&](auto s) -> nb::object {
     using S = decltype(s);
+    if (where_.cuda) {
+#if RAYSLAM_PY_CUDA
+      S* d;
+      nb::object out = new_device_array<S>(where_.device, shape, &d);
+      L.out = d;
+      const auto policy = cuda_policy(where_.device);
+      nb::gil_scoped_release release;
+      rayslam::cuda_host::device_synchronize(policy);  // the caller's work that made the inputs
+      rayslam::cuda_host::device_lie_batch(policy, L);
+      return out;
+#else
+      throw nb::value_error((std::string(fn) + ": this build has no CUDA path").c_str());
+#endif
+    }
     S* out;
     Out r = new_array<S>(shape, &out);
     L.out = out;
@@ -160,28 +156,28 @@ nb::object run(const char* fn, LieBatch::Group group, LieBatch::Op op, const std
 
 /// fname(a) over rows of N numbers, out_tail values per batch item.
 template <template <class> class G, int N>
-void def_unary(nb::module_& m, LieBatch::Group group, LieBatch::Op op, const std::string& fname, const char* fn,
-               const char* argname, const char* what, std::vector<std::size_t> out_tail, const std::string& doc) {
+void def_unary(nb::module_& m, LieBatch::Op op, const std::string& fname, const char* fn, const char* argname,
+               const char* what, std::vector<std::size_t> out_tail, const std::string& doc) {
   m.def(
       fname.c_str(),
       [=](const In& a) {
         check_float_vector(fn, argname, a, N, what);
-        return run<G>(fn, group, op, {&a}, {argname}, {1}, out_tail);
+        return run<G>(fn, op, {&a}, {argname}, {1}, out_tail);
       },
       nb::arg(argname), doc.c_str());
 }
 
 /// fname(a, b) over rows of N1 and N2 numbers, batch dimensions broadcast.
 template <template <class> class G, int N1, int N2>
-void def_binary(nb::module_& m, LieBatch::Group group, LieBatch::Op op, const std::string& fname, const char* fn,
-                const char* n1, const char* n2, const char* what1, const char* what2, std::vector<std::size_t> out_tail,
+void def_binary(nb::module_& m, LieBatch::Op op, const std::string& fname, const char* fn, const char* n1,
+                const char* n2, const char* what1, const char* what2, std::vector<std::size_t> out_tail,
                 const std::string& doc) {
   m.def(
       fname.c_str(),
       [=](const In& a, const In& b) {
         check_float_vector(fn, n1, a, N1, what1);
         check_float_vector(fn, n2, b, N2, what2);
-        return run<G>(fn, group, op, {&a, &b}, {n1, n2}, {1, 1}, out_tail);
+        return run<G>(fn, op, {&a, &b}, {n1, n2}, {1, 1}, out_tail);
       },
       nb::arg(n1), nb::arg(n2), doc.c_str());
 }
@@ -193,22 +189,23 @@ void bind_group(nb::module_& m) {
   const std::string n = I::name, Ps = std::to_string(P), Ds = std::to_string(D), Ms = std::to_string(I::M);
   const std::string lower = n == "SO3" ? "so3" : (n == "SE3" ? "se3" : "sim3");
   const char* elems = "group elements";
-  const LieBatch::Group g = I::group;
-  def_unary<G, D>(m, g, LieBatch::exp, lower + "_exp", "exp", "xi", "tangent vectors", {std::size_t(P)},
+  def_unary<G, D>(m, LieBatch::exp, lower + "_exp", "exp", "xi", "tangent vectors", {std::size_t(P)},
                   n + ".exp: the exponential map of tangent vectors xi (..., " + Ds + ") to group elements (..., " +
-                      Ps + ") " + I::layout + ". float32 or float64, any batch shape (up to 8 dimensions) and strides.");
-  def_unary<G, P>(m, g, LieBatch::log, lower + "_log", "log", "T", elems, {std::size_t(D)},
+                      Ps + ") " + I::layout +
+                      ". float32 or float64, any batch shape (up to 8 dimensions) and strides.");
+  def_unary<G, P>(m, LieBatch::log, lower + "_log", "log", "T", elems, {std::size_t(D)},
                   n + ".log: the logarithm of group elements T (..., " + Ps + ") " + I::layout +
                       " to tangent vectors (..., " + Ds + ").");
-  def_unary<G, P>(m, g, LieBatch::inverse, lower + "_inverse", "inverse", "T", elems, {std::size_t(P)},
+  def_unary<G, P>(m, LieBatch::inverse, lower + "_inverse", "inverse", "T", elems, {std::size_t(P)},
                   n + ".inverse: T⁻¹ for every element of T (..., " + Ps + ").");
-  def_unary<G, P>(m, g, LieBatch::adjoint, lower + "_adjoint", "adjoint", "T", elems, {std::size_t(D), std::size_t(D)},
+  def_unary<G, P>(m, LieBatch::adjoint, lower + "_adjoint", "adjoint", "T", elems, {std::size_t(D), std::size_t(D)},
                   n + ".adjoint: Adj(T) (..., " + Ds + ", " + Ds + "), with T·Exp(ξ)·T⁻¹ = Exp(Adj(T)·ξ).");
-  def_unary<G, P>(m, g, LieBatch::matrix, lower + "_matrix", "matrix", "T", elems,
-                  {std::size_t(I::M), std::size_t(I::M)}, n + ".matrix: the " + Ms + "×" + Ms + " matrix of every element of T.");
-  def_binary<G, P, P>(m, g, LieBatch::compose, lower + "_compose", "compose", "a", "b", elems, elems, {std::size_t(P)},
+  def_unary<G, P>(m, LieBatch::matrix, lower + "_matrix", "matrix", "T", elems,
+                  {std::size_t(I::M), std::size_t(I::M)},
+                  n + ".matrix: the " + Ms + "×" + Ms + " matrix of every element of T.");
+  def_binary<G, P, P>(m, LieBatch::compose, lower + "_compose", "compose", "a", "b", elems, elems, {std::size_t(P)},
                       n + ".compose: a·b element by element (batch dimensions broadcast), each (..., " + Ps + ").");
-  def_binary<G, P, 3>(m, g, LieBatch::act, lower + "_act", "act", "T", "points", elems, "3D points", {3},
+  def_binary<G, P, 3>(m, LieBatch::act, lower + "_act", "act", "T", "points", elems, "3D points", {3},
                       n + ".act: T·p for group elements T (..., " + Ps +
                           ") and points (..., 3) (batch dimensions broadcast).");
 }
