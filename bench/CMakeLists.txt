@@ -42,6 +42,12 @@ if(RAYSLAM_WITH_CUDA)
   target_include_directories(bench_gpu PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   set_target_properties(bench_gpu PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
                                              RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+  # Bundle adjustment on exec::Cuda beside exec::par and exec::seq.
+  add_executable(bench_gpu_ba bench_gpu_ba.cu)
+  target_link_libraries(bench_gpu_ba PRIVATE rayslam::rayslam rayslam_cuda_flags benchmark::benchmark)
+  target_include_directories(bench_gpu_ba PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  set_target_properties(bench_gpu_ba PROPERTIES CUDA_STANDARD 17 CUDA_STANDARD_REQUIRED ON
+                                                RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 endif()
 
 # PnP and two-view geometry against OpenCV (a peer for the benchmark only, never a dependency of the library).

@@ -1,6 +1,9 @@
 // rayslam-ba — bundle adjustment of a BAL problem or a Bundler bundle file.
 // rayslam-ba FILE|synthetic:CAMERAS:POINTS[:SEED] [--format bal|bundler] [--loss none|huber:K|cauchy:K] [--solver cholmod|cholmod-simplicial|eigen|
-//            dense|pcg] [--max-iters N] [--tolerance T] [--fixed-intrinsics] [--out FILE] [--save-input FILE]
+//            dense|pcg] [--max-iters N] [--tolerance T] [--threads N] [--fixed-intrinsics] [--out FILE]
+//            [--save-input FILE]
+// --threads N evaluates the observations and sums the Schur system on N threads (exec::par: the same numbers as one
+// thread, bit for bit); the reduced camera system is factorised as with one.
 // synthetic:C:P[:S] solves a generated problem (synth/bal_scene.hpp: a ring of C cameras in a furnished room, P
 // landmarks, 0.5 px noise, the start perturbed) instead of a file.
 // Every camera (pose, f, k1, k2) and point is free, as in Ceres's BAL example; cameras without observations and
@@ -14,10 +17,12 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "rayslam/ba/bal_bundle.hpp"
+#include "rayslam/exec/policy.hpp"
 #include "rayslam/io/bal.hpp"
 #include "rayslam/io/bundler.hpp"
 #include "rayslam/io/command_line.hpp"
@@ -50,10 +55,12 @@ io::BalProblem synthetic_problem(const std::string& spec) {
   return synth::make_bal_scene(prm).start;
 }
 
-ba::BalSolution solve_with_loss(const io::BalProblem& bp, const ba::BalSolveOptions& opt, const io::LossSpec& l) {
-  if (l.kind == "huber") return ba::solve_bal(bp, opt, robust::Huber<double>{l.scale});
-  if (l.kind == "cauchy") return ba::solve_bal(bp, opt, robust::Cauchy<double>{l.scale});
-  return ba::solve_bal(bp, opt, robust::NoLoss<double>{});
+template <class Policy>
+ba::BalSolution solve_with_loss(const io::BalProblem& bp, const ba::BalSolveOptions& opt, const io::LossSpec& l,
+                                const Policy& policy) {
+  if (l.kind == "huber") return ba::solve_bal(bp, opt, robust::Huber<double>{l.scale}, policy);
+  if (l.kind == "cauchy") return ba::solve_bal(bp, opt, robust::Cauchy<double>{l.scale}, policy);
+  return ba::solve_bal(bp, opt, robust::NoLoss<double>{}, policy);
 }
 
 }  // namespace
@@ -61,18 +68,19 @@ ba::BalSolution solve_with_loss(const io::BalProblem& bp, const ba::BalSolveOpti
 int main(int argc, char** argv) {
   try {
     std::string file, format = "bal", loss = "none", solver = "default", out, save_input;
-    int max_iters = 100;
+    int max_iters = 100, threads = 1;
     double tolerance = 1e-6;
     bool fixed_intrinsics = false;
     io::CommandLine cl("rayslam-ba",
                        "rayslam-ba FILE [--format bal|bundler] [--loss none|huber:K|cauchy:K] "
                        "[--solver cholmod|cholmod-simplicial|eigen|dense|pcg] [--max-iters N] [--tolerance T] "
-                       "[--fixed-intrinsics] [--out FILE] [--save-input FILE]\n");
+                       "[--threads N] [--fixed-intrinsics] [--out FILE] [--save-input FILE]\n");
     cl.choice("--format", &format, {"bal", "bundler"})
         .text("--loss", &loss)
         .choice("--solver", &solver, {"default", "cholmod", "cholmod-simplicial", "eigen", "dense", "pcg"})
         .integer("--max-iters", &max_iters, 0, 1000000)
         .real("--tolerance", &tolerance, 0.0, 1.0)
+        .integer("--threads", &threads, 1, 1024)
         .flag("--fixed-intrinsics", &fixed_intrinsics)
         .text("--out", &out)
         .text("--save-input", &save_input)
@@ -105,7 +113,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rayslam-ba: %zu cameras, %zu points, %zu observations, loss %s, solver %s\n",
                  bp.cameras.size(), bp.points.size(), bp.observations.size(), loss.c_str(),
                  opt.iterative ? "pcg (implicit Schur, block Jacobi)" : solve::to_string(opt.linear));
-    const ba::BalSolution s = solve_with_loss(bp, opt, l);
+    std::unique_ptr<exec::ThreadPool> pool;
+    if (threads > 1) pool = std::make_unique<exec::ThreadPool>(threads);
+    const ba::BalSolution s = pool ? solve_with_loss(bp, opt, l, exec::Par(*pool)) : solve_with_loss(bp, opt, l, exec::seq);
     for (const auto& it : s.summary.log)
       std::fprintf(stderr, "iter %3d cost %.9e step %.3e lambda %.2e %s solve %.1f ms linearize %.1f ms\n",
                    it.iteration, it.cost, it.step, it.lambda, it.accepted ? "ok" : "rejected", 1e3 * it.solve_s,
@@ -132,6 +142,7 @@ int main(int argc, char** argv) {
         .add("pinned_points", s.pinned_points)
         .add("loss", loss)
         .add("solver", solver)
+        .add("threads", threads)
         .add("iterations", s.summary.iterations)
         .add("initial_cost", s.summary.initial_cost)
         .add("final_cost", s.summary.final_cost)

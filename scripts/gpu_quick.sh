@@ -15,6 +15,10 @@ nvidia-smi -L | tee "$D/device.txt"
 t() { local name=$1 limit=$2; shift 2; timeout "$limit" "${L[@]}" "$C/bin/$name" "$@" > "$D/$name.log" 2>&1
       echo "$name: exit $?"; grep -h "FAILED\|ERROR\|test cases\|assertions" "$D/$name.log" | head -10; }
 t test_gpu_parity 150
+t test_gpu_bundle 120
+timeout 240 "${L[@]}" "$C/bin/bench_gpu_ba" --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
+  > "$D/bench_gpu_ba.txt" 2>&1
+echo "bench_gpu_ba: exit $?"; grep -v "_mean\|_stddev\|_cv" "$D/bench_gpu_ba.txt" | tail -12
 timeout 200 "${L[@]}" "$C/bin/bench_gpu" --benchmark_min_time=0.1 --benchmark_repetitions=3 \
   --benchmark_report_aggregates_only=true \
   --benchmark_filter='BM_track_gpu|BM_track_par|BM_backend_optimize_gpu|BM_backend_iteration_gpu/1|BM_backend_linearize_gpu/1|BM_backend_growth|BM_match_gpu_half/2|BM_frontend_frame_gpu/0' \

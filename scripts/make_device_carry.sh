@@ -17,7 +17,7 @@ if [ "${1:-}" = "--prebuilt" ]; then
   C=.device-carry
   rm -rf "$C/bin" "$C/lib"
   mkdir -p "$C/bin" "$C/lib"
-  for t in bench_gpu rayslam-demo test_gpu_foundation_smoke test_gpu_parity test_gpu_system test_cuda_host; do
+  for t in bench_gpu bench_gpu_ba rayslam-demo test_gpu_foundation_smoke test_gpu_parity test_gpu_bundle test_gpu_system test_cuda_host; do
     f=$(find "$B" -name $t -type f -executable | head -1)
     [ -n "$f" ] || { echo "make_device_carry: $t is not built in $B (the GPU tests need -DRAYSLAM_GPU_TESTS=ON on a machine without a GPU)" >&2; exit 1; }
     cp "$f" "$C/bin/"

@@ -80,7 +80,7 @@ rayslam_add_test(test_pose_graph solve/test_pose_graph.cpp solve/test_pose_graph
 rayslam_add_test(test_dense_backend solve/test_dense_backend.cpp)
 rayslam_add_test(test_openmp_serial solve/test_openmp_serial.cpp)
 rayslam_add_test(test_schur solve/test_schur.cpp)
-rayslam_add_test(test_bundle_problem ba/test_bundle_problem.cpp)
+rayslam_add_test(test_bundle_problem ba/test_bundle_problem.cpp ba/test_bundle_policy.cpp)
 rayslam_add_test(test_bundle_map ba/test_bundle_map.cpp)
 rayslam_add_test(test_bal io/test_bal.cpp)
 rayslam_add_test(test_bundler io/test_bundler.cpp)

@@ -14,6 +14,8 @@ endfunction()
 rayslam_add_gpu_test(test_gpu_foundation_smoke test_gpu_foundation_smoke.cu)
 # exec::Cuda against exec::seq: matching, tracking, fusion, backend blocks; runtime errors.
 rayslam_add_gpu_test(test_gpu_parity test_gpu_parity.cu doctest::doctest)
+# Bundle adjustment on exec::Cuda against exec::seq.
+rayslam_add_gpu_test(test_gpu_bundle test_gpu_bundle.cu doctest::doctest)
 # slam::System on exec::Cuda against exec::seq.
 rayslam_add_gpu_test(test_gpu_system test_gpu_system.cu doctest::doctest)
 # The compiled policy (rayslam::cuda_host) from a translation unit the host compiler builds.

@@ -133,9 +133,10 @@ struct BalSolution {
 };
 
 /// Solves a BAL problem as Ceres's BAL example does (every camera and point free, the gauge left to the damping),
-/// with BAL's objective and the chosen robust loss.
-template <class Loss = robust::NoLoss<double>>
-BalSolution solve_bal(const io::BalProblem& bp, const BalSolveOptions& opt = {}, const Loss& loss = {}) {
+/// with BAL's objective and the chosen robust loss, its observations evaluated under `policy`.
+template <class Loss = robust::NoLoss<double>, class Policy = exec::Seq>
+BalSolution solve_bal(const io::BalProblem& bp, const BalSolveOptions& opt = {}, const Loss& loss = {},
+                      const Policy& policy = Policy()) {
   BalBundle b = bundle_from_bal(bp);
   std::vector<bool> fixed_c(bp.cameras.size(), false), fixed_p(bp.points.size(), false);
   BalSolution out;
@@ -162,16 +163,17 @@ BalSolution solve_bal(const io::BalProblem& bp, const BalSolveOptions& opt = {},
       solve::SchurPcgSolver<Dc> solver(opt.pcg);
       out.summary = solve::minimize(problem, b.state, sys, solver, opt.solver);
     } else {
-      solve::SchurSolver<Dc> solver(opt.linear);
+      solve::SchurSolver<Dc, Policy> solver(opt.linear, policy);
       out.summary = solve::minimize(problem, b.state, sys, solver, opt.solver);
     }
   };
   if (opt.optimize_intrinsics) {
-    BundleProblem<BalCameraModel, Loss, 3> problem(int(bp.cameras.size()), b.observations, fixed_c, fixed_p, loss,
-                                                   bal_intrinsics());
+    BundleProblem<BalCameraModel, Loss, 3, Policy> problem(int(bp.cameras.size()), b.observations, fixed_c, fixed_p,
+                                                           loss, bal_intrinsics(), {}, policy);
     run(problem);
   } else {
-    BundleProblem<BalCameraModel, Loss, 0> problem(int(bp.cameras.size()), b.observations, fixed_c, fixed_p, loss);
+    BundleProblem<BalCameraModel, Loss, 0, Policy> problem(int(bp.cameras.size()), b.observations, fixed_c, fixed_p,
+                                                           loss, {}, {}, policy);
     run(problem);
   }
   out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

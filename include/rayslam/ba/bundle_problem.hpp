@@ -14,6 +14,9 @@
 /// Rigs: with S sensors of extrinsics T_CB (body → camera; the default is one identity sensor), each pose is the rig
 /// body's T_BW and observation k is seen by sensor s(k): P_c = T_CB,s·T_BW·X, so ∂P_c/∂δ_T = R_CB,s·[I | −P_b^] with
 /// P_b = T_BW·X. The models are then one per image, state.cameras[pose·S + sensor].
+///
+/// Policy: where the observations are evaluated and the system is summed (ba/bundle_evaluator.hpp) — exec::Seq,
+/// exec::Par (the same numbers as seq, bit for bit) or exec::Cuda (rayslam/cuda.cuh).
 #include <cmath>
 #include <limits>
 #include <type_traits>
@@ -22,22 +25,16 @@
 
 #include <Eigen/Core>
 
+#include "rayslam/ba/bundle_evaluator.hpp"
 #include "rayslam/camera/camera.hpp"
 #include "rayslam/core/error.hpp"
+#include "rayslam/exec/policy.hpp"
 #include "rayslam/lie/details.hpp"
 #include "rayslam/lie/se3.hpp"
 #include "rayslam/solve/schur_system.hpp"
 
 namespace rayslam {
 namespace ba {
-
-struct Observation {
-  int camera = 0;  ///< index into the cameras (poses)
-  int point = 0;   ///< index into the points
-  Eigen::Vector2d uv = Eigen::Vector2d::Zero();
-  double weight = 1.0;  ///< information (1/σ²)
-  int sensor = 0;       ///< the rig camera that saw it (0 without a rig)
-};
 
 /// The variables: one pose per image (T_CW; a rig's body pose T_BW) and one camera model per image (pose·S + sensor
 /// for S rig sensors), the world points. With K = 0 the models are constants.
@@ -52,7 +49,7 @@ struct BundleState {
 template <class Cam, int K>
 using IntrinsicsMap = Eigen::Matrix<double, Cam::ParamDim, K>;
 
-template <class Cam, class Loss, int K = 0>
+template <class Cam, class Loss, int K = 0, class Policy = exec::Seq>
 class BundleProblem {
   static_assert(camera::is_image_camera_v<Cam>, "BundleProblem: Cam must be an image camera (camera/camera.hpp)");
   static_assert(std::is_same<typename Cam::Scalar, double>::value, "BundleProblem: Cam must be a double camera");
@@ -68,9 +65,9 @@ class BundleProblem {
   /// sensor extrinsics (empty: one sensor, the pose's own camera).
   BundleProblem(int num_cameras, std::vector<Observation> obs, std::vector<bool> fixed_cameras,
                 std::vector<bool> fixed_points, const Loss& loss, const Intrinsics& intrinsics = Intrinsics::Zero(),
-                std::vector<lie::SE3d> T_CB = {})
+                std::vector<lie::SE3d> T_CB = {}, const Policy& policy = Policy())
       : C_(num_cameras), obs_(std::move(obs)), fixed_c_(std::move(fixed_cameras)), fixed_p_(std::move(fixed_points)),
-        loss_(loss), A_(intrinsics), T_CB_(std::move(T_CB)) {
+        loss_(loss), A_(intrinsics), T_CB_(std::move(T_CB)), evaluator_(policy) {
     RAYSLAM_CHECK(C_ >= 0, "BundleProblem: " << C_ << " cameras");
     if (T_CB_.empty()) T_CB_.push_back(lie::SE3d());
     rig_ = T_CB_.size() > 1 || T_CB_[0].log().norm() > 0;
@@ -101,7 +98,7 @@ class BundleProblem {
     links.reserve(obs_.size());
     for (const Observation& o : obs_) links.push_back({o.camera, o.point});
     s.set_structure(C_, int(fixed_p_.size()), links, {}, fixed_c_, fixed_p_);
-    cross_ids_for_ = nullptr;  // a new structure: look the W blocks up again
+    evaluator_.unbind();  // a new structure: look the blocks up again
   }
   double linearize(const State& x, System& s) { return evaluate(x, &s); }
   double cost(const State& x) { return evaluate(x, nullptr); }
@@ -134,61 +131,29 @@ class BundleProblem {
   const std::vector<Observation>& observations() const { return obs_; }
 
  private:
-  double evaluate(const State& x, System* s) const {
+  double evaluate(const State& x, System* s) {
     const std::size_t models = std::size_t(C_) * T_CB_.size();
     RAYSLAM_CHECK(int(x.T_CW.size()) == C_ && x.cameras.size() == models && x.X.size() == fixed_p_.size(),
                   "BundleProblem: a state of " << x.T_CW.size() << " poses, " << x.cameras.size() << " cameras and "
                                                << x.X.size() << " points for " << C_ << ", " << models << " and "
                                                << fixed_p_.size());
-    if (s) {
-      s->clear();
-      if (cross_ids_for_ != s) {  // each observation's W block, looked up once per system
-        cross_ids_.resize(obs_.size());
-        for (std::size_t k = 0; k < obs_.size(); ++k) cross_ids_[k] = s->cross_id(obs_[k].camera, obs_[k].point);
-        cross_ids_for_ = s;
-      }
+    R_CB_.clear(), t_CB_.clear();
+    if (rig_)
+      for (const auto& T : T_CB_) R_CB_.push_back(T.rotation_matrix()), t_CB_.push_back(T.translation());
+    R_.resize(std::size_t(C_)), t_.resize(std::size_t(C_));
+    for (int c = 0; c < C_; ++c) {
+      R_[std::size_t(c)] = x.T_CW[std::size_t(c)].rotation_matrix();
+      t_[std::size_t(c)] = x.T_CW[std::size_t(c)].translation();
     }
-    R_CB_.resize(T_CB_.size());
-    for (std::size_t c = 0; c < T_CB_.size(); ++c) R_CB_[c] = T_CB_[c].rotation_matrix();
-    R_.resize(std::size_t(C_));
-    for (int c = 0; c < C_; ++c) R_[std::size_t(c)] = x.T_CW[std::size_t(c)].rotation_matrix();
-    double F = 0;
-    typename Cam::ProjectJacobian Jpi;
-    typename Cam::ParamJacobian Jtheta;
-    for (std::size_t k = 0; k < obs_.size(); ++k) {
-      const Observation& o = obs_[k];
-      const Eigen::Matrix3d& R = R_[std::size_t(o.camera)];
-      // P_b in the pose's frame; P in the sensor's (the same without a rig).
-      const Eigen::Vector3d Pb = R * x.X[std::size_t(o.point)] + x.T_CW[std::size_t(o.camera)].translation();
-      const Eigen::Vector3d P = rig_ ? Eigen::Vector3d(R_CB_[std::size_t(o.sensor)] * Pb +
-                                                       T_CB_[std::size_t(o.sensor)].translation())
-                                     : Pb;
-      const Cam& cam = x.cameras[model_index(o)];
-      // A point that leaves a camera's valid region has no residual there: the cost is +∞ (the driver rejects the
-      // step) rather than a silently dropped term.
-      if (check_validity && !cam.valid_point(P)) return std::numeric_limits<double>::infinity();
-      const Eigen::Vector2d r = cam.project(P, s ? &Jpi : nullptr, s && K > 0 ? &Jtheta : nullptr) - o.uv;
-      if (!r.allFinite()) return std::numeric_limits<double>::infinity();
-      const auto l = loss_(o.weight * r.squaredNorm());
-      F += 0.5 * l.rho;
-      if (!s) continue;
-      const Eigen::Matrix<double, 2, 3> J = rig_ ? Eigen::Matrix<double, 2, 3>(Jpi * R_CB_[std::size_t(o.sensor)])
-                                                 : Eigen::Matrix<double, 2, 3>(Jpi);  // ∂π/∂P_b
-      Eigen::Matrix<double, 2, camera_dof> Jc;
-      Jc.template leftCols<3>() = J;
-      Jc.template middleCols<3>(3) = J * -lie::details::hat3(Pb);
-      if constexpr (K > 0) Jc.template rightCols<K>() = Jtheta * A_;
-      const Eigen::Matrix<double, 2, 3> Jx = J * R;
-      const double w = o.weight * l.d1;
-      const Eigen::Matrix<double, camera_dof, 2> wJcT = w * Jc.transpose();
-      const Eigen::Matrix<double, 3, 2> wJxT = w * Jx.transpose();
-      s->add_cameras(o.camera, o.camera, wJcT.lazyProduct(Jc));  // (lazy: small fixed products without GEMM)
-      s->add_point(o.point, wJxT.lazyProduct(Jx));
-      s->add_cross_at(cross_ids_[k], wJcT.lazyProduct(Jx));
-      s->add_camera_gradient(o.camera, wJcT * r);
-      s->add_point_gradient(o.point, wJxT * r);
-    }
-    return F;
+    BundleInputs<Cam> in;
+    in.obs = &obs_;
+    in.R = &R_, in.t = &t_;
+    in.R_CB = &R_CB_, in.t_CB = &t_CB_;
+    in.cameras = &x.cameras;
+    in.sensors = T_CB_.size();
+    in.X = &x.X;
+    in.check_validity = check_validity;
+    return evaluator_.evaluate(in, loss_, A_, s);
   }
 
   std::size_t model_index(const Observation& o) const {
@@ -197,15 +162,16 @@ class BundleProblem {
 
   int C_;
   std::vector<Observation> obs_;
-  mutable std::vector<Eigen::Matrix3d> R_;  // scratch: each camera's rotation at the state being evaluated
-  mutable std::vector<int> cross_ids_;
-  mutable const System* cross_ids_for_ = nullptr;
+  std::vector<Eigen::Matrix3d> R_;  // scratch: each pose's rotation and translation at the state being evaluated
+  std::vector<Eigen::Vector3d> t_;
   std::vector<bool> fixed_c_, fixed_p_;
   Loss loss_;
   Intrinsics A_;
   std::vector<lie::SE3d> T_CB_;
-  bool rig_ = false;                           // extrinsics other than one identity
-  mutable std::vector<Eigen::Matrix3d> R_CB_;  // scratch: the extrinsics' rotations
+  bool rig_ = false;                   // extrinsics other than one identity
+  std::vector<Eigen::Matrix3d> R_CB_;  // scratch: the extrinsics (empty without a rig)
+  std::vector<Eigen::Vector3d> t_CB_;
+  mutable BundleEvaluator<Policy, Cam, Loss, K> evaluator_;  // caches per bound structure
 };
 
 }  // namespace ba

@@ -244,5 +244,22 @@ struct SystemState {
   int backend_pending = 0;  ///< asynchronous mode: keyframes queued for the backend
 };
 
+/// cfg with its defaults resolved (feature_stride 0: width / 32), or rayslam::Error naming what cannot be used.
+inline SystemConfig checked_config(SystemConfig cfg) {
+  check_image_size(cfg.width, cfg.height, "System");
+  RAYSLAM_CHECK(cfg.retrieval_k >= 0 && cfg.feature_stride >= 0 && cfg.max_features >= 0,
+                "System: retrieval_k, feature_stride and max_features must be non-negative");
+  if (cfg.feature_stride == 0) cfg.feature_stride = std::max(1, cfg.width / 32);
+  RAYSLAM_CHECK(cfg.max_keyframes >= 0, "System: max_keyframes " << cfg.max_keyframes << " is negative");
+  if (cfg.max_keyframes > 0) {
+    RAYSLAM_CHECK(cfg.backend.window > 0, "System: max_keyframes needs the windowed backend (backend.window > 0): "
+                                          "the full backend would optimise culled keyframes");
+    const int least = cfg.backend.window + int(cfg.backend.pinned.size()) + 2;
+    RAYSLAM_CHECK(cfg.max_keyframes >= least, "System: max_keyframes " << cfg.max_keyframes << " is below window + "
+                                                                       "pinned + 2 = " << least);
+  }
+  return cfg;
+}
+
 }  // namespace slam
 }  // namespace rayslam

@@ -73,6 +73,13 @@ struct Keyframe {
   }
 };
 
+/// A keyframe's C/N for a front end that may adopt its lent device map: no sync_host() (syncing would copy it back
+/// only to upload it again); the conf is read only when the map is uploaded, when the host copy is current.
+inline std::vector<float> keyframe_conf(const Keyframe& kf) {
+  std::lock_guard<std::mutex> lk(kf.map_mutex);
+  return kf.conf_avg;
+}
+
 /// The default retrieval features (retrieval/descriptor_features.hpp), under the name slam:: code knows.
 using retrieval::descriptor_features;
 

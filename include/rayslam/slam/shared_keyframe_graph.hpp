@@ -16,6 +16,7 @@
 
 #include "rayslam/core/error.hpp"
 #include "rayslam/slam/config.hpp"
+#include "rayslam/slam/dense_map.hpp"
 #include "rayslam/slam/edges.hpp"
 #include "rayslam/slam/keyframe.hpp"
 #include "rayslam/slam/keyframe_graph.hpp"
@@ -82,6 +83,28 @@ class SharedKeyframeGraph {
       for (std::size_t k = 0; k < s.kfs.size(); ++k)
         if (s.kfs[k]) f(int(k), *s.kfs[k], s.T_WC[k]);
     });
+  }
+
+  /// The world points of every held keyframe's map with C/N > conf_threshold (slam/dense_map.hpp).
+  DenseMap dense_map(float conf_threshold) const {
+    DenseMap m;
+    for_each_held([&](int k, Keyframe& kf, const lie::Sim3d& T_WC) {
+      std::lock_guard<std::mutex> lk(kf.map_mutex);
+      kf.sync_host();
+      append_keyframe_points(m, k, kf.map, kf.conf_avg, kf.rgb, T_WC, conf_threshold);
+    });
+    return m;
+  }
+
+  /// Sets keyframe k's colour (H·W·3 values in [0, 1]) for the map export.
+  void set_colour(int k, std::vector<float> rgb, int width, int height) const {
+    RAYSLAM_CHECK(k >= 0 && k < size(), "set_keyframe_colour: keyframe " << k << " out of range");
+    const std::shared_ptr<Keyframe> kf = keyframe(k);
+    RAYSLAM_CHECK(kf, "set_keyframe_colour: keyframe " << k << " was culled (max_keyframes)");
+    RAYSLAM_CHECK(rgb.size() == 3 * std::size_t(width) * std::size_t(height),
+                  "set_keyframe_colour: " << rgb.size() << " values for " << width << "x" << height << "x3");
+    std::lock_guard<std::mutex> lk(kf->map_mutex);
+    kf->rgb = std::move(rgb);
   }
 
   /// f(views, edges, T_WC) over every keyframe (host maps synced) and every active edge, under the lock.

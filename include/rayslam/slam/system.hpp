@@ -61,7 +61,7 @@ class System {
 
  public:
   System(Predictor& predictor, SystemConfig cfg = {}, Model model = {}, Policy policy = {}, Loss loss = {})
-      : cfg_(checked(std::move(cfg))), model_(model), policy_(policy), loss_(loss),
+      : cfg_(checked_config(std::move(cfg))), model_(model), policy_(policy), loss_(loss),
         pred_(predictor, cfg_.width, cfg_.height, timings_), fe_(front_end_for<Policy>::make(policy_)),
         g_(cfg_.retrieval), reloc_edges_(policy_, cfg_), backend_(pred_, g_, timings_, cfg_, model_, policy_, loss_) {}
   System(const System&) = delete;
@@ -113,7 +113,6 @@ class System {
     return r;
   }
 
-
  public:
   /// Asynchronous mode: blocks until the backend has processed every queued keyframe. Synchronous: no-op.
   void wait_backend() { backend_.wait_idle(); }
@@ -132,26 +131,11 @@ class System {
 
   /// Keyframe canonical pointmaps in the world frame, pixels with C/N > conf_threshold (default: the config's).
   DenseMap dense_map(float conf_threshold = -1.f) const {
-    if (conf_threshold < 0) conf_threshold = cfg_.map_conf_threshold;
-    DenseMap m;
-    g_.for_each_held([&](int k, Keyframe& kf, const lie::Sim3d& T_WC) {
-      std::lock_guard<std::mutex> lk(kf.map_mutex);
-      kf.sync_host();
-      append_keyframe_points(m, k, kf.map, kf.conf_avg, kf.rgb, T_WC, conf_threshold);
-    });
-    return m;
+    return g_.dense_map(conf_threshold < 0 ? cfg_.map_conf_threshold : conf_threshold);
   }
 
   /// Colour for keyframe k's map export: H·W·3 values in [0, 1] (e.g. the keyframe's image).
-  void set_keyframe_colour(int k, std::vector<float> rgb) {
-    RAYSLAM_CHECK(k >= 0 && k < g_.size(), "set_keyframe_colour: keyframe " << k << " out of range");
-    const std::shared_ptr<Keyframe> kf = g_.keyframe(k);
-    RAYSLAM_CHECK(kf, "set_keyframe_colour: keyframe " << k << " was culled (max_keyframes)");
-    RAYSLAM_CHECK(rgb.size() == 3 * std::size_t(cfg_.width) * std::size_t(cfg_.height),
-                  "set_keyframe_colour: " << rgb.size() << " values for " << cfg_.width << "x" << cfg_.height << "x3");
-    std::lock_guard<std::mutex> lk(kf->map_mutex);
-    kf->rgb = std::move(rgb);
-  }
+  void set_keyframe_colour(int k, std::vector<float> rgb) { g_.set_colour(k, std::move(rgb), cfg_.width, cfg_.height); }
 
   /// Marginal covariances of keyframe poses (7×7, [τ, ω, σ], left perturbation of T_WC) from the backend's H at the
   /// current poses; pinned keyframes get zero.
@@ -172,22 +156,6 @@ class System {
   using Pair = typename TimedPredictor<Predictor>::Pair;
   using Image = typename TimedPredictor<Predictor>::Image;
 
-  static SystemConfig checked(SystemConfig cfg) {
-    check_image_size(cfg.width, cfg.height, "System");
-    RAYSLAM_CHECK(cfg.retrieval_k >= 0 && cfg.feature_stride >= 0 && cfg.max_features >= 0,
-                  "System: retrieval_k, feature_stride and max_features must be non-negative");
-    if (cfg.feature_stride == 0) cfg.feature_stride = std::max(1, cfg.width / 32);
-    RAYSLAM_CHECK(cfg.max_keyframes >= 0, "System: max_keyframes " << cfg.max_keyframes << " is negative");
-    if (cfg.max_keyframes > 0) {
-      RAYSLAM_CHECK(cfg.backend.window > 0, "System: max_keyframes needs the windowed backend (backend.window > 0): "
-                                            "the full backend would optimise culled keyframes");
-      const int least = cfg.backend.window + int(cfg.backend.pinned.size()) + 2;
-      RAYSLAM_CHECK(cfg.max_keyframes >= least, "System: max_keyframes " << cfg.max_keyframes << " is below window + "
-                                                                         "pinned + 2 = " << least);
-    }
-    return cfg;
-  }
-
   retrieval::FeatureSet features_of(int frame, const ImagePrediction& p) const {
     return cfg_.features ? cfg_.features(frame, p) : descriptor_features(p, cfg_.feature_stride, cfg_.max_features);
   }
@@ -202,13 +170,6 @@ class System {
     else track::fuse(policy_, cfg_.fusion, k->map, p.points(), p.conf());
     k->refresh_conf();
     return k;
-  }
-
-  /// keyframe's C/N for a front end that may adopt its lent device map: no sync_host() (syncing would copy it back
-  /// only to upload it again); the conf is read only when the map is uploaded, when the host copy is current.
-  static std::vector<float> conf_of(const Keyframe& kf) {
-    std::lock_guard<std::mutex> lk(kf.map_mutex);
-    return kf.conf_avg;
   }
 
   /// Runs a backend task; a synchronous run is not the front end's time.
@@ -244,7 +205,7 @@ class System {
       Keyframe& ckf = *held;
       const lie::Sim3d T0 = g_.pose(c.id).inverse() * T_WF;
       const Pair p = pred_.pair(frame, ckf.frame, &front);
-      const track::TrackResult tr = fe_.track(cfg_, model_, loss_, p.ii, p.ji, ckf, conf_of(ckf), T0, false);
+      const track::TrackResult tr = fe_.track(cfg_, model_, loss_, p.ii, p.ji, ckf, keyframe_conf(ckf), T0, false);
       // A good track: converged (a reuse that ran out of iterations would fuse a wrong pose into an old keyframe's
       // map for good) and covering the view; and a keyframe still held and not read in place by a running
       // optimisation (asynchronous backend).
@@ -355,7 +316,7 @@ class System {
       // Tracking: every candidate when it decides, else the first accepted one for the pose (reloc_track_pose).
       if (by_tracking || (edge_ok && accepted.empty() && cfg_.reloc_track_pose)) {
         const lie::Sim3d T0 = cfg_.reloc_last_keyframe && a.keyframe == lost_from_ ? T_kf_last_ : lie::Sim3d();
-        a.tracking = fe_.track(cfg_, model_, loss_, p2.ii, p2.ji, ckf, conf_of(ckf), T0, false);
+        a.tracking = fe_.track(cfg_, model_, loss_, p2.ii, p2.ji, ckf, keyframe_conf(ckf), T0, false);
         a.tracked = true;
       }
       const bool track_ok = !by_tracking || (a.tracking.status == Status::ok &&

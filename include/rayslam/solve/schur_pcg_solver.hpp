@@ -9,9 +9,9 @@
 #include <cmath>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/solve/schur_system.hpp"
 
 namespace rayslam {
@@ -44,9 +44,7 @@ class SchurPcgSolver {
             s.W(k).lazyProduct(V_inv_[std::size_t(q)]).lazyProduct(s.W(k).transpose());
     M_inv_.resize(D.size());
     for (std::size_t a = 0; a < D.size(); ++a) {
-      const Eigen::LLT<CameraBlock> llt(D[a]);
-      if (llt.info() != Eigen::Success) return false;
-      M_inv_[a] = llt.solve(CameraBlock::Identity());
+      if (!spd_inverse(D[a], M_inv_[a])) return false;  // (core/cholesky.hpp: nvcc-safe)
     }
     return true;
   }

@@ -13,10 +13,12 @@
 #include <utility>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "rayslam/core/cholesky.hpp"
 #include "rayslam/core/error.hpp"
+#include "rayslam/core/hd.hpp"
+#include "rayslam/core/scalar.hpp"
 
 namespace rayslam {
 namespace solve {
@@ -201,6 +203,14 @@ class SchurSystem {
   }
 
   const Eigen::VectorXd& g() const { return g_; }
+  /// Writable storage for assemblers that sum every block themselves (ba/bundle_evaluator.hpp's parallel and
+  /// device paths): U (free cameras), V (free points) and W (cross_begin/cross_end order) as contiguous blocks,
+  /// g as the stacked δ.
+  CameraBlock* U_blocks() { return U_.data(); }
+  PointBlock* V_blocks() { return V_.data(); }
+  CrossBlock* W_blocks() { return W_.data(); }
+  int num_cross() const { return int(W_.size()); }
+  double* g_data() { return g_.data(); }
   // Block access for the Schur solver (free columns).
   const CameraBlock& U(int a) const { return U_[std::size_t(a)]; }
   int num_camera_pairs() const { return int(UU_.size()); }
@@ -240,15 +250,17 @@ class SchurSystem {
 /// The Schur complement's point-side steps, shared by the direct and the iterative solvers:
 /// V_p⁻¹ per free point (false when a block is not positive definite: an unobservable point), the reduced right-hand
 /// side b_c − W·V⁻¹·b_p, and the back-substitution δp = V⁻¹·(b_p − Wᵀ·δc) into x (whose camera part is set).
+/// V⁻¹ of one point block; false when V is not positive definite (core/cholesky.hpp: device-callable, where Eigen's
+/// LDLT does not even compile in translation units built by nvcc).
+RAYSLAM_HD inline bool point_inverse(const Eigen::Matrix3d& V, Eigen::Matrix3d& V_inv) {
+  return spd_inverse(V, V_inv) && sm::all_finite(V_inv);
+}
+
 template <int Dc>
 bool invert_point_blocks(const SchurSystem<Dc>& s, std::vector<Eigen::Matrix3d>& V_inv) {
   V_inv.resize(std::size_t(s.free_points()));
-  for (int q = 0; q < s.free_points(); ++q) {
-    const Eigen::LDLT<Eigen::Matrix3d> ldlt(s.V(q));
-    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || !(ldlt.vectorD().array() > 0).all()) return false;
-    V_inv[std::size_t(q)] = ldlt.solve(Eigen::Matrix3d::Identity());
-    if (!V_inv[std::size_t(q)].allFinite()) return false;
-  }
+  for (int q = 0; q < s.free_points(); ++q)
+    if (!point_inverse(s.V(q), V_inv[std::size_t(q)])) return false;
   return true;
 }
 

@@ -1,0 +1,137 @@
+// Bundle adjustment on exec::Cuda (cuda/bundle.cuh) against exec::seq: the cost, the Schur system and the reduced
+// camera system on random
+// problems (rigs, BAL intrinsics, robust losses, repeated observations, pinned variables; 1000 seeded trials each),
+// whole BAL solves on a synthetic ring, and +inf for invalid points. Exit code 77 without a CUDA device.
+#define DOCTEST_CONFIG_IMPLEMENT
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+
+#include "rayslam/ba/bal_bundle.hpp"
+#include "rayslam/camera/pinhole.hpp"
+#include "rayslam/cuda.cuh"
+#include "rayslam/synth/bal_scene.hpp"
+#include "support/property.hpp"
+#include "support/random_bundle.hpp"
+
+using namespace rayslam;
+using rayslam_test::check_property;
+using rayslam_test::Trial;
+
+namespace {
+
+cuda::Context& context() {
+  static cuda::Context ctx;
+  return ctx;
+}
+
+/// The larger of the cost's and the system's relative differences, cuda against seq, on one random problem.
+template <class Cam, class Loss, int K>
+double cuda_seq_difference(std::mt19937_64& rng, const Cam& cam, const Loss& loss, const ba::IntrinsicsMap<Cam, K>& A,
+                           bool rig) {
+  const auto b = rayslam_test::random_bundle(rng, cam, rig, K > 0);
+  ba::BundleProblem<Cam, Loss, K> seq(b.poses, b.obs, b.fixed_cameras, b.fixed_points, loss, A, b.T_CB);
+  ba::BundleProblem<Cam, Loss, K, exec::Cuda> gpu(b.poses, b.obs, b.fixed_cameras, b.fixed_points, loss, A, b.T_CB,
+                                                  exec::Cuda(context()));
+  solve::SchurSystem<6 + K> s1, s2;
+  seq.structure(s1);
+  gpu.structure(s2);
+  const double F1 = seq.linearize(b.x, s1), F2 = gpu.linearize(b.x, s2), C2 = gpu.cost(b.x);
+  const double cost = std::max(std::abs(F1 - F2), std::abs(F1 - C2)) / std::max(1.0, std::abs(F1));
+  double e = std::max(cost, rayslam_test::system_difference(s1, s2));
+  // The reduced camera system formed on the device (from the host's system, so that only S's forming is compared).
+  s1.damp(1e-4);
+  solve::SchurSolver<6 + K> l1;
+  solve::SchurSolver<6 + K, exec::Cuda> l2(solve::default_linear_solver(), exec::Cuda(context()));
+  l1.analyze(s1), l2.analyze(s1);
+  const bool ok1 = l1.factorize(s1), ok2 = l2.factorize(s1);
+  if (ok1 != ok2) return 1;
+  if (ok1 && l1.reduced().H().nonZeros() > 0) {
+    const Eigen::SparseMatrix<double> D = l1.reduced().H() - l2.reduced().H();
+    double diff = 0, scale = 0;
+    for (int k = 0; k < D.nonZeros(); ++k) diff = std::max(diff, std::abs(D.valuePtr()[k]));
+    for (int k = 0; k < l1.reduced().H().nonZeros(); ++k) scale = std::max(scale, std::abs(l1.reduced().H().valuePtr()[k]));
+    // S = U − W·V⁻¹·Wᵀ cancels: its entries sit far below U's, so its tolerance is relative to S's largest entry
+    // with room for that cancellation (measured up to 2.9e-12 on an H100).
+    e = std::max(e, 1e-2 * diff / scale);
+  }
+  return e;
+}
+
+}  // namespace
+
+TEST_CASE("Bundle adjustment on the GPU: cost, Schur system and reduced camera system equal seq's") {
+  robust::Huber<double> huber;
+  huber.k = 3.0;
+  robust::Cauchy<double> cauchy;
+  cauchy.k = 2.0;
+  const auto pinhole = camera::Pinhole<double>::make(500, 480, 320, 240, 640, 480);
+  check_property("ba cuda = seq, pinhole", 1000, [&](std::mt19937_64& rng, int trial) {
+    const bool rig = trial % 3 == 0;
+    const double e = trial % 2 ? cuda_seq_difference<camera::Pinhole<double>, robust::Huber<double>, 0>(
+                                     rng, pinhole, huber, {}, rig)
+                               : cuda_seq_difference<camera::Pinhole<double>, robust::Cauchy<double>, 0>(
+                                     rng, pinhole, cauchy, {}, rig);
+    return Trial{e, 1e-12, rig ? "rig" : "one sensor"};
+  });
+  check_property("ba cuda = seq, BAL intrinsics", 1000, [&](std::mt19937_64& rng, int) {
+    ba::BalCameraModel rt;
+    typename ba::BalCameraModel::Params p;
+    p << 500, 500, 0, 0, -0.05, 0.01, 0, 0, 0;
+    rt.set_params(p);
+    const double e = cuda_seq_difference<ba::BalCameraModel, robust::Huber<double>, 3>(rng, rt, huber,
+                                                                                      ba::bal_intrinsics(), false);
+    return Trial{e, 1e-12, "BAL camera, K = 3"};
+  });
+}
+
+TEST_CASE("Bundle adjustment on the GPU: a BAL ring solves to seq's cost, and invalid points cost +inf") {
+  synth::BalSceneParams prm;
+  prm.cameras = 40;
+  prm.points = 1500;
+  prm.outlier_fraction = 0.02;
+  prm.seed = 11;
+  const io::BalProblem bp = synth::make_bal_scene(prm).start;
+  robust::Huber<double> huber;
+  huber.k = 2.0;
+  // Eight LM iterations: the free gauge (every camera free, as in BAL) makes the tail of a long run wander along
+  // near-flat directions, where rounding differences of 1e-16 grow; eight steps stay on one path.
+  ba::BalSolveOptions opt;
+  opt.solver.max_iterations = 8;
+  const ba::BalSolution a = ba::solve_bal(bp, opt, huber);
+  const ba::BalSolution b = ba::solve_bal(bp, opt, huber, exec::Cuda(context()));
+  std::printf("ring40: seq %d iterations, cost %.12g in %.3f s; cuda %d iterations, cost %.12g in %.3f s\n",
+              a.summary.iterations, a.summary.final_cost, a.time_s, b.summary.iterations, b.summary.final_cost,
+              b.time_s);
+  CHECK(a.summary.status == b.summary.status);
+  CHECK(a.summary.iterations == b.summary.iterations);
+  CHECK(std::abs(a.summary.final_cost - b.summary.final_cost) <= 1e-9 * a.summary.final_cost);
+  CHECK(std::abs(a.summary.initial_cost - b.summary.initial_cost) <= 1e-12 * a.summary.initial_cost);
+
+  const auto cam = camera::Pinhole<double>::make(500, 480, 320, 240, 640, 480);
+  std::mt19937_64 rng(5);
+  const auto r = rayslam_test::random_bundle(rng, cam, false, false);
+  ba::BundleProblem<camera::Pinhole<double>, robust::NoLoss<double>, 0, exec::Cuda> gpu(
+      r.poses, r.obs, r.fixed_cameras, r.fixed_points, {}, {}, {}, exec::Cuda(context()));
+  auto bad = r.x;
+  const ba::Observation& o = r.obs.front();
+  bad.X[std::size_t(o.point)] = r.x.T_CW[std::size_t(o.camera)].inverse().act(Eigen::Vector3d(0, 0, -2));
+  CHECK(gpu.cost(bad) == std::numeric_limits<double>::infinity());
+  solve::SchurSystem<6> sys;
+  gpu.structure(sys);
+  CHECK(gpu.linearize(bad, sys) == std::numeric_limits<double>::infinity());
+  CHECK(std::isfinite(gpu.linearize(r.x, sys)));  // the same problem recovers on a valid state
+}
+
+int main(int argc, char** argv) {
+  if (!cuda::device_available()) {
+    std::printf("SKIPPED: no CUDA device\n");
+    return 77;
+  }
+  std::printf("device: %s\n", context().name().c_str());
+  doctest::Context ctx(argc, argv);
+  return ctx.run();
+}
