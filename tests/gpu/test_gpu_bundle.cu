@@ -28,7 +28,7 @@ cuda::Context& context() {
   return ctx;
 }
 
-/// The larger of the cost's and the system's relative differences, cuda against seq, on one random problem.
+/// cuda against seq on one random problem: the largest difference over its bound (≤ 1 passes).
 template <class Cam, class Loss, int K>
 double cuda_seq_difference(std::mt19937_64& rng, const Cam& cam, const Loss& loss, const ba::IntrinsicsMap<Cam, K>& A,
                            bool rig) {
@@ -40,23 +40,26 @@ double cuda_seq_difference(std::mt19937_64& rng, const Cam& cam, const Loss& los
   seq.structure(s1);
   gpu.structure(s2);
   const double F1 = seq.linearize(b.x, s1), F2 = gpu.linearize(b.x, s2), C2 = gpu.cost(b.x);
+  // Each difference over its bound, so the property's tolerance is 1: the cost and U, V, W, g within 1e-12 of
+  // seq; S within 1e-10 of the largest entry of U or S (S = U − W·V⁻¹·Wᵀ cancels: its rounding scales with U's
+  // entries and V's conditioning, not with S's own; 8.4e-12 of S's largest entry seen on an H100).
   const double cost = std::max(std::abs(F1 - F2), std::abs(F1 - C2)) / std::max(1.0, std::abs(F1));
-  double e = std::max(cost, rayslam_test::system_difference(s1, s2));
+  double e = std::max(cost, rayslam_test::system_difference(s1, s2)) / 1e-12;
   // The reduced camera system formed on the device (from the host's system, so that only S's forming is compared).
   s1.damp(1e-4);
   solve::SchurSolver<6 + K> l1;
   solve::SchurSolver<6 + K, exec::Cuda> l2(solve::default_linear_solver(), exec::Cuda(context()));
   l1.analyze(s1), l2.analyze(s1);
   const bool ok1 = l1.factorize(s1), ok2 = l2.factorize(s1);
-  if (ok1 != ok2) return 1;
+  if (ok1 != ok2) return 1e9;
   if (ok1 && l1.reduced().H().nonZeros() > 0) {
-    const Eigen::SparseMatrix<double> D = l1.reduced().H() - l2.reduced().H();
+    const Eigen::SparseMatrix<double>& S1 = l1.reduced().H();
+    const Eigen::SparseMatrix<double> D = S1 - l2.reduced().H();
     double diff = 0, scale = 0;
     for (int k = 0; k < D.nonZeros(); ++k) diff = std::max(diff, std::abs(D.valuePtr()[k]));
-    for (int k = 0; k < l1.reduced().H().nonZeros(); ++k) scale = std::max(scale, std::abs(l1.reduced().H().valuePtr()[k]));
-    // S = U − W·V⁻¹·Wᵀ cancels: its entries sit far below U's, so its tolerance is relative to S's largest entry
-    // with room for that cancellation (measured up to 2.9e-12 on an H100).
-    e = std::max(e, 1e-2 * diff / scale);
+    for (int k = 0; k < S1.nonZeros(); ++k) scale = std::max(scale, std::abs(S1.valuePtr()[k]));
+    for (int a = 0; a < s1.free_cameras(); ++a) scale = std::max(scale, s1.U(a).cwiseAbs().maxCoeff());
+    e = std::max(e, diff / scale / 1e-10);
   }
   return e;
 }
@@ -75,7 +78,7 @@ TEST_CASE("Bundle adjustment on the GPU: cost, Schur system and reduced camera s
                                      rng, pinhole, huber, {}, rig)
                                : cuda_seq_difference<camera::Pinhole<double>, robust::Cauchy<double>, 0>(
                                      rng, pinhole, cauchy, {}, rig);
-    return Trial{e, 1e-12, rig ? "rig" : "one sensor"};
+    return Trial{e, 1.0, rig ? "rig" : "one sensor"};
   });
   check_property("ba cuda = seq, BAL intrinsics", 1000, [&](std::mt19937_64& rng, int) {
     ba::BalCameraModel rt;
@@ -84,7 +87,7 @@ TEST_CASE("Bundle adjustment on the GPU: cost, Schur system and reduced camera s
     rt.set_params(p);
     const double e = cuda_seq_difference<ba::BalCameraModel, robust::Huber<double>, 3>(rng, rt, huber,
                                                                                       ba::bal_intrinsics(), false);
-    return Trial{e, 1e-12, "BAL camera, K = 3"};
+    return Trial{e, 1.0, "BAL camera, K = 3"};
   });
 }
 
