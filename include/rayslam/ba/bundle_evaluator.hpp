@@ -81,24 +81,11 @@ struct AssemblyLists {
       cross[k] = s.cross_id(obs[k].camera, obs[k].point);
     }
     AssemblyLists l;
-    group(cam, s.free_cameras(), l.camera_begin, l.camera_obs);
-    group(pt, s.free_points(), l.point_begin, l.point_obs);
-    group(cross, s.num_cross(), l.cross_begin, l.cross_obs);
+    solve::group_by_block(cam, s.free_cameras(), l.camera_begin, l.camera_obs);
+    solve::group_by_block(pt, s.free_points(), l.point_begin, l.point_obs);
+    solve::group_by_block(cross, s.num_cross(), l.cross_begin, l.cross_obs);
     l.observation_cross = std::move(cross);
     return l;
-  }
-
- private:
-  // Counting sort of the observations by their block (−1: pinned, left out), keeping observation order.
-  static void group(const std::vector<int>& block_of, int blocks, std::vector<int>& begin, std::vector<int>& out) {
-    begin.assign(std::size_t(blocks) + 1, 0);
-    for (int b : block_of)
-      if (b >= 0) ++begin[std::size_t(b) + 1];
-    for (int b = 0; b < blocks; ++b) begin[std::size_t(b) + 1] += begin[std::size_t(b)];
-    out.resize(std::size_t(begin[std::size_t(blocks)]));
-    std::vector<int> next(begin.begin(), begin.end() - 1);
-    for (std::size_t k = 0; k < block_of.size(); ++k)
-      if (block_of[k] >= 0) out[std::size_t(next[std::size_t(block_of[k])]++)] = int(k);
   }
 };
 

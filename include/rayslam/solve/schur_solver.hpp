@@ -181,13 +181,7 @@ class SchurSolver {
           t.term_second.push_back(k2);
         }
       }
-    t.block_begin.assign(std::size_t(nb) + 1, 0);
-    for (int b : t.term_block) ++t.block_begin[std::size_t(b) + 1];
-    for (int b = 0; b < nb; ++b) t.block_begin[std::size_t(b) + 1] += t.block_begin[std::size_t(b)];
-    t.block_terms.resize(t.term_block.size());
-    std::vector<int> next(t.block_begin.begin(), t.block_begin.end() - 1);
-    for (std::size_t n = 0; n < t.term_block.size(); ++n)
-      t.block_terms[std::size_t(next[std::size_t(t.term_block[n])]++)] = int(n);
+    group_by_block(t.term_block, nb, t.block_begin, t.block_terms);
     t.block_camera.assign(std::size_t(nb), -1);
     t.block_pair.assign(std::size_t(nb), -1);
     for (int a = 0; a < fc_; ++a) t.block_camera[std::size_t(S_.block_id(a, a))] = a;

@@ -250,6 +250,20 @@ class SchurSystem {
 /// The Schur complement's point-side steps, shared by the direct and the iterative solvers:
 /// V_p⁻¹ per free point (false when a block is not positive definite: an unobservable point), the reduced right-hand
 /// side b_c − W·V⁻¹·b_p, and the back-substitution δp = V⁻¹·(b_p − Wᵀ·δc) into x (whose camera part is set).
+/// Groups items by the block each belongs to (block_of[k], −1: none, left out), keeping item order within a block:
+/// block b's items are out[begin[b] … begin[b + 1]) (a counting sort; compressed rows).
+inline void group_by_block(const std::vector<int>& block_of, int blocks, std::vector<int>& begin,
+                           std::vector<int>& out) {
+  begin.assign(std::size_t(blocks) + 1, 0);
+  for (int b : block_of)
+    if (b >= 0) ++begin[std::size_t(b) + 1];
+  for (int b = 0; b < blocks; ++b) begin[std::size_t(b) + 1] += begin[std::size_t(b)];
+  out.resize(std::size_t(begin[std::size_t(blocks)]));
+  std::vector<int> next(begin.begin(), begin.end() - 1);
+  for (std::size_t k = 0; k < block_of.size(); ++k)
+    if (block_of[k] >= 0) out[std::size_t(next[std::size_t(block_of[k])]++)] = int(k);
+}
+
 /// V⁻¹ of one point block; false when V is not positive definite (core/cholesky.hpp: device-callable, where Eigen's
 /// LDLT does not even compile in translation units built by nvcc).
 RAYSLAM_HD inline bool point_inverse(const Eigen::Matrix3d& V, Eigen::Matrix3d& V_inv) {
