@@ -1,12 +1,16 @@
 // Bundle adjustment on exec::Cuda beside exec::par (every hardware thread) and exec::seq, in the same run, on a
 // synthetic BAL ring of 1000 cameras (synth/bal_scene.hpp: 80 000 points on tracks along the ring, 2 % outliers,
 // Huber): one linearisation of the Schur system (the per-observation work the policies share), and a whole
-// Levenberg–Marquardt solve of 5 iterations (structure, analysis, the reduced camera system on the host's CHOLMOD).
+// Levenberg–Marquardt solve of 5 iterations (structure, analysis, the reduced camera system factorised by the host's
+// CHOLMOD, or on the device by cuda/dense_cholesky.cuh); and the device's dense Cholesky alone at the ring's order
+// (9 000) and below.
 //   build/bin/bench_gpu_ba --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
 #include <map>
+#include <random>
+#include <vector>
 
 #include "all_cores.hpp"
 #include "rayslam/ba/bal_bundle.hpp"
@@ -59,10 +63,12 @@ void linearize(benchmark::State& st, const Policy& policy) {
 }
 
 template <class Policy>
-void solve(benchmark::State& st, const Policy& policy) {
+void solve(benchmark::State& st, const Policy& policy,
+           solve::LinearSolverKind kind = solve::default_linear_solver()) {
   const io::BalProblem& bp = ring(int(st.range(0)));
   ba::BalSolveOptions opt;
   opt.solver.max_iterations = 5;
+  opt.linear = kind;
   ba::BalSolution r;
   for (auto _ : st) r = ba::solve_bal(bp, opt, huber(), policy);
   st.counters["final_cost"] = r.summary.final_cost;
@@ -72,6 +78,7 @@ void solve(benchmark::State& st, const Policy& policy) {
   for (const auto& it : r.summary.log) lin += it.linearize_s, sol += it.solve_s;
   st.counters["linearize_ms"] = 1e3 * lin;
   st.counters["linear_solve_ms"] = 1e3 * sol;
+  st.counters["rest_ms"] = 1e3 * (r.time_s - lin - sol);  // structure, analysis, the first linearisation, rejected steps' costs
 }
 
 void BM_ba_linearize_seq(benchmark::State& st) { linearize(st, exec::seq); }
@@ -79,6 +86,36 @@ void BM_ba_linearize_par(benchmark::State& st) { linearize(st, exec::Par(rayslam
 void BM_ba_linearize_gpu(benchmark::State& st) { linearize(st, exec::Cuda(context())); }
 void BM_ba_solve_par(benchmark::State& st) { solve(st, exec::Par(rayslam_bench::all_cores())); }
 void BM_ba_solve_gpu(benchmark::State& st) { solve(st, exec::Cuda(context())); }
+void BM_ba_solve_gpu_dense(benchmark::State& st) {
+  solve(st, exec::Cuda(context()), solve::LinearSolverKind::dense);
+}
+
+/// The device's dense Cholesky of an SPD matrix of order n (diagonally dominant, so SPD by Gershgorin): the matrix
+/// copied in on the device, factorised; GFLOP/s counts n³/3.
+void BM_dense_cholesky_gpu(benchmark::State& st) {
+  const int n = int(st.range(0));
+  std::vector<double> A(std::size_t(n) * std::size_t(n));
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int c = 0; c < n; ++c)
+    for (int r = c; r < n; ++r) A[std::size_t(c) * n + r] = A[std::size_t(r) * n + c] = r == c ? n : u(rng);
+  cuda::DeviceBuffer<double> pristine;
+  cuda::DenseCholesky chol;
+  cuda::Context& ctx = context();
+  const cudaStream_t s = ctx.stream();
+  pristine.upload(A, s);
+  for (auto _ : st) {
+    chol.reset(n, s);
+    RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(chol.data(), chol.ld() * sizeof(double), pristine.data(),
+                                         std::size_t(n) * sizeof(double), std::size_t(n) * sizeof(double),
+                                         std::size_t(n), cudaMemcpyDeviceToDevice, s));
+    chol.factorize(s);
+    ctx.synchronize();
+  }
+  if (chol.failed()) st.SkipWithError("the factorisation failed");
+  st.counters["GFLOP/s"] = benchmark::Counter(double(n) * n * n / 3 * 1e-9 * double(st.iterations()),
+                                              benchmark::Counter::kIsRate);
+}
 
 }  // namespace
 
@@ -87,6 +124,8 @@ BENCHMARK(BM_ba_linearize_par)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRea
 BENCHMARK(BM_ba_linearize_gpu)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_ba_solve_par)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(BM_ba_solve_gpu)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_ba_solve_gpu_dense)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_dense_cholesky_gpu)->Arg(1000)->Arg(4000)->Arg(9000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   if (!cuda::device_available()) {

@@ -16,6 +16,7 @@ rayslam_add_gpu_test(test_gpu_foundation_smoke test_gpu_foundation_smoke.cu)
 rayslam_add_gpu_test(test_gpu_parity test_gpu_parity.cu doctest::doctest)
 # Bundle adjustment on exec::Cuda against exec::seq.
 rayslam_add_gpu_test(test_gpu_bundle test_gpu_bundle.cu doctest::doctest)
+target_sources(test_gpu_bundle PRIVATE support/dense_reference.cpp)  # Eigen's dense solvers, host-compiled
 # slam::System on exec::Cuda against exec::seq.
 rayslam_add_gpu_test(test_gpu_system test_gpu_system.cu doctest::doctest)
 # The compiled policy (rayslam::cuda_host) from a translation unit the host compiler builds.

@@ -1,8 +1,7 @@
 // exec::Cuda against exec::seq on synthetic pairs: matching (float and half descriptors, batched), tracking (both
 // residual models, with and without the graduated robust scale), fusion (every per-pixel mode), the backend's
 // per-edge blocks and a whole optimisation; CUDA failures as rayslam::Error. Exit code 77 without a CUDA device.
-#define DOCTEST_CONFIG_IMPLEMENT
-#include <doctest/doctest.h>
+#include "gpu_test_main.hpp"  // doctest with the GPU tests' main
 
 #include <cmath>
 #include <cstdio>
@@ -23,10 +22,7 @@ namespace {
 
 constexpr int W = 256, H = 192;
 
-cuda::Context& context() {
-  static cuda::Context ctx;
-  return ctx;
-}
+cuda::Context& context() { return rayslam_test::gpu_context(); }
 
 using rayslam_test::pair_with_motion;
 
@@ -453,12 +449,4 @@ TEST_CASE("cuda backend keeps keyframes and edges with uids on the device betwee
   CHECK(ctx.resident().size() == 2 * 2 + 2 * 4);
 }
 
-int main(int argc, char** argv) {
-  if (!cuda::device_available()) {
-    std::printf("SKIPPED: no CUDA device\n");
-    return 77;
-  }
-  std::printf("device: %s\n", context().name().c_str());
-  doctest::Context ctx(argc, argv);
-  return ctx.run();
-}
+int main(int argc, char** argv) { return rayslam_test::run_gpu_doctest(argc, argv); }

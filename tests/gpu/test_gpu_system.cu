@@ -1,7 +1,6 @@
 // slam::System on exec::Cuda against exec::seq (the cases: system_parity.hpp), and the resident front end that
 // System runs on exec::Cuda against the host path step by step. Exit code 77 without a CUDA device.
-#define DOCTEST_CONFIG_IMPLEMENT
-#include <doctest/doctest.h>
+#include "gpu_test_main.hpp"  // doctest with the GPU tests' main
 
 #include <cmath>
 #include <cstdio>
@@ -294,11 +293,4 @@ TEST_CASE("check_prediction names a device prediction's first bad pixel as Image
   }
 }
 
-int main(int argc, char** argv) {
-  if (!cuda::device_available()) {
-    std::printf("SKIPPED: no CUDA device\n");
-    return 77;
-  }
-  doctest::Context ctx(argc, argv);
-  return ctx.run();
-}
+int main(int argc, char** argv) { return rayslam_test::run_gpu_doctest(argc, argv); }

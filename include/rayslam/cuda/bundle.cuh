@@ -5,7 +5,7 @@
 /// thread per scalar of U, V, W and g sums its block's observations in observation order (AssemblyLists), so every
 /// sum is added in seq's order and only the summed system crosses PCIe. The cost's terms come back per observation
 /// and are added on the host in seq's order. SchurSolver<Dc, exec::Cuda> forms the reduced camera system on the
-/// device (SchurFormer below: the system uploaded, V⁻¹, W·V⁻¹ and S's blocks there) and factorises it on the host.
+/// device (cuda/schur_former.cuh) and factorises it on the host, or on the device with LinearSolverKind::dense.
 #include <cstdint>
 #include <type_traits>
 #include <vector>
@@ -15,6 +15,7 @@
 #include "rayslam/ba/bundle_evaluator.hpp"
 #include "rayslam/ba/observation_blocks.hpp"
 #include "rayslam/cuda/runtime.cuh"
+#include "rayslam/cuda/schur_former.cuh"
 #include "rayslam/solve/schur_solver.hpp"
 #include "rayslam/solve/schur_system.hpp"
 
@@ -77,51 +78,6 @@ __global__ void bundle_sum(const Record* records, const int* begin, const int* l
   if (id >= (long long)blocks * part.n) return;
   const int b = int(id / part.n), e = int(id % part.n);
   part.out(b, e) = sum_listed(records, list, begin[b], begin[b + 1], e, part);
-}
-
-/// V_q⁻¹ per free point (point_inverse, the host's function); *bad = 1 when one is not positive definite.
-template <int Unused = 0>  // (a template: defined in every translation unit that includes it)
-__global__ void schur_point_inverse(const Eigen::Matrix3d* V, int points, Eigen::Matrix3d* V_inv, int* bad) {
-  const int q = blockIdx.x * blockDim.x + threadIdx.x;
-  if (q < points && !solve::point_inverse(V[q], V_inv[q])) atomicExch(bad, 1);
-}
-
-/// Y_k = W_k·V_q⁻¹ per cross block k of point q, one thread per entry (i, m); each entry summed over l in order.
-template <int Dc>
-__global__ void schur_y(const Eigen::Matrix<double, Dc, 3>* W, const Eigen::Matrix3d* V_inv, const int* cross_point,
-                        int cross, Eigen::Matrix<double, Dc, 3>* Y) {
-  const long long id = blockIdx.x * (long long)blockDim.x + threadIdx.x;
-  if (id >= (long long)cross * Dc * 3) return;
-  const int k = int(id / (Dc * 3)), e = int(id % (Dc * 3)), i = e % Dc, m = e / Dc;
-  const Eigen::Matrix3d& Vi = V_inv[cross_point[k]];
-  double acc = 0;
-  for (int l = 0; l < 3; ++l) acc += W[k](i, l) * Vi(l, m);
-  Y[k](i, m) = acc;
-}
-
-/// Block b of S, entry (i, j): U_a (diagonal blocks) + UU_k (camera pairs) − Σ_terms Y_first·W_secondᵀ, the terms in
-/// seq's order.
-template <int Dc>
-__global__ void schur_blocks(const Eigen::Matrix<double, Dc, Dc>* U, const Eigen::Matrix<double, Dc, Dc>* UU,
-                             const Eigen::Matrix<double, Dc, 3>* W, const Eigen::Matrix<double, Dc, 3>* Y,
-                             const int* block_begin, const int* block_terms, const int* block_camera,
-                             const int* block_pair, const int* term_first, const int* term_second, int blocks,
-                             Eigen::Matrix<double, Dc, Dc>* S) {
-  const long long id = blockIdx.x * (long long)blockDim.x + threadIdx.x;
-  if (id >= (long long)blocks * Dc * Dc) return;
-  const int b = int(id / (Dc * Dc)), e = int(id % (Dc * Dc)), i = e % Dc, j = e / Dc;
-  double acc = 0;
-  if (block_camera[b] >= 0) acc += U[block_camera[b]](i, j);
-  if (block_pair[b] >= 0) acc += UU[block_pair[b]](i, j);
-  for (int t = block_begin[b]; t < block_begin[b + 1]; ++t) {
-    const int n = block_terms[t];
-    const Eigen::Matrix<double, Dc, 3>& Yf = Y[term_first[n]];
-    const Eigen::Matrix<double, Dc, 3>& Ws = W[term_second[n]];
-    double p = 0;
-    for (int m = 0; m < 3; ++m) p += Yf(i, m) * Ws(j, m);
-    acc -= p;
-  }
-  S[b](i, j) = acc;
 }
 
 }  // namespace kernels
@@ -288,79 +244,4 @@ class BundleEvaluator<cuda::Policy, Cam, Loss, K> {
 
 }  // namespace ba
 
-namespace solve {
-
-/// S's blocks and V⁻¹ on the device: the system's U, V and W (and camera pairs) uploaded, V⁻¹ per point, Y = W·V⁻¹
-/// per cross block, then one thread per entry of S summing its block's terms in seq's order (SchurTerms); S and V⁻¹
-/// come back for the host's factorisation and solves.
-template <int Dc>
-class SchurFormer<cuda::Policy, Dc> {
- public:
-  using Block = Eigen::Matrix<double, Dc, Dc>;
-  using Cross = Eigen::Matrix<double, Dc, 3>;
-  explicit SchurFormer(const cuda::Policy& policy) : policy_(policy) {}
-
-  void analyze(const SchurSystem<Dc>&, const SchurTerms& t) {
-    cuda::with_host_views(policy_, [&](cuda::Context& ctx) {
-      const cudaStream_t st = ctx.stream();
-      block_begin_.upload(t.block_begin, st), block_terms_.upload(t.block_terms, st);
-      block_camera_.upload(t.block_camera, st), block_pair_.upload(t.block_pair, st);
-      term_first_.upload(t.term_first, st), term_second_.upload(t.term_second, st);
-      cross_point_.upload(t.cross_point, st);
-    });
-  }
-
-  bool form(const SchurSystem<Dc>& s, const SchurTerms& t, std::vector<Eigen::Matrix3d>& V_inv,
-            std::vector<Block>& blocks) {
-    const int fc = s.free_cameras(), fp = s.free_points(), nw = s.num_cross(), nb = int(t.block_camera.size());
-    const int pairs = s.num_camera_pairs();
-    V_inv.resize(std::size_t(fp));
-    blocks.resize(std::size_t(nb));
-    int bad = 0;
-    cuda::with_host_views(policy_, [&](cuda::Context& ctx) {
-      const cudaStream_t st = ctx.stream();
-      U_.upload(&s.U(0), std::size_t(fc), st);
-      V_.upload(fp ? &s.V(0) : nullptr, std::size_t(fp), st);
-      W_.upload(nw ? &s.W(0) : nullptr, std::size_t(nw), st);
-      std::vector<Block> uu(static_cast<std::size_t>(pairs));
-      for (int k = 0; k < pairs; ++k) uu[std::size_t(k)] = s.UU(k);
-      UU_.upload(uu, st);
-      int* bad_d = bad_.reserve(1);
-      RAYSLAM_CUDA_CHECK(cudaMemsetAsync(bad_d, 0, sizeof(int), st));
-      Eigen::Matrix3d* Vi = V_inv_.reserve(std::size_t(fp) + 1);
-      Cross* Y = Y_.reserve(std::size_t(nw) + 1);
-      Block* S = S_.reserve(std::size_t(nb) + 1);
-      if (fp > 0) {
-        cuda::kernels::schur_point_inverse<><<<cuda::blocks_for(fp), cuda::kThreads, 0, st>>>(V_.data(), fp, Vi, bad_d);
-        RAYSLAM_CUDA_CHECK_LAUNCH("schur_point_inverse kernel");
-      }
-      if (nw > 0) {
-        cuda::kernels::schur_y<Dc><<<cuda::blocks_for((long long)nw * Dc * 3), cuda::kThreads, 0, st>>>(
-            W_.data(), Vi, cross_point_.data(), nw, Y);
-        RAYSLAM_CUDA_CHECK_LAUNCH("schur_y kernel");
-      }
-      if (nb > 0) {
-        cuda::kernels::schur_blocks<Dc><<<cuda::blocks_for((long long)nb * Dc * Dc), cuda::kThreads, 0, st>>>(
-            U_.data(), UU_.data(), W_.data(), Y, block_begin_.data(), block_terms_.data(), block_camera_.data(),
-            block_pair_.data(), term_first_.data(), term_second_.data(), nb, S);
-        RAYSLAM_CUDA_CHECK_LAUNCH("schur_blocks kernel");
-      }
-      ctx.download(&bad, bad_d, 1);
-      ctx.download(V_inv.data(), Vi, std::size_t(fp));
-      ctx.download(blocks.data(), S, std::size_t(nb));
-      ctx.synchronize();  // uu is freed on return
-    });
-    return bad == 0;
-  }
-
- private:
-  cuda::Policy policy_;
-  cuda::DeviceBuffer<int> block_begin_, block_terms_, block_camera_, block_pair_, term_first_, term_second_,
-      cross_point_, bad_;
-  cuda::DeviceBuffer<Block> U_, UU_, S_;
-  cuda::DeviceBuffer<Eigen::Matrix3d> V_, V_inv_;
-  cuda::DeviceBuffer<Cross> W_, Y_;
-};
-
-}  // namespace solve
 }  // namespace rayslam

@@ -127,6 +127,11 @@ class BlockSparseSystem {
     RAYSLAM_CHECK(a <= b && it != block_index_.end(), "BlockSparseSystem: no block (" << a << ", " << b << ")");
     return it->second;
   }
+  /// The free columns (a, b), a ≤ b, of block `id`.
+  std::pair<int, int> block_columns(int id) const {
+    const Entry& e = blocks_[std::size_t(id)];
+    return {e.bi, e.bj};
+  }
   /// The block of `id` += M (M: the lower column's rows, the higher column's columns; a diagonal block's upper
   /// triangle is read).
   void add_block(int id, const Block& M) {

@@ -9,8 +9,9 @@
 ///
 /// Policy: where S is formed. exec::Seq walks the points and adds each camera pair's term W_i·V⁻¹·W_jᵀ into its
 /// block; exec::Par splits S's block rows among the pool, each task walking the points in the same order for its
-/// rows' terms — the same additions in the same order, bit for bit; exec::Cuda (cuda/bundle.cuh, through rayslam/cuda.cuh) does that on the device. The
-/// factorisation and the solves run on the host under every policy.
+/// rows' terms — the same additions in the same order, bit for bit; exec::Cuda (cuda/schur_former.cuh, through
+/// rayslam/cuda.cuh) does that on the device. The factorisation and the solves run on the host, except under
+/// exec::Cuda with LinearSolverKind::dense, where S is factorised and solved on the device (cuda/dense_cholesky.cuh).
 #include <algorithm>
 #include <type_traits>
 #include <utility>
@@ -26,16 +27,13 @@
 namespace rayslam {
 namespace solve {
 
-/// The terms of S = U − Σ_q Σ_{i ≤ j} W_iq·V_q⁻¹·W_jqᵀ, grouped by the block of S they land in, each block's terms in
-/// the order seq adds them (points ascending, then camera pairs ascending). Cross blocks are indices into the
-/// system's W (cross_begin/cross_end order).
+/// The terms of S = U − Σ_q Σ_{i ≤ j} W_iq·V_q⁻¹·W_jqᵀ in the order seq adds them (points ascending, then camera
+/// pairs ascending), the block of S each lands in, and what else each block adds. Cross blocks are indices into the
+/// system's W (cross_begin/cross_end order). A former that sums per block (the device's) groups term_block itself.
 struct SchurTerms {
-  std::vector<int> term_block;              ///< seq's order: the block each term lands in
-  std::vector<int> term_first, term_second;  ///< the term's cross blocks i, j (W_i·V⁻¹·W_jᵀ)
-  std::vector<int> block_begin, block_terms;  ///< per block of S: its terms, ascending
+  std::vector<int> term_block;    ///< seq's order: the block each term W_i·V⁻¹·W_jᵀ lands in
   std::vector<int> block_camera;  ///< per block: the free camera a of a diagonal block (a, a) (adds U_a), else −1
   std::vector<int> block_pair;    ///< per block: the system's camera pair k (adds UU_k), else −1
-  std::vector<int> cross_point;   ///< per cross block: its free point
   std::vector<int> cross_camera;  ///< per cross block: its free camera
   std::vector<int> cross_first_term;  ///< per cross block i: its first term (i, i) in seq's order
 };
@@ -48,9 +46,9 @@ class SchurFormer {
 
  public:
   using Block = Eigen::Matrix<double, Dc, Dc>;
-  explicit SchurFormer(const Policy& policy) : policy_(policy) {}
+  SchurFormer(const Policy& policy, LinearSolverKind) : policy_(policy) {}
 
-  void analyze(const SchurSystem<Dc>&, const SchurTerms&) {}
+  void analyze(const SchurSystem<Dc>&, const SchurTerms&, const BlockSparseSystem<Dc>&) {}
 
   /// V_inv and every block of S; false when a point block is not positive definite.
   bool form(const SchurSystem<Dc>& s, const SchurTerms& t, std::vector<Eigen::Matrix3d>& V_inv,
@@ -112,30 +110,50 @@ template <int Dc, class Policy = exec::Seq>
 class SchurSolver {
  public:
   explicit SchurSolver(LinearSolverKind kind = default_linear_solver(), const Policy& policy = Policy())
-      : cameras_(kind), former_(policy) {}
+      : cameras_(kind), former_(policy, kind) {}
 
   void analyze(const SchurSystem<Dc>& s) {
     fc_ = s.free_cameras();
     terms_ = SchurTerms();
     if (fc_ == 0) return;
+    // S's pattern row by row: camera a's blocks (a, b ≥ a) are its cross blocks' later cameras on the same points
+    // (a point's cross blocks are sorted by camera) and its camera pairs — each found once by stamping.
+    std::vector<int> point_of(std::size_t(s.num_cross())), cross_list, cross_start;
+    std::vector<int> cross_cam(std::size_t(s.num_cross()));
+    for (int q = 0; q < s.free_points(); ++q)
+      for (int k = s.cross_begin(q); k < s.cross_end(q); ++k) point_of[std::size_t(k)] = q;
+    for (int k = 0; k < s.num_cross(); ++k) cross_cam[std::size_t(k)] = s.cross_camera(k);
+    group_by_block(cross_cam, fc_, cross_start, cross_list);  // per free camera: its cross blocks, ascending
     std::vector<std::pair<int, int>> pairs;
     for (int k = 0; k < s.num_camera_pairs(); ++k) pairs.push_back(s.camera_pair(k));
-    for (int q = 0; q < s.free_points(); ++q)
-      for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1)
-        for (int k2 = k1 + 1; k2 < s.cross_end(q); ++k2) pairs.push_back({s.cross_camera(k1), s.cross_camera(k2)});
+    std::vector<int> stamp(std::size_t(fc_), -1);
+    for (int a = 0; a < fc_; ++a)
+      for (int i = cross_start[std::size_t(a)]; i < cross_start[std::size_t(a) + 1]; ++i) {
+        const int k1 = cross_list[std::size_t(i)], q = point_of[std::size_t(k1)];
+        for (int k2 = k1 + 1; k2 < s.cross_end(q); ++k2) {
+          const int b = s.cross_camera(k2);
+          if (stamp[std::size_t(b)] != a) stamp[std::size_t(b)] = a, pairs.push_back({a, b});
+        }
+      }
     S_.set_structure(fc_, pairs, std::vector<bool>(std::size_t(fc_), false));
-    build_terms(s);
-    cameras_.analyze(S_);
-    former_.analyze(s, terms_);
+    build_terms(s, cross_start, cross_list, point_of);
+    if (!on_device()) cameras_.analyze(S_);
+    former_.analyze(s, terms_, S_);
   }
 
   /// Forms and factorises S; false when a point block V_p or S is not positive definite (an unobservable point, a
   /// gauge left free).
   bool factorize(const SchurSystem<Dc>& s) {
     if (fc_ == 0) return invert_point_blocks(s, V_inv_);
-    RAYSLAM_CHECK(terms_.cross_point.size() == std::size_t(s.num_cross()) &&
+    RAYSLAM_CHECK(terms_.cross_camera.size() == std::size_t(s.num_cross()) &&
                       terms_.term_block.size() == expected_terms(s),
                   "SchurSolver: factorize() on a structure analyze() did not see");
+    if constexpr (exec::is_device_policy<Policy>::value) {
+      if (on_device()) {
+        reduced_stale_ = true;
+        return former_.form_and_factorize(s, terms_, V_inv_);
+      }
+    }
     if (!former_.form(s, terms_, V_inv_, blocks_)) return false;
     S_.clear();
     for (std::size_t id = 0; id < blocks_.size(); ++id) S_.add_block(int(id), blocks_[id]);
@@ -146,15 +164,37 @@ class SchurSolver {
   Eigen::VectorXd solve(const SchurSystem<Dc>& s, const Eigen::VectorXd& b) const {
     const int nc = fc_ * Dc;
     Eigen::VectorXd x(nc + s.free_points() * 3);
-    if (fc_ > 0) x.head(nc) = cameras_.solve(S_, reduced_rhs(s, V_inv_, b));
+    if (fc_ > 0) x.head(nc) = solve_cameras(reduced_rhs(s, V_inv_, b));
     back_substitute_points(s, V_inv_, b, x);
     return x;
   }
 
   /// The reduced camera system of the last factorize() (upper triangle), for inspection and covariances.
-  const BlockSparseSystem<Dc>& reduced() const { return S_; }
+  const BlockSparseSystem<Dc>& reduced() const {
+    if constexpr (exec::is_device_policy<Policy>::value) {
+      if (reduced_stale_) {  // factorised on the device: S's blocks come back on the first request
+        former_.download_blocks(blocks_, S_.num_blocks());
+        S_.clear();
+        for (std::size_t id = 0; id < blocks_.size(); ++id) S_.add_block(int(id), blocks_[id]);
+        reduced_stale_ = false;
+      }
+    }
+    return S_;
+  }
 
  private:
+  /// S factorised and solved by the former (on the device) rather than by the host's linear solver.
+  bool on_device() const {
+    if constexpr (exec::is_device_policy<Policy>::value) return former_.factorizes();
+    return false;
+  }
+  Eigen::VectorXd solve_cameras(const Eigen::VectorXd& rhs) const {
+    if constexpr (exec::is_device_policy<Policy>::value) {
+      if (on_device()) return former_.solve(rhs);
+    }
+    return cameras_.solve(S_, rhs);
+  }
+
   static std::size_t expected_terms(const SchurSystem<Dc>& s) {
     std::size_t n = 0;
     for (int q = 0; q < s.free_points(); ++q) {
@@ -164,24 +204,38 @@ class SchurSolver {
     return n;
   }
 
-  void build_terms(const SchurSystem<Dc>& s) {
+  /// The terms in seq's order (points ascending, their camera pairs ascending) with the block each lands in, looked
+  /// up per camera row: a's blocks in a table over the cameras, each cross block of a writing its terms' blocks.
+  void build_terms(const SchurSystem<Dc>& s, const std::vector<int>& cross_start, const std::vector<int>& cross_list,
+                   const std::vector<int>& point_of) {
     SchurTerms& t = terms_;
     const int nb = S_.num_blocks();
-    t.cross_point.assign(std::size_t(s.num_cross()), -1);
-    t.cross_camera.assign(std::size_t(s.num_cross()), -1);
-    t.cross_first_term.assign(std::size_t(s.num_cross()), -1);
+    t.cross_camera.resize(std::size_t(s.num_cross()));
+    t.cross_first_term.resize(std::size_t(s.num_cross()));
+    std::size_t n = 0;
     for (int q = 0; q < s.free_points(); ++q)
       for (int k1 = s.cross_begin(q); k1 < s.cross_end(q); ++k1) {
-        t.cross_point[std::size_t(k1)] = q;
         t.cross_camera[std::size_t(k1)] = s.cross_camera(k1);
-        t.cross_first_term[std::size_t(k1)] = int(t.term_block.size());
-        for (int k2 = k1; k2 < s.cross_end(q); ++k2) {
-          t.term_block.push_back(S_.block_id(s.cross_camera(k1), s.cross_camera(k2)));
-          t.term_first.push_back(k1);
-          t.term_second.push_back(k2);
+        t.cross_first_term[std::size_t(k1)] = int(n);
+        n += std::size_t(s.cross_end(q) - k1);
+      }
+    t.term_block.resize(n);
+    std::vector<int> id_of(std::size_t(fc_), -1);  // row a's block ids by their column, valid for row a's columns
+    for (int a = 0; a < fc_; ++a) {
+      id_of[std::size_t(a)] = S_.block_id(a, a);
+      for (int i = cross_start[std::size_t(a)]; i < cross_start[std::size_t(a) + 1]; ++i) {
+        const int k1 = cross_list[std::size_t(i)], q = point_of[std::size_t(k1)];
+        int term = t.cross_first_term[std::size_t(k1)];
+        t.term_block[std::size_t(term++)] = id_of[std::size_t(a)];
+        for (int k2 = k1 + 1; k2 < s.cross_end(q); ++k2) {
+          const int b = s.cross_camera(k2);
+          if (id_of[std::size_t(b)] < 0 || S_.block_columns(id_of[std::size_t(b)]).first != a)
+            id_of[std::size_t(b)] = S_.block_id(a, b);
+          t.term_block[std::size_t(term++)] = id_of[std::size_t(b)];
         }
       }
-    group_by_block(t.term_block, nb, t.block_begin, t.block_terms);
+      id_of[std::size_t(a)] = -1;
+    }
     t.block_camera.assign(std::size_t(nb), -1);
     t.block_pair.assign(std::size_t(nb), -1);
     for (int a = 0; a < fc_; ++a) t.block_camera[std::size_t(S_.block_id(a, a))] = a;
@@ -191,10 +245,11 @@ class SchurSolver {
 
   int fc_ = 0;
   SchurTerms terms_;
-  std::vector<Eigen::Matrix<double, Dc, Dc>> blocks_;
-  BlockSparseSystem<Dc> S_;
+  mutable std::vector<Eigen::Matrix<double, Dc, Dc>> blocks_;
+  mutable BlockSparseSystem<Dc> S_;
+  mutable bool reduced_stale_ = false;
   LinearSolver cameras_;
-  SchurFormer<Policy, Dc> former_;
+  mutable SchurFormer<Policy, Dc> former_;  // (its device solve keeps device buffers: solve() is const)
   std::vector<Eigen::Matrix3d> V_inv_;
 };
 
