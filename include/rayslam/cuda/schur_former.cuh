@@ -4,8 +4,9 @@
 /// camera pairs) uploaded, V⁻¹ per point, Y = W·V⁻¹ per cross block, then one thread per entry of S summing its
 /// block's terms in seq's order (SchurTerms), so that S differs from seq's only by the device's fused multiply–adds.
 /// With LinearSolverKind::cholmod_* / eigen_ldlt S comes back to the host's factorisation; with
-/// LinearSolverKind::dense it is scattered into a dense matrix on the device and factorised and solved there
-/// (cuda/dense_cholesky.cuh), and only V⁻¹ (for the points' back-substitution) and the camera step cross PCIe.
+/// LinearSolverKind::dense it is scattered into a dense matrix on the device and factorised there
+/// (cuda/dense_cholesky.cuh), and the whole step — reduced right-hand side, camera solve, the points'
+/// back-substitution — is computed there too: only b and δ cross PCIe.
 #include <cstddef>
 #include <utility>
 #include <vector>
@@ -80,6 +81,52 @@ __global__ void schur_dense_scatter(const Eigen::Matrix<double, Dc, Dc>* S, cons
   if (r >= c) A[c * ld + r] = S[b](i, j);  // a diagonal block's upper triangle is the part read (i ≤ j)
 }
 
+/// The reduced right-hand side's point terms: t_q = V_q⁻¹·b_q per free point (b_p: the point part of b).
+template <int Unused = 0>
+__global__ void schur_point_rhs(const Eigen::Matrix3d* V_inv, const double* b_p, int points, double* t) {
+  const int q = blockIdx.x * blockDim.x + threadIdx.x;
+  if (q >= points) return;
+  const Eigen::Vector3d v = V_inv[q] * Eigen::Vector3d(b_p[3 * q], b_p[3 * q + 1], b_p[3 * q + 2]);
+  for (int m = 0; m < 3; ++m) t[3 * q + m] = v[m];
+}
+
+/// The reduced right-hand side r = b_c − W·V⁻¹·b_p, one thread per camera entry (a, i), summed over the camera's
+/// cross blocks in order.
+template <int Dc>
+__global__ void schur_reduced_rhs(const Eigen::Matrix<double, Dc, 3>* W, const double* t, const int* camera_begin,
+                                  const int* camera_cross, const int* cross_point, const double* b_c, int cameras,
+                                  double* r) {
+  const long long id = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (id >= (long long)cameras * Dc) return;
+  const int a = int(id / Dc), i = int(id % Dc);
+  double acc = b_c[id];
+  for (int j = camera_begin[a]; j < camera_begin[a + 1]; ++j) {
+    const int k = camera_cross[j], q = cross_point[k];
+    for (int m = 0; m < 3; ++m) acc -= W[k](i, m) * t[3 * q + m];
+  }
+  r[id] = acc;
+}
+
+/// The points' back-substitution δp_q = V_q⁻¹·(b_q − Σ_k W_kᵀ·δc_a(k)), one thread per free point.
+template <int Dc>
+__global__ void schur_back_substitute(const Eigen::Matrix3d* V_inv, const Eigen::Matrix<double, Dc, 3>* W,
+                                      const int* point_begin, const int* cross_camera, const double* b_p,
+                                      const double* dc, int points, double* dp) {
+  const int q = blockIdx.x * blockDim.x + threadIdx.x;
+  if (q >= points) return;
+  Eigen::Vector3d r(b_p[3 * q], b_p[3 * q + 1], b_p[3 * q + 2]);
+  for (int k = point_begin[q]; k < point_begin[q + 1]; ++k) {
+    const double* c = dc + std::size_t(cross_camera[k]) * Dc;
+    for (int m = 0; m < 3; ++m) {
+      double acc = 0;
+      for (int i = 0; i < Dc; ++i) acc += W[k](i, m) * c[i];
+      r[m] -= acc;
+    }
+  }
+  const Eigen::Vector3d v = V_inv[q] * r;
+  for (int m = 0; m < 3; ++m) dp[3 * q + m] = v[m];
+}
+
 }  // namespace kernels
 }  // namespace cuda
 
@@ -112,6 +159,11 @@ class SchurFormer<cuda::Policy, Dc> {
       const std::pair<int, int> rc = S.block_columns(b);
       row[std::size_t(b)] = rc.first, col[std::size_t(b)] = rc.second;
     }
+    std::vector<int> point_begin(std::size_t(s.free_points()) + 1, 0), cross_camera(std::size_t(s.num_cross()));
+    for (int q = 0; q < s.free_points(); ++q) point_begin[std::size_t(q) + 1] = s.cross_end(q);
+    for (int k = 0; k < s.num_cross(); ++k) cross_camera[std::size_t(k)] = s.cross_camera(k);
+    std::vector<int> camera_begin, camera_cross;
+    group_by_block(cross_camera, s.free_cameras(), camera_begin, camera_cross);
     cameras_ = s.free_cameras();
     cuda::with_host_views(policy_, [&](cuda::Context& ctx) {  // synchronised: the host lists die on return
       const cudaStream_t st = ctx.stream();
@@ -120,6 +172,10 @@ class SchurFormer<cuda::Policy, Dc> {
       term_first_.upload(first, st), term_second_.upload(second, st);
       cross_point_.upload(cross_point, st);
       block_row_.upload(row, st), block_col_.upload(col, st);
+      if (dense_) {  // the solve's lists
+        point_begin_.upload(point_begin, st), cross_camera_.upload(cross_camera, st);
+        camera_begin_.upload(camera_begin, st), camera_cross_.upload(camera_cross, st);
+      }
     });
   }
 
@@ -129,21 +185,23 @@ class SchurFormer<cuda::Policy, Dc> {
     const int nb = int(t.block_camera.size());
     blocks.resize(std::size_t(nb));
     int bad = 0;
+    V_inv.resize(std::size_t(s.free_points()));
     cuda::with_host_views(policy_, [&](cuda::Context& ctx) {
-      form_on_device(ctx, s, nb, V_inv, bad);
+      form_on_device(ctx, s, nb, bad);
+      ctx.download(V_inv.data(), V_inv_.data(), V_inv.size());
       ctx.download(blocks.data(), S_.data(), std::size_t(nb));
     });
     return bad == 0;
   }
 
-  /// factorizes(): forms S and V⁻¹ (V_inv downloaded) and factorises S on the device; false when a point block or
-  /// S is not positive definite.
-  bool form_and_factorize(const SchurSystem<Dc>& s, const SchurTerms& t, std::vector<Eigen::Matrix3d>& V_inv) {
+  /// factorizes(): forms V⁻¹ and S and factorises S, all kept on the device; false when a point block or S is not
+  /// positive definite.
+  bool form_and_factorize(const SchurSystem<Dc>& s, const SchurTerms& t) {
     const int nb = int(t.block_camera.size());
     int bad = 0;
     cuda::with_host_views(policy_, [&](cuda::Context& ctx) {
       const cudaStream_t st = ctx.stream();
-      form_on_device(ctx, s, nb, V_inv, bad);
+      form_on_device(ctx, s, nb, bad);
       chol_.reset(cameras_ * Dc, st);
       if (nb > 0) {
         cuda::kernels::schur_dense_scatter<Dc><<<cuda::blocks_for((long long)nb * Dc * Dc), cuda::kThreads, 0, st>>>(
@@ -155,14 +213,33 @@ class SchurFormer<cuda::Policy, Dc> {
     return bad == 0 && !chol_.failed();
   }
 
-  /// After form_and_factorize(): S⁻¹·rhs.
-  Eigen::VectorXd solve(const Eigen::VectorXd& rhs) {
-    Eigen::VectorXd x(rhs.size());
+  /// After form_and_factorize(): δ with H·δ = b (schur_system.hpp's reduced_rhs, the camera solve and
+  /// back_substitute_points, on the device); b and δ stacked as the system's δ.
+  Eigen::VectorXd solve(const SchurSystem<Dc>& s, const Eigen::VectorXd& b) {
+    const int nc = cameras_ * Dc, fp = s.free_points();
+    Eigen::VectorXd x(b.size());
     cuda::with_host_views(policy_, [&](cuda::Context& ctx) {
       const cudaStream_t st = ctx.stream();
-      rhs_.upload(rhs.data(), std::size_t(rhs.size()), st);
-      chol_.solve(rhs_.data(), rhs_.data(), st);
-      ctx.download(x.data(), rhs_.data(), std::size_t(rhs.size()));
+      b_.upload(b.data(), std::size_t(b.size()), st);
+      double* t = t_.reserve(std::size_t(fp) * 3 + 1);
+      double* r = r_.reserve(std::size_t(nc) + 1);
+      double* xd = x_.reserve(std::size_t(b.size()) + 1);
+      const Cross* W = W_.data();
+      if (fp > 0) {
+        cuda::kernels::schur_point_rhs<><<<cuda::blocks_for(fp), cuda::kThreads, 0, st>>>(V_inv_.data(),
+                                                                                        b_.data() + nc, fp, t);
+        RAYSLAM_CUDA_CHECK_LAUNCH("schur_point_rhs kernel");
+      }
+      cuda::kernels::schur_reduced_rhs<Dc><<<cuda::blocks_for(nc), cuda::kThreads, 0, st>>>(
+          W, t, camera_begin_.data(), camera_cross_.data(), cross_point_.data(), b_.data(), cameras_, r);
+      RAYSLAM_CUDA_CHECK_LAUNCH("schur_reduced_rhs kernel");
+      chol_.solve(r, xd, st);
+      if (fp > 0) {
+        cuda::kernels::schur_back_substitute<Dc><<<cuda::blocks_for(fp), cuda::kThreads, 0, st>>>(
+            V_inv_.data(), W, point_begin_.data(), cross_camera_.data(), b_.data() + nc, xd, fp, xd + nc);
+        RAYSLAM_CUDA_CHECK_LAUNCH("schur_back_substitute kernel");
+      }
+      ctx.download(x.data(), xd, std::size_t(b.size()));
     });
     return x;
   }
@@ -174,12 +251,10 @@ class SchurFormer<cuda::Policy, Dc> {
   }
 
  private:
-  /// Queues V⁻¹ and S's blocks (in S_) and V⁻¹'s download; `bad` is set after the caller's synchronisation.
-  void form_on_device(cuda::Context& ctx, const SchurSystem<Dc>& s, int nb, std::vector<Eigen::Matrix3d>& V_inv,
-                      int& bad) {
+  /// Queues V⁻¹ (in V_inv_) and S's blocks (in S_); `bad` is set after the caller's synchronisation.
+  void form_on_device(cuda::Context& ctx, const SchurSystem<Dc>& s, int nb, int& bad) {
     const int fc = s.free_cameras(), fp = s.free_points(), nw = s.num_cross(), pairs = s.num_camera_pairs();
     const cudaStream_t st = ctx.stream();
-    V_inv.resize(std::size_t(fp));
     U_.upload(fc ? &s.U(0) : nullptr, std::size_t(fc), st);
     V_.upload(fp ? &s.V(0) : nullptr, std::size_t(fp), st);
     W_.upload(nw ? &s.W(0) : nullptr, std::size_t(nw), st);
@@ -207,7 +282,6 @@ class SchurFormer<cuda::Policy, Dc> {
       RAYSLAM_CUDA_CHECK_LAUNCH("schur_blocks kernel");
     }
     ctx.download(&bad, bad_d, 1);
-    ctx.download(V_inv.data(), Vi, std::size_t(fp));
   }
 
   cuda::Policy policy_;
@@ -215,11 +289,11 @@ class SchurFormer<cuda::Policy, Dc> {
   int cameras_ = 0;
   std::vector<Block> uu_;
   cuda::DeviceBuffer<int> block_begin_, block_terms_, block_camera_, block_pair_, term_first_, term_second_,
-      cross_point_, block_row_, block_col_, bad_;
+      cross_point_, block_row_, block_col_, point_begin_, cross_camera_, camera_begin_, camera_cross_, bad_;
   cuda::DeviceBuffer<Block> U_, UU_, S_;
   cuda::DeviceBuffer<Eigen::Matrix3d> V_, V_inv_;
   cuda::DeviceBuffer<Cross> W_, Y_;
-  cuda::DeviceBuffer<double> rhs_;
+  cuda::DeviceBuffer<double> b_, t_, r_, x_;
   cuda::DenseCholesky chol_;
 };
 

@@ -151,7 +151,7 @@ class SchurSolver {
     if constexpr (exec::is_device_policy<Policy>::value) {
       if (on_device()) {
         reduced_stale_ = true;
-        return former_.form_and_factorize(s, terms_, V_inv_);
+        return former_.form_and_factorize(s, terms_);
       }
     }
     if (!former_.form(s, terms_, V_inv_, blocks_)) return false;
@@ -162,9 +162,12 @@ class SchurSolver {
 
   /// δ with H·δ = b (b stacked as the system's δ: free cameras, then free points).
   Eigen::VectorXd solve(const SchurSystem<Dc>& s, const Eigen::VectorXd& b) const {
+    if constexpr (exec::is_device_policy<Policy>::value) {
+      if (on_device() && fc_ > 0) return former_.solve(s, b);
+    }
     const int nc = fc_ * Dc;
     Eigen::VectorXd x(nc + s.free_points() * 3);
-    if (fc_ > 0) x.head(nc) = solve_cameras(reduced_rhs(s, V_inv_, b));
+    if (fc_ > 0) x.head(nc) = cameras_.solve(S_, reduced_rhs(s, V_inv_, b));
     back_substitute_points(s, V_inv_, b, x);
     return x;
   }
@@ -187,12 +190,6 @@ class SchurSolver {
   bool on_device() const {
     if constexpr (exec::is_device_policy<Policy>::value) return former_.factorizes();
     return false;
-  }
-  Eigen::VectorXd solve_cameras(const Eigen::VectorXd& rhs) const {
-    if constexpr (exec::is_device_policy<Policy>::value) {
-      if (on_device()) return former_.solve(rhs);
-    }
-    return cameras_.solve(S_, rhs);
   }
 
   static std::size_t expected_terms(const SchurSystem<Dc>& s) {

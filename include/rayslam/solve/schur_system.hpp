@@ -65,24 +65,30 @@ class SchurSystem {
         uu_pairs_.push_back({a, b});
       }
     }
-    // Cross blocks, grouped by point (the Schur complement walks each point's cameras).
-    std::vector<std::pair<int, int>> w;  // (free point, free camera)
+    // Cross blocks, grouped by point (the Schur complement walks each point's cameras), each point's cameras
+    // ascending and once: the links bucketed by point (a counting sort), then each point's short list sorted.
+    std::vector<int> start(std::size_t(fp_) + 1, 0);
     for (const auto& l : links) {
       check_camera(l.first);
       RAYSLAM_CHECK(l.second >= 0 && l.second < P_, "SchurSystem: point " << l.second << " outside " << P_);
       const int a = cam_col_[std::size_t(l.first)], p = pt_col_[std::size_t(l.second)];
-      if (a >= 0 && p >= 0) w.push_back({p, a});
+      if (a >= 0 && p >= 0) ++start[std::size_t(p) + 1];
     }
-    std::sort(w.begin(), w.end());
-    w.erase(std::unique(w.begin(), w.end()), w.end());
+    for (int p = 0; p < fp_; ++p) start[std::size_t(p) + 1] += start[std::size_t(p)];
+    std::vector<int> cams(static_cast<std::size_t>(start.back())), next(start.begin(), start.end() - 1);
+    for (const auto& l : links) {
+      const int a = cam_col_[std::size_t(l.first)], p = pt_col_[std::size_t(l.second)];
+      if (a >= 0 && p >= 0) cams[std::size_t(next[std::size_t(p)]++)] = a;
+    }
     point_start_.assign(std::size_t(fp_) + 1, 0);
-    cross_camera_.resize(w.size());
-    for (std::size_t k = 0; k < w.size(); ++k) {
-      ++point_start_[std::size_t(w[k].first) + 1];
-      cross_camera_[k] = w[k].second;
+    cross_camera_.clear();
+    for (int p = 0; p < fp_; ++p) {
+      const auto b = cams.begin() + start[std::size_t(p)], e = cams.begin() + start[std::size_t(p) + 1];
+      std::sort(b, e);
+      cross_camera_.insert(cross_camera_.end(), b, std::unique(b, e));
+      point_start_[std::size_t(p) + 1] = int(cross_camera_.size());
     }
-    for (int p = 0; p < fp_; ++p) point_start_[std::size_t(p) + 1] += point_start_[std::size_t(p)];
-    W_.assign(w.size(), CrossBlock::Zero());
+    W_.assign(cross_camera_.size(), CrossBlock::Zero());
     g_.setZero(dim());
   }
 
