@@ -3,13 +3,15 @@
 // Huber): one linearisation of the Schur system (the per-observation work the policies share), and a whole
 // Levenberg–Marquardt solve of 5 iterations (structure, analysis, the reduced camera system factorised by the host's
 // CHOLMOD, or on the device by cuda/dense_cholesky.cuh); and the device's dense Cholesky alone at the ring's order
-// (9 000) and below.
+// (9 000) and below; and the phases of one solve's setup and step, timed alone.
 //   build/bin/bench_gpu_ba --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cstdio>
 #include <map>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "all_cores.hpp"
@@ -81,6 +83,57 @@ void solve(benchmark::State& st, const Policy& policy,
   st.counters["rest_ms"] = 1e3 * (r.time_s - lin - sol);  // structure, analysis, the first linearisation, rejected steps' costs
 }
 
+/// Where a solve's setup goes: each step of one LM iteration of solve_bal timed alone, as counters (ms), the system
+/// and solver made fresh per iteration as solve_bal makes them.
+template <class Policy>
+void phases(benchmark::State& st, const Policy& policy, solve::LinearSolverKind kind) {
+  using clock = std::chrono::steady_clock;
+  const io::BalProblem& bp = ring(int(st.range(0)));
+  const ba::BalBundle b = ba::bundle_from_bal(bp);
+  const std::vector<bool> fixed_c(bp.cameras.size(), false), fixed_p(bp.points.size(), false);
+  std::map<std::string, double> ms;
+  auto lap = [&](clock::time_point& t, const char* what) {
+    const clock::time_point now = clock::now();
+    ms[what] += 1e3 * std::chrono::duration<double>(now - t).count();
+    t = now;
+  };
+  for (auto _ : st) {
+    clock::time_point t = clock::now();
+    ba::BundleProblem<ba::BalCameraModel, robust::Huber<double>, 3, Policy> problem(
+        int(bp.cameras.size()), b.observations, fixed_c, fixed_p, huber(), ba::bal_intrinsics(), {}, policy);
+    problem.check_validity = false;
+    lap(t, "a_problem");
+    typename decltype(problem)::System sys;
+    problem.structure(sys);
+    lap(t, "b_structure");
+    solve::SchurSolver<9, Policy> solver(kind, policy);
+    solver.analyze(sys);
+    lap(t, "c_analyze");
+    problem.linearize(b.state, sys);
+    lap(t, "d_first_linearize");
+    problem.linearize(b.state, sys);
+    lap(t, "e_linearize");
+    const Eigen::VectorXd old = sys.damp(1e-4);
+    lap(t, "f_damp");
+    benchmark::DoNotOptimize(solver.factorize(sys));
+    lap(t, "g_factorize");
+    const Eigen::VectorXd dx = solver.solve(sys, sys.g());
+    lap(t, "h_solve");
+    sys.undo_damping(old);
+    auto x = b.state;
+    problem.retract(x, dx, sys);
+    lap(t, "i_retract");
+    benchmark::DoNotOptimize(problem.cost(x));
+    lap(t, "j_cost");
+  }
+  for (const auto& m : ms) st.counters[m.first] = m.second / double(st.iterations());
+}
+
+void BM_ba_phases_gpu_dense(benchmark::State& st) { phases(st, exec::Cuda(context()), solve::LinearSolverKind::dense); }
+void BM_ba_phases_par(benchmark::State& st) {
+  phases(st, exec::Par(rayslam_bench::all_cores()), solve::default_linear_solver());
+}
+
 void BM_ba_linearize_seq(benchmark::State& st) { linearize(st, exec::seq); }
 void BM_ba_linearize_par(benchmark::State& st) { linearize(st, exec::Par(rayslam_bench::all_cores())); }
 void BM_ba_linearize_gpu(benchmark::State& st) { linearize(st, exec::Cuda(context())); }
@@ -125,6 +178,8 @@ BENCHMARK(BM_ba_linearize_gpu)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRea
 BENCHMARK(BM_ba_solve_par)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(BM_ba_solve_gpu)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(BM_ba_solve_gpu_dense)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_ba_phases_par)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_ba_phases_gpu_dense)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 BENCHMARK(BM_dense_cholesky_gpu)->Arg(1000)->Arg(4000)->Arg(9000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {

@@ -128,6 +128,17 @@ TEST_CASE("Dense Cholesky on the device: random SPD systems solve to rounding; i
     REQUIRE(device_dense_solve(chol, A, b, x));  // the flag is cleared for the next factorisation
     CHECK((x - b).norm() == 0.0);
   }
+  // An order whose matrix cannot fit (2²² → 140 TB) is refused by name, and the object still works.
+  std::string message;
+  try {
+    chol.reset(1 << 22, context().stream());
+  } catch (const Error& e) {
+    message = e.what();
+  }
+  CHECK(message.find("GB of device memory") != std::string::npos);
+  Eigen::VectorXd x;
+  REQUIRE(device_dense_solve(chol, Eigen::MatrixXd::Identity(5, 5), Eigen::VectorXd::Ones(5), x));
+  CHECK(x == Eigen::VectorXd::Ones(5));
 }
 
 TEST_CASE("Schur solver on exec::Cuda: the step equals the full normal equations', S factorised on the host or the device") {

@@ -189,11 +189,23 @@ class DenseCholesky {
 
   /// Sizes the matrix for order n (padded to N, a multiple of the tile) and clears it to zero, the padding to the
   /// identity. Its lower triangle is then written through data() / ld() before factorize().
+  /// An order whose matrix does not fit in the device's free memory is refused with an error naming the size
+  /// (the object is then unchanged).
   void reset(int n, cudaStream_t st) {
-    RAYSLAM_CHECK(n >= 0, "DenseCholesky: order " << n);
+    RAYSLAM_CHECK(n >= 0 && n <= (1 << 30), "DenseCholesky: order " << n);
+    const std::size_t N = (std::size_t(n) + kTile - 1) / kTile * kTile;
+    if (N * N + 1 > A_.capacity()) {
+      std::size_t free = 0, total = 0;
+      RAYSLAM_CUDA_CHECK(cudaMemGetInfo(&free, &total));
+      const double need = double(N) * double(N) * sizeof(double);
+      RAYSLAM_CHECK(need + double(A_.capacity()) * sizeof(double) <= double(free),
+                    "DenseCholesky: a dense matrix of order " << n << " needs " << need * 1e-9 << " GB of device memory, "
+                        << double(free) * 1e-9 << " GB are free: factorise this system sparsely "
+                        << "(solve::LinearSolverKind::cholmod_supernodal)");
+    }
     n_ = n;
-    N_ = (n + kTile - 1) / kTile * kTile;
-    A_.reserve(std::size_t(N_) * std::size_t(N_) + 1);
+    N_ = int(N);
+    A_.reserve(N * N + 1);
     Linv_.reserve(std::size_t(N_ / kTile) * kTile * kTile + 1);
     b_.reserve(std::size_t(N_) + 1), y_.reserve(std::size_t(N_) + 1);
     bad_.reserve(1);
