@@ -5,8 +5,8 @@
 /// Blocked right-looking Cholesky (Golub & Van Loan, "Matrix Computations", 4th ed., Alg. 4.2.2 in tiles of
 /// T = 64): per tile column k, the diagonal tile is factorised and its triangular inverse formed in one thread
 /// block, the panel below becomes A_ik·L_kk⁻ᵀ, and the trailing lower triangle is updated A_ij −= L_ik·L_jkᵀ (one
-/// thread block per 64 × 64 tile, 4 × 4 entries per thread). The solves are blocked forward and back substitutions
-/// through the diagonal tiles' inverses.
+/// thread block per 64 × 64 tile, on the FP64 tensor cores from sm_80 on). The solves are blocked forward and back
+/// substitutions through the diagonal tiles' inverses.
 ///
 /// The matrix lives in the object's device memory, column-major, its order padded to a multiple of T with an
 /// identity (the padding's equations are x = 0, so the leading n unknowns are those of the unpadded system); only the
@@ -27,55 +27,140 @@ namespace kernels {
 constexpr int kCholTile = 64;
 
 /// Factorises diagonal tile k in place (lower) and writes its inverse to Linv (T × T, column-major); *bad = 1 on a
-/// pivot that is not positive and finite (the pivot is then taken as 1 so that the rest stays finite).
+/// pivot that is not positive and finite (the pivot is then taken as 1 so that the rest stays finite). One block of
+/// kCholThreads: each thread owns row r = tid % T at the columns c ≡ tid / T (mod G), so no index arithmetic
+/// divides. Cholesky (right-looking, one barrier per column): column j's pivot and entries are read unscaled, every
+/// owned entry (r ≥ c > j) updated with the scaled ones, and column j is scaled after the barrier — no one reads it
+/// again. The inverse by right-looking substitution on L·X = I: row j of X is final once rows < j are subtracted,
+/// X(j, c) = B(j, c) / L(j, j), then B(r, c) −= L(r, j)·X(j, c) for r > j; B and X stay in the owners' registers.
+/// The kernel is one block on one SM, latency-bound: one reciprocal square root per column, no division in the
+/// substitution (ncu on an H100: a division per entry there made it 139 µs, against 12–20 µs for a panel or a
+/// trailing update).
+constexpr int kCholThreads = 256;
 template <int T = kCholTile>
 __global__ void chol_diagonal_tile(double* A, std::size_t ld, int k, double* Linv, int* bad) {
+  constexpr int G = kCholThreads / T, N = T / G;  // column groups; columns per thread
+  static_assert(kCholThreads % T == 0 && T % G == 0, "chol_diagonal_tile: T must divide the block");
   __shared__ double a[T][T + 1];
-  const int tid = threadIdx.x;
+  __shared__ double xrow[T], dinv[T];  // a row of X; 1 / L(j, j)
+  const int r = threadIdx.x % T, g = threadIdx.x / T;  // this thread: row r, columns g, g + G, …
   double* tile = A + std::size_t(k) * T * ld + std::size_t(k) * T;
-  for (int i = tid; i < T * T; i += blockDim.x) {
-    const int r = i % T, c = i / T;
+#pragma unroll
+  for (int n = 0; n < N; ++n) {
+    const int c = g + G * n;
     a[r][c] = r >= c ? tile[std::size_t(c) * ld + r] : 0.0;
   }
   __syncthreads();
   for (int j = 0; j < T; ++j) {
-    if (tid == 0) {
-      const double d = a[j][j];
-      const bool ok = d > 0 && d < INFINITY;
-      if (!ok) atomicExch(bad, 1);
-      a[j][j] = ok ? sqrt(d) : 1.0;
+    const double d = a[j][j];
+    const bool ok = d > 0 && d < INFINITY;
+    const double inv = ok ? 1.0 / sqrt(d) : 1.0;
+    if (!ok && threadIdx.x == 0) atomicExch(bad, 1);
+    const double l_rj = a[r][j] * inv;
+#pragma unroll
+    for (int n = 0; n < N; ++n) {
+      const int c = g + G * n;
+      if (c > j && r >= c) a[r][c] -= l_rj * (a[c][j] * inv);
     }
     __syncthreads();
-    for (int r = j + 1 + tid; r < T; r += blockDim.x) a[r][j] /= a[j][j];
-    __syncthreads();
-    const int m = T - j - 1;
-    for (int i = tid; i < m * m; i += blockDim.x) {
-      const int r = j + 1 + i % m, c = j + 1 + i / m;
-      if (r >= c) a[r][c] -= a[r][j] * a[c][j];
+    if (g == j % G && r >= j) {
+      a[r][j] = r == j ? (ok ? sqrt(d) : 1.0) : l_rj;
+      if (r == j) dinv[j] = inv;
     }
-    __syncthreads();
   }
-  for (int i = tid; i < T * T; i += blockDim.x) {
-    const int r = i % T, c = i / T;
+  __syncthreads();
+#pragma unroll
+  for (int n = 0; n < N; ++n) {
+    const int c = g + G * n;
     if (r >= c) tile[std::size_t(c) * ld + r] = a[r][c];
   }
-  // L⁻¹ by forward substitution, one column per thread: L·x = e_c.
-  for (int c = tid; c < T; c += blockDim.x) {
-    double* x = Linv + std::size_t(c) * T;
-    for (int r = 0; r < c; ++r) x[r] = 0;
-    for (int r = c; r < T; ++r) {
-      double s = r == c ? 1.0 : 0.0;
-      for (int m = c; m < r; ++m) s -= a[r][m] * x[m];
-      x[r] = s / a[r][r];
+  double x[N];
+#pragma unroll
+  for (int n = 0; n < N; ++n) x[n] = r == g + G * n ? 1.0 : 0.0;  // B = I
+  for (int j = 0; j < T; ++j) {
+    if (r == j) {
+#pragma unroll
+      for (int n = 0; n < N; ++n) {
+        const int c = g + G * n;
+        if (c <= j) xrow[c] = x[n] *= dinv[j];  // X(j, c), final (FP64 divisions in this chain cost ~10×)
+      }
     }
+    __syncthreads();
+    if (r > j) {
+      const double l = a[r][j];
+#pragma unroll
+      for (int n = 0; n < N; ++n) {
+        const int c = g + G * n;
+        if (c <= j) x[n] -= l * xrow[c];
+      }
+    }
+    __syncthreads();  // xrow is rewritten by the next row
+  }
+#pragma unroll
+  for (int n = 0; n < N; ++n) {
+    const int c = g + G * n;
+    Linv[std::size_t(c) * T + r] = r >= c ? x[n] : 0.0;
   }
 }
 
-/// C = A·Bᵀ (Subtract: C −= A·Bᵀ) for 64 × 64 tiles, column-major with leading dimensions; 256 threads, each four
-/// rows (tx + 16·i) by four columns (ty + 16·j). C may be A (every read of A precedes the writes).
+/// C = A·Bᵀ (Subtract: C −= A·Bᵀ) for 64 × 64 tiles on the FP64 tensor cores (sm_80 and later): 8 warps, each a
+/// 16 × 32 block of C as 2 × 4 mma.m8n8k4 tiles (PTX ISA, "Matrix fragments for mma.m8n8k4 with .f64": a thread
+/// holds A(g, t) and B(t, g) of a k-step and C(g, 2t), C(g, 2t + 1), g = lane / 4, t = lane % 4).
+template <bool Subtract, int T = kCholTile>
+__device__ inline void tile_times_transpose_mma(const double* A, std::size_t lda, const double* B, std::size_t ldb,
+                                                double* C, std::size_t ldc) {
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 800
+  static_assert(T == 64, "tile_times_transpose_mma: 64 × 64 tiles over 8 warps");
+  constexpr int KC = 16, P = T + 8;  // rows padded: a fragment's four k rows fall on two bank groups, not one
+  __shared__ double As[KC][P], Bs[KC][P];
+  const int lane = threadIdx.x % 32, warp = threadIdx.x / 32;
+  const int r0 = 16 * (warp % 4), c0 = 32 * (warp / 4), g = lane / 4, t = lane % 4;
+  double acc[2][4][2] = {};
+  for (int k0 = 0; k0 < T; k0 += KC) {
+    for (int i = threadIdx.x; i < KC * T; i += blockDim.x) {
+      const int r = i % T, kk = i / T;
+      As[kk][r] = A[std::size_t(k0 + kk) * lda + r];
+      Bs[kk][r] = B[std::size_t(k0 + kk) * ldb + r];
+    }
+    __syncthreads();
+#pragma unroll
+    for (int k = 0; k < KC; k += 4) {
+      double a[2], b[4];
+#pragma unroll
+      for (int i = 0; i < 2; ++i) a[i] = As[k + t][r0 + 8 * i + g];
+#pragma unroll
+      for (int j = 0; j < 4; ++j) b[j] = Bs[k + t][c0 + 8 * j + g];  // B's mma operand (k, n) is Bs[k][n]
+#pragma unroll
+      for (int i = 0; i < 2; ++i)
+#pragma unroll
+        for (int j = 0; j < 4; ++j)
+          asm volatile("mma.sync.aligned.m8n8k4.row.col.f64.f64.f64.f64 {%0, %1}, {%2}, {%3}, {%0, %1};"
+                       : "+d"(acc[i][j][0]), "+d"(acc[i][j][1])
+                       : "d"(a[i]), "d"(b[j]));
+    }
+    __syncthreads();
+  }
+#pragma unroll
+  for (int i = 0; i < 2; ++i)
+#pragma unroll
+    for (int j = 0; j < 4; ++j)
+#pragma unroll
+      for (int e = 0; e < 2; ++e) {
+        double& c = C[std::size_t(c0 + 8 * j + 2 * t + e) * ldc + r0 + 8 * i + g];
+        c = Subtract ? c - acc[i][j][e] : acc[i][j][e];
+      }
+#endif
+}
+
+/// C = A·Bᵀ (Subtract: C −= A·Bᵀ) for 64 × 64 tiles, column-major with leading dimensions; 256 threads. C may be A
+/// (every read of A precedes the writes). The tensor cores where the device has FP64 ones (sm_80 and later), else
+/// FMAs, each thread four rows (tx + 16·i) by four columns (ty + 16·j).
 template <bool Subtract, int T = kCholTile>
 __device__ inline void tile_times_transpose(const double* A, std::size_t lda, const double* B, std::size_t ldb,
                                             double* C, std::size_t ldc) {
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 800
+  tile_times_transpose_mma<Subtract, T>(A, lda, B, ldb, C, ldc);
+#else
   constexpr int KC = 16;
   __shared__ double As[KC][T], Bs[KC][T];
   const int tx = threadIdx.x % 16, ty = threadIdx.x / 16;
@@ -106,6 +191,7 @@ __device__ inline void tile_times_transpose(const double* A, std::size_t lda, co
       double& c = C[std::size_t(ty + 16 * j) * ldc + tx + 16 * i];
       c = Subtract ? c - acc[i][j] : acc[i][j];
     }
+#endif
 }
 
 /// The panel below diagonal tile k: A_ik ← A_ik·L_kk⁻ᵀ, one thread block per tile row i > k.
@@ -226,7 +312,7 @@ class DenseCholesky {
     const int nt = N_ / kTile;
     for (int k = 0; k < nt; ++k) {
       double* Linv = Linv_.data() + std::size_t(k) * kTile * kTile;
-      kernels::chol_diagonal_tile<><<<1, kThreads, 0, st>>>(A_.data(), ld(), k, Linv, bad_.data());
+      kernels::chol_diagonal_tile<><<<1, kernels::kCholThreads, 0, st>>>(A_.data(), ld(), k, Linv, bad_.data());
       RAYSLAM_CUDA_CHECK_LAUNCH("chol_diagonal_tile kernel");
       const int m = nt - k - 1;
       if (m == 0) break;
