@@ -103,6 +103,19 @@ __global__ void chol_diagonal_tile(double* A, std::size_t ld, int k, double* Lin
   }
 }
 
+/// Columns k0 … k0 + KC − 1 of the T-row tiles A and B into shared rows As[kk], Bs[kk] (any padded row length),
+/// then a barrier.
+template <int KC, int T, class Rows>
+__device__ inline void load_chunk(const double* A, std::size_t lda, const double* B, std::size_t ldb, int k0, Rows* As,
+                                  Rows* Bs) {
+  for (int i = threadIdx.x; i < KC * T; i += blockDim.x) {
+    const int r = i % T, kk = i / T;
+    As[kk][r] = A[std::size_t(k0 + kk) * lda + r];
+    Bs[kk][r] = B[std::size_t(k0 + kk) * ldb + r];
+  }
+  __syncthreads();
+}
+
 /// C = A·Bᵀ (Subtract: C −= A·Bᵀ) for 64 × 64 tiles on the FP64 tensor cores (sm_80 and later): 8 warps, each a
 /// 16 × 32 block of C as 2 × 4 mma.m8n8k4 tiles (PTX ISA, "Matrix fragments for mma.m8n8k4 with .f64": a thread
 /// holds A(g, t) and B(t, g) of a k-step and C(g, 2t), C(g, 2t + 1), g = lane / 4, t = lane % 4).
@@ -117,12 +130,7 @@ __device__ inline void tile_times_transpose_mma(const double* A, std::size_t lda
   const int r0 = 16 * (warp % 4), c0 = 32 * (warp / 4), g = lane / 4, t = lane % 4;
   double acc[2][4][2] = {};
   for (int k0 = 0; k0 < T; k0 += KC) {
-    for (int i = threadIdx.x; i < KC * T; i += blockDim.x) {
-      const int r = i % T, kk = i / T;
-      As[kk][r] = A[std::size_t(k0 + kk) * lda + r];
-      Bs[kk][r] = B[std::size_t(k0 + kk) * ldb + r];
-    }
-    __syncthreads();
+    load_chunk<KC, T>(A, lda, B, ldb, k0, As, Bs);
 #pragma unroll
     for (int k = 0; k < KC; k += 4) {
       double a[2], b[4];
@@ -166,12 +174,7 @@ __device__ inline void tile_times_transpose(const double* A, std::size_t lda, co
   const int tx = threadIdx.x % 16, ty = threadIdx.x / 16;
   double acc[4][4] = {};
   for (int k0 = 0; k0 < T; k0 += KC) {
-    for (int i = threadIdx.x; i < KC * T; i += blockDim.x) {
-      const int r = i % T, kk = i / T;
-      As[kk][r] = A[std::size_t(k0 + kk) * lda + r];
-      Bs[kk][r] = B[std::size_t(k0 + kk) * ldb + r];
-    }
-    __syncthreads();
+    load_chunk<KC, T>(A, lda, B, ldb, k0, As, Bs);
 #pragma unroll
     for (int kk = 0; kk < KC; ++kk) {
       double a[4], b[4];
