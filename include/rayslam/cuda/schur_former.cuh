@@ -154,16 +154,19 @@ class SchurFormer<cuda::Policy, Dc> {
         for (int k2 = k1; k2 < s.cross_end(q); ++k2) first.push_back(k1), second.push_back(k2);
       }
     group_by_block(t.term_block, nb, begin, terms);
-    std::vector<int> row(static_cast<std::size_t>(nb)), col(static_cast<std::size_t>(nb));
-    for (int b = 0; b < nb; ++b) {
-      const std::pair<int, int> rc = S.block_columns(b);
-      row[std::size_t(b)] = rc.first, col[std::size_t(b)] = rc.second;
+    // The dense path's lists: each block's (row, column) for the scatter; per point and per camera its cross blocks
+    // for the right-hand side and the back-substitution (t.cross_camera: each cross block's camera).
+    std::vector<int> row, col, point_begin, camera_begin, camera_cross;
+    if (dense_) {
+      row.resize(static_cast<std::size_t>(nb)), col.resize(static_cast<std::size_t>(nb));
+      for (int b = 0; b < nb; ++b) {
+        const std::pair<int, int> rc = S.block_columns(b);
+        row[std::size_t(b)] = rc.first, col[std::size_t(b)] = rc.second;
+      }
+      point_begin.assign(std::size_t(s.free_points()) + 1, 0);
+      for (int q = 0; q < s.free_points(); ++q) point_begin[std::size_t(q) + 1] = s.cross_end(q);
+      group_by_block(t.cross_camera, s.free_cameras(), camera_begin, camera_cross);
     }
-    std::vector<int> point_begin(std::size_t(s.free_points()) + 1, 0), cross_camera(std::size_t(s.num_cross()));
-    for (int q = 0; q < s.free_points(); ++q) point_begin[std::size_t(q) + 1] = s.cross_end(q);
-    for (int k = 0; k < s.num_cross(); ++k) cross_camera[std::size_t(k)] = s.cross_camera(k);
-    std::vector<int> camera_begin, camera_cross;
-    group_by_block(cross_camera, s.free_cameras(), camera_begin, camera_cross);
     cameras_ = s.free_cameras();
     cuda::with_host_views(policy_, [&](cuda::Context& ctx) {  // synchronised: the host lists die on return
       const cudaStream_t st = ctx.stream();
@@ -171,9 +174,9 @@ class SchurFormer<cuda::Policy, Dc> {
       block_camera_.upload(t.block_camera, st), block_pair_.upload(t.block_pair, st);
       term_first_.upload(first, st), term_second_.upload(second, st);
       cross_point_.upload(cross_point, st);
-      block_row_.upload(row, st), block_col_.upload(col, st);
-      if (dense_) {  // the solve's lists
-        point_begin_.upload(point_begin, st), cross_camera_.upload(cross_camera, st);
+      if (dense_) {
+        block_row_.upload(row, st), block_col_.upload(col, st);
+        point_begin_.upload(point_begin, st), cross_camera_.upload(t.cross_camera, st);
         camera_begin_.upload(camera_begin, st), camera_cross_.upload(camera_cross, st);
       }
     });
