@@ -105,13 +105,15 @@ __global__ void __launch_bounds__(kThreads, MinBlocks)
   acc.set_zero();
   const EdgeCorrespondenceF* c = corr + e * stride;
   const std::uint8_t* u = usable + e * stride;
-  for (int k = int(blockIdx.x * blockDim.x + threadIdx.x); k < sizes[e]; k += int(gridDim.x * blockDim.x)) {
-    if (!u[k]) continue;
-    const EdgeCorrespondenceF x = c[k];
-    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3d(x.xs[0], x.xs[1], x.xs[2]),
-                                     Eigen::Vector3d(x.xm[0], x.xm[1], x.xm[2]), double(x.um), double(x.vm),
-                                     double(x.q), acc);
-  }
+  robust::with_weighting(mode, [&](robust::Weighting m) {
+    for (int k = int(blockIdx.x * blockDim.x + threadIdx.x); k < sizes[e]; k += int(gridDim.x * blockDim.x)) {
+      if (!u[k]) continue;
+      const EdgeCorrespondenceF x = c[k];
+      residual::accumulate_pose_packed(model, loss, m, T, Eigen::Vector3d(x.xs[0], x.xs[1], x.xs[2]),
+                                       Eigen::Vector3d(x.xm[0], x.xm[1], x.xm[2]), double(x.um), double(x.vm),
+                                       double(x.q), acc);
+    }
+  });
   double v[37];
   acc.to_array(v);
   block_sum_to<37>(v, partials + (e * gridDim.x + blockIdx.x) * 37);

@@ -88,12 +88,14 @@ __device__ inline void accumulate_correspondences(const Model& model, const Loss
                                                   const lie::Sim3d& T, const TrackCorrespondence* corr,
                                                   const std::uint8_t* usable, int begin, int n, int stride,
                                                   residual::PackedNormalEquations7<double>& acc) {
-  for (int k = begin; k < n; k += stride) {
-    if (!usable[k]) continue;
-    const TrackCorrespondence c = corr[k];
-    residual::accumulate_pose_packed(model, loss, mode, T, Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
-                                     Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, acc);
-  }
+  robust::with_weighting(mode, [&](robust::Weighting m) {
+    for (int k = begin; k < n; k += stride) {
+      if (!usable[k]) continue;
+      const TrackCorrespondence c = corr[k];
+      residual::accumulate_pose_packed(model, loss, m, T, Eigen::Vector3d(c.xs[0], c.xs[1], c.xs[2]),
+                                       Eigen::Vector3d(c.xm[0], c.xm[1], c.xm[2]), c.um, c.vm, c.q, acc);
+    }
+  });
 }
 
 /// One linearisation at the loop state's pose and robust scale (nothing once the loop is done).

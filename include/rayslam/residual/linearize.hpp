@@ -151,17 +151,23 @@ RAYSLAM_HD inline bool accumulate_pose_packed(const Model& model, const Loss& lo
                                               const lie::Sim3<S>& T, const Eigen::Matrix<S, 3, 1>& Xs,
                                               const Eigen::Matrix<S, 3, 1>& Xm, S um, S vm, S q,
                                               PackedNormalEquations7<A>& acc) {
-  typename lie::Sim3<S>::ActJacobian J_P_T;
-  const Eigen::Matrix<S, 3, 1> P = T.act(Xs, &J_P_T);
+  const Eigen::Matrix<S, 3, 1> P = T.act(Xs);
   WeightedResidual<Model, A> c;
   if (!weigh_correspondence<A>(model, loss, mode, P, Xm, um, vm, q, c)) return false;
   acc.v[35] += c.cost;
   for (int d = 0; d < Model::Dim; ++d) {
-    // ∂r_d/∂T in S: for the ray rows (I − ψψᵀ)/‖P‖ annihilates the scale column P exactly, which float would replace
-    // by rounding noise in the weakly constrained scale direction.
-    const Eigen::Matrix<S, 1, 7> J_d = c.J_r_P.row(d) * J_P_T;
+    // ∂r_d/∂T = j·[I | −P^ | P] = [j, (P × j)ᵀ, j·P] with j = ∂r_d/∂P, in S: for the ray rows (I − ψψᵀ)/‖P‖
+    // annihilates the scale column P exactly, which float would replace by rounding noise in the weakly constrained
+    // scale direction.
+    const S j0 = c.J_r_P(d, 0), j1 = c.J_r_P(d, 1), j2 = c.J_r_P(d, 2);
     const A a = A(c.s[d]) * sm::sqrt(c.rho1[d]);
-    const Eigen::Matrix<A, 1, 7> row = a * J_d.template cast<A>();
+    const A row[7] = {a * A(j0),
+                      a * A(j1),
+                      a * A(j2),
+                      a * A(P[1] * j2 - P[2] * j1),
+                      a * A(P[2] * j0 - P[0] * j2),
+                      a * A(P[0] * j1 - P[1] * j0),
+                      a * A(j0 * P[0] + j1 * P[1] + j2 * P[2])};
     const A rr = a * A(c.r[d]);
     int k = 0;
     for (int i = 0; i < 7; ++i)

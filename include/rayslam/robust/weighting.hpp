@@ -35,5 +35,16 @@ RAYSLAM_HD inline S robust_cost(const Loss& loss, const Eigen::Matrix<S, N, 1>& 
   return S(0.5) * c;
 }
 
+/// Calls f(Weighting::per_row) or f(Weighting::per_block) as `mode` says: a hot loop written as f runs its body
+/// with the mode a constant after inlining (the branch taken out of the loop; on the device the kernel needs fewer
+/// registers, since only one weighting's values are live).
+template <class F>
+RAYSLAM_HD inline void with_weighting(Weighting mode, F&& f) {
+  if (mode == Weighting::per_block)
+    f(Weighting::per_block);
+  else
+    f(Weighting::per_row);
+}
+
 }  // namespace robust
 }  // namespace rayslam
