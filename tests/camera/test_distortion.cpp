@@ -299,3 +299,52 @@ TEST_CASE("image cameras: constrain_to_ray keeps the depth (radial-tangential) o
   const Eigen::Vector2d m = kb.project(Y);
   CHECK((kb.constrain_to_ray(Eigen::Vector3d(0, 0, Y.norm()), m.x(), m.y()) - Y).norm() < 1e-9);
 }
+
+TEST_CASE("validity limit: the first root of the radial map's derivative, exact for every root layout") {
+  // p(s) = Π_i (1 − s/r_i) · Π_j (1 + α_j s + β_j s²) with α_j² < 4β_j: its real roots are the r_i, placed
+  // anywhere (negative, beyond s_max, pairs closer than a scan of 4096 samples resolves), so the first one in
+  // (0, s_max] is known exactly.
+  check_property("validity limit: first root of random polynomials", 2000, [](auto& rng, int i) {
+    std::uniform_real_distribution<double> u(0, 1), sign(-1, 1);
+    const int degree = 1 + i % 4;  // radial–tangential's cubic, Kannala–Brandt's quartic, and below
+    const double s_max = u(rng) < 0.5 ? 1e4 : M_PI * M_PI;
+    double c[5] = {1, 0, 0, 0, 0};
+    int n = 0;
+    double first = std::numeric_limits<double>::infinity();
+    auto times = [&](const double* f, int m) {  // c ← c · f, f of degree m
+      double out[5] = {0, 0, 0, 0, 0};
+      for (int a = 0; a <= n; ++a)
+        for (int b = 0; b <= m; ++b) out[a + b] += c[a] * f[b];
+      n += m;
+      for (int a = 0; a <= n; ++a) c[a] = out[a];
+    };
+    double cluster = 0;
+    while (n < degree) {
+      if (degree - n >= 2 && u(rng) < 0.3) {
+        const double beta = std::pow(10.0, -4 + 4 * u(rng)), alpha = 1.9 * std::sqrt(beta) * sign(rng);
+        const double f[3] = {1, alpha, beta};
+        times(f, 2);
+      } else {
+        // A root of magnitude 10^[-3, 4.5] of either sign; a third of them paired with the previous (1e-5 apart, far below a sampling step).
+        double r = (sign(rng) < 0 ? -1 : 1) * std::pow(10.0, -3 + 7.5 * u(rng));
+        const bool pair = cluster != 0 && u(rng) < 0.33;
+        if (pair) r = cluster * (1 + 1e-5);
+        cluster = pair ? 0 : r;  // pairs, not chains: three roots 1e-5 apart are below double's resolution of p
+        const double f[2] = {1, -1 / r};
+        times(f, 1);
+        if (r > 0 && r <= s_max) first = std::min(first, r);
+      }
+    }
+    const double got = camera::detail::first_nonpositive(c, n, s_max);
+    Trial t;
+    t.tolerance = 1e-9;
+    t.what = "degree " + std::to_string(n) + ", first root " + std::to_string(first) + ", got " + std::to_string(got);
+    if (std::isinf(first)) {
+      t.error = std::isinf(got) ? 0 : 1;
+    } else {
+      t.error = std::abs(got - first) / first;
+      if (!(camera::detail::poly_eval(c, n, got) > 0)) t.error = 1;  // the returned point is still valid
+    }
+    return t;
+  });
+}

@@ -80,8 +80,9 @@ struct KannalaBrandt {
     fx = p[0], fy = p[1], cx = p[2], cy = p[3], k1 = p[4], k2 = p[5], k3 = p[6], k4 = p[7];
     const double a = double(k1), b = double(k2), c = double(k3), d = double(k4);
     const double pi = 3.141592653589793238462643383279502884;
-    const double lim = detail::first_nonpositive(
-        [&](double t) { const double s = t * t; return 1 + s * (3 * a + s * (5 * b + s * (7 * c + s * 9 * d))); }, pi);
+    // θd′(θ) as a polynomial in s = θ², up to θ = π.
+    const double g[5] = {1, 3 * a, 5 * b, 7 * c, 9 * d};
+    const double lim = std::sqrt(detail::first_nonpositive(g, 4, pi * pi));
     max_theta = S(lim < pi ? lim : pi);
   }
 

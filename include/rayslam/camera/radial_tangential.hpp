@@ -78,7 +78,8 @@ struct RadialTangential {
     fx = p[0], fy = p[1], cx = p[2], cy = p[3], k1 = p[4], k2 = p[5], p1 = p[6], p2 = p[7], k3 = p[8];
     const double a = double(k1), b = double(k2), c = double(k3);
     // ρ'(r) as a polynomial in s = r², up to s = 1e4 (89.4° from the axis).
-    max_r2 = S(detail::first_nonpositive([&](double s) { return 1 + s * (3 * a + s * (5 * b + s * 7 * c)); }, 1e4));
+    const double g[4] = {1, 3 * a, 5 * b, 7 * c};
+    max_r2 = S(detail::first_nonpositive(g, 3, 1e4));
   }
 
   RAYSLAM_HD bool valid_point(const Vector3& X) const {

@@ -1,7 +1,14 @@
 #pragma once
 /// \file validity_limit.hpp
-/// Where a distortion model stops being invertible: the first t in (0, t_max] at which the derivative of its radial
-/// map, g(t), stops being positive (g(0) = 1 for every model here). Host code, run once when a camera is made.
+/// Where a distortion model stops being invertible: the first s in (0, s_max] at which the derivative of its radial
+/// map, a polynomial g(s) with g(0) = 1 for every model here, stops being positive. Host code, run when a camera's
+/// parameters are set (every Levenberg–Marquardt step of a bundle adjustment that refines intrinsics).
+///
+/// The roots are isolated exactly instead of by sampling: between consecutive sign changes of g′ the polynomial is
+/// monotone, and g′'s sign changes are found the same way from g″ (recursion on the degree). Each monotone piece
+/// whose end is not positive holds the first root, found by bisection to the last bit: about 60 evaluations per
+/// degree, and no root pair can hide between two samples. Degree ≤ 2 (the radial–tangential model without k₃, as
+/// in BAL's cameras) takes the quadratic formula.
 #include <cmath>
 #include <limits>
 
@@ -9,24 +16,95 @@ namespace rayslam {
 namespace camera {
 namespace detail {
 
-/// The first root of g in (0, t_max], or +∞ when g stays positive there. A scan at t_max·(k/steps)² (fine near 0,
-/// where the roots of strongly distorted models lie) finds the first sign change, then bisection to the last bit;
-/// the models' derivatives are low-degree polynomials, so a root pair inside one scan interval is not a concern.
-template <class G>
-double first_nonpositive(const G& g, double t_max, int steps = 4096) {
-  double lo = 0;
-  for (int k = 1; k <= steps; ++k) {
-    const double t = t_max * (double(k) / steps) * (double(k) / steps);
-    const double v = g(t);
-    if (!(v > 0)) {  // NaN counts as the end of validity too
-      double hi = t;
-      for (int it = 0; it < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++it) {
-        const double m = 0.5 * (lo + hi);
-        (g(m) > 0 ? lo : hi) = m;
+/// Σ c[i]·s^i for i ≤ n (Horner).
+inline double poly_eval(const double* c, int n, double s) {
+  double v = c[n];
+  for (int i = n - 1; i >= 0; --i) v = v * s + c[i];
+  return v;
+}
+
+/// In (lo, hi] with p(lo) > 0 ≥ p(hi) and p monotone between: the largest lo' with p(lo') > 0 that bisection
+/// reaches, to the last bit of hi.
+inline double bisect_last_positive(const double* c, int n, double lo, double hi) {
+  for (int it = 0; it < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++it) {
+    const double m = 0.5 * (lo + hi);
+    (poly_eval(c, n, m) > 0 ? lo : hi) = m;
+  }
+  return lo;
+}
+
+/// The points in (lo, hi) where p = Σ c[i] s^i (degree n ≤ 8) changes sign (p > 0 against p ≤ 0), ascending, into
+/// out; returns their count. Between p′'s sign changes p is monotone, so each piece holds at most one.
+inline int sign_changes(const double* c, int n, double lo, double hi, double* out) {
+  while (n > 0 && c[n] == 0) --n;
+  if (n <= 0 || !(hi > lo)) return 0;
+  double d[8], crit[8];
+  for (int i = 1; i <= n; ++i) d[i - 1] = double(i) * c[i];
+  const int m = sign_changes(d, n - 1, lo, hi, crit);
+  int count = 0;
+  double a = lo;
+  bool pos_a = poly_eval(c, n, lo) > 0;
+  for (int k = 0; k <= m; ++k) {
+    const double b = k < m ? crit[k] : hi;
+    const bool pos_b = poly_eval(c, n, b) > 0;
+    if (pos_a != pos_b) {
+      // The piece [a, b] is monotone: bisect on the side that is positive.
+      double p = a, q = b;
+      for (int it = 0; it < 200 && q - p > 4 * std::numeric_limits<double>::epsilon() * std::abs(q); ++it) {
+        const double mid = 0.5 * (p + q);
+        ((poly_eval(c, n, mid) > 0) == pos_a ? p : q) = mid;
       }
-      return lo;
+      out[count++] = q;
     }
-    lo = t;
+    a = b, pos_a = pos_b;
+  }
+  return count;
+}
+
+/// The smallest root in (0, s_max] of c[0] + c[1] s + c[2] s² (c[0] > 0) by the stable quadratic formula, moved to
+/// the last double where p > 0 (a few ulps); +∞ when there is none; NaN when rounding leaves p's sign unsettled
+/// for more than 16 ulps below the root (two roots within ~1e-5 of each other: the caller then bisects).
+inline double first_nonpositive_quadratic(const double* c, double s_max) {
+  const double A = c[2], B = c[1], C = c[0];
+  double r = std::numeric_limits<double>::infinity();
+  if (A == 0) {
+    if (B < 0) r = -C / B;
+  } else {
+    const double disc = B * B - 4 * A * C;
+    if (disc >= 0) {
+      const double q = -0.5 * (B + std::copysign(std::sqrt(disc), B));
+      for (const double x : {q / A, q != 0 ? C / q : std::numeric_limits<double>::infinity()})
+        if (x > 0 && x < r) r = x;
+    }
+  }
+  if (!(r <= s_max)) return std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 16 && !(poly_eval(c, 2, r) > 0); ++k) r = std::nextafter(r, 0.0);
+  if (!(poly_eval(c, 2, r) > 0)) return std::numeric_limits<double>::quiet_NaN();
+  for (int k = 0; k < 16; ++k) {
+    const double up = std::nextafter(r, s_max);
+    if (!(poly_eval(c, 2, up) > 0) || up == r) break;
+    r = up;
+  }
+  return r;
+}
+
+/// The first s in (0, s_max] with p(s) = Σ c[i] s^i ≤ 0 (degree n ≤ 8, p(0) = c[0] > 0), as the last positive point
+/// of the bisection (of the quadratic formula for degree ≤ 2), or +∞ when p stays positive there.
+inline double first_nonpositive(const double* c, int n, double s_max) {
+  while (n > 0 && c[n] == 0) --n;
+  if (n <= 2) {
+    const double q[3] = {c[0], n >= 1 ? c[1] : 0.0, n >= 2 ? c[2] : 0.0};
+    const double r = first_nonpositive_quadratic(q, s_max);
+    if (r == r) return r;
+  }
+  double d[8], crit[8];
+  for (int i = 1; i <= n; ++i) d[i - 1] = double(i) * c[i];
+  const int m = n > 0 ? sign_changes(d, n - 1, 0.0, s_max, crit) : 0;  // p is monotone between these
+  double a = 0;
+  for (int k = 0; k <= m; ++k) {
+    const double b = k < m ? crit[k] : s_max;
+    if (!(poly_eval(c, n, b) > 0)) return bisect_last_positive(c, n, a, b);  // NaN counts as the end too
+    a = b;
   }
   return std::numeric_limits<double>::infinity();
 }
