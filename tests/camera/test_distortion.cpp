@@ -347,4 +347,11 @@ TEST_CASE("validity limit: the first root of the radial map's derivative, exact 
     }
     return t;
   });
+  // Not finite: nothing is valid. No root in range: everything is.
+  const double nan_c[3] = {1, std::numeric_limits<double>::quiet_NaN(), 0.5};
+  CHECK(camera::detail::first_nonpositive(nan_c, 2, 1e4) == 0);
+  const double positive[4] = {1, 0.3, 0.2, 0.1};
+  CHECK(std::isinf(camera::detail::first_nonpositive(positive, 3, 1e4)));
+  const double beyond[2] = {1, -1e-5};  // its root at 1e5, past s_max
+  CHECK(std::isinf(camera::detail::first_nonpositive(beyond, 1, 1e4)));
 }

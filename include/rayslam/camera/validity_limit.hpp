@@ -10,6 +10,7 @@
 /// degree, and no root pair can hide between two samples. Degree ≤ 2 (the radial–tangential model without k₃, as
 /// in BAL's cameras) takes the quadratic formula.
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 
 namespace rayslam {
@@ -89,8 +90,11 @@ inline double first_nonpositive_quadratic(const double* c, double s_max) {
 }
 
 /// The first s in (0, s_max] with p(s) = Σ c[i] s^i ≤ 0 (degree n ≤ 8, p(0) = c[0] > 0), as the last positive point
-/// of the bisection (of the quadratic formula for degree ≤ 2), or +∞ when p stays positive there.
+/// of the bisection (of the quadratic formula for degree ≤ 2), or +∞ when p stays positive there; 0 when a
+/// coefficient is not finite (no point is valid).
 inline double first_nonpositive(const double* c, int n, double s_max) {
+  for (int i = 0; i <= n; ++i)
+    if (!std::isfinite(c[i])) return 0;
   while (n > 0 && c[n] == 0) --n;
   if (n <= 2) {
     const double q[3] = {c[0], n >= 1 ? c[1] : 0.0, n >= 2 ? c[2] : 0.0};
