@@ -2,8 +2,8 @@
 /// \file track.cuh
 /// Frame-to-keyframe tracking on the GPU. The correspondences are prepared once per call (tracker.hpp's
 /// track_correspondence, per keyframe pixel), then every IRLS iteration evaluates all of them on the device
-/// (residual::accumulate_pose_packed: the model, the robust weights and JᵀWJ in double, the same per-correspondence
-/// functions as the CPU), reduces them to the 7×7 system in two deterministic passes, and takes the Gauss–Newton step
+/// (residual::accumulate_pose_packed: the model in double, the robust weights and a thread's share of JᵀWJ in float,
+/// as the dense backend does; the same per-correspondence functions as the CPU), reduces them to the 7×7 system in two deterministic passes, and takes the Gauss–Newton step
 /// in a one-thread tail of the second pass (track_loop.hpp's track_step, the step every policy takes). The loop's
 /// state stays in device memory: iterations are queued in chunks without a host round trip, and the host reads the
 /// state (and the preparation's counts) once per chunk — once per call when tracking converges within the first.
@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "rayslam/core/cast.hpp"
 #include "rayslam/cuda/reduce.cuh"
 #include "rayslam/cuda/runtime.cuh"
 #include "rayslam/track/tracker.hpp"
@@ -83,11 +84,11 @@ __global__ void track_prepare(Model model, track::TrackParams prm, track::TrackI
 }
 
 /// Adds the usable correspondences k = begin, begin + stride, … < n to acc (per thread; then block_sum_to).
-template <class Model, class Loss>
+template <class Model, class Loss, class A>
 __device__ inline void accumulate_correspondences(const Model& model, const Loss& loss, robust::Weighting mode,
                                                   const lie::Sim3d& T, const TrackCorrespondence* corr,
                                                   const std::uint8_t* usable, int begin, int n, int stride,
-                                                  residual::PackedNormalEquations7<double>& acc) {
+                                                  residual::PackedNormalEquations7<A>& acc) {
   robust::with_weighting(mode, [&](robust::Weighting m) {
     for (int k = begin; k < n; k += stride) {
       if (!usable[k]) continue;
@@ -98,7 +99,10 @@ __device__ inline void accumulate_correspondences(const Model& model, const Loss
   });
 }
 
-/// One linearisation at the loop state's pose and robust scale (nothing once the loop is done).
+/// One linearisation at the loop state's pose and robust scale (nothing once the loop is done). With a loss that
+/// casts to float (every loss of this library), the backend's mixed precision (backend.cuh): the model and ∂r/∂T in
+/// double, the robust weights, rows and a thread's few sums in float (37 registers instead of 74: 128 in all, two
+/// blocks per multiprocessor instead of one), the block's and the grid's sums in double.
 template <class Model, class Loss>
 __global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss loss, robust::Weighting mode,
                                                              const track::detail::TrackLoop* state,
@@ -106,11 +110,21 @@ __global__ void __launch_bounds__(kThreads) track_linearize(Model model, Loss lo
                                                              int N, double* partials) {
   if (state->done) return;
   const robust::Scaled<Loss> scaled{loss, typename Loss::Scalar(state->mu2())};
-  residual::PackedNormalEquations7<double> acc;
-  acc.set_zero();
-  accumulate_correspondences(model, scaled, mode, state->pose(), corr, usable, blockIdx.x * blockDim.x + threadIdx.x,
-                             N, gridDim.x * blockDim.x, acc);
-  block_sum_to<residual::PackedNormalEquations7<double>::kSize>(acc.v, partials + std::size_t(blockIdx.x) * 37);
+  const int begin = int(blockIdx.x * blockDim.x + threadIdx.x), stride = int(gridDim.x * blockDim.x);
+  if constexpr (has_cast<Loss, float>::value) {
+    residual::PackedNormalEquations7<float> acc;
+    acc.set_zero();
+    accumulate_correspondences(model, scaled.template cast<float>(), mode, state->pose(), corr, usable, begin, N,
+                               stride, acc);
+    double v[37];
+    acc.to_array(v);
+    block_sum_to<37>(v, partials + std::size_t(blockIdx.x) * 37);
+  } else {
+    residual::PackedNormalEquations7<double> acc;
+    acc.set_zero();
+    accumulate_correspondences(model, scaled, mode, state->pose(), corr, usable, begin, N, stride, acc);
+    block_sum_to<37>(acc.v, partials + std::size_t(blockIdx.x) * 37);
+  }
 }
 
 /// The partials summed in block order (sum_partials' sums), then the loop's step on one thread.
