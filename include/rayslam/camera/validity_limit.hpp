@@ -24,19 +24,10 @@ inline double poly_eval(const double* c, int n, double s) {
   return v;
 }
 
-/// In (lo, hi] with p(lo) > 0 ≥ p(hi) and p monotone between: the largest lo' with p(lo') > 0 that bisection
-/// reaches, to the last bit of hi.
-inline double bisect_last_positive(const double* c, int n, double lo, double hi) {
-  for (int it = 0; it < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++it) {
-    const double m = 0.5 * (lo + hi);
-    (poly_eval(c, n, m) > 0 ? lo : hi) = m;
-  }
-  return lo;
-}
-
-/// The points in (lo, hi) where p = Σ c[i] s^i (degree n ≤ 8) changes sign (p > 0 against p ≤ 0), ascending, into
-/// out; returns their count. Between p′'s sign changes p is monotone, so each piece holds at most one.
-inline int sign_changes(const double* c, int n, double lo, double hi, double* out) {
+/// The points in (lo, hi] where p = Σ c[i] s^i (degree n ≤ 8) changes sign (p > 0 against p ≤ 0), ascending, at
+/// most `most` of them, into out; returns their count. Each is the last point on the side p had before the change,
+/// to the last bit (bisection). Between p′'s sign changes p is monotone, so each piece holds at most one.
+inline int sign_changes(const double* c, int n, double lo, double hi, double* out, int most = 8) {
   while (n > 0 && c[n] == 0) --n;
   if (n <= 0 || !(hi > lo)) return 0;
   double d[8], crit[8];
@@ -45,17 +36,16 @@ inline int sign_changes(const double* c, int n, double lo, double hi, double* ou
   int count = 0;
   double a = lo;
   bool pos_a = poly_eval(c, n, lo) > 0;
-  for (int k = 0; k <= m; ++k) {
+  for (int k = 0; k <= m && count < most; ++k) {
     const double b = k < m ? crit[k] : hi;
-    const bool pos_b = poly_eval(c, n, b) > 0;
+    const bool pos_b = poly_eval(c, n, b) > 0;  // NaN counts as not positive
     if (pos_a != pos_b) {
-      // The piece [a, b] is monotone: bisect on the side that is positive.
-      double p = a, q = b;
+      double p = a, q = b;  // p on a's side, q on b's
       for (int it = 0; it < 200 && q - p > 4 * std::numeric_limits<double>::epsilon() * std::abs(q); ++it) {
         const double mid = 0.5 * (p + q);
         ((poly_eval(c, n, mid) > 0) == pos_a ? p : q) = mid;
       }
-      out[count++] = q;
+      out[count++] = p;
     }
     a = b, pos_a = pos_b;
   }
@@ -89,28 +79,21 @@ inline double first_nonpositive_quadratic(const double* c, double s_max) {
   return r;
 }
 
-/// The first s in (0, s_max] with p(s) = Σ c[i] s^i ≤ 0 (degree n ≤ 8, p(0) = c[0] > 0), as the last positive point
-/// of the bisection (of the quadratic formula for degree ≤ 2), or +∞ when p stays positive there; 0 when a
-/// coefficient is not finite (no point is valid).
+/// The first s in (0, s_max] with p(s) = Σ c[i] s^i ≤ 0 (degree n ≤ 8), as the last positive point of the
+/// bisection (of the quadratic formula for degree ≤ 2), or +∞ when p stays positive there; 0 when a coefficient is
+/// not finite or p(0) = c[0] is not positive (no point is valid).
 inline double first_nonpositive(const double* c, int n, double s_max) {
   for (int i = 0; i <= n; ++i)
     if (!std::isfinite(c[i])) return 0;
+  if (!(c[0] > 0)) return 0;
   while (n > 0 && c[n] == 0) --n;
   if (n <= 2) {
     const double q[3] = {c[0], n >= 1 ? c[1] : 0.0, n >= 2 ? c[2] : 0.0};
     const double r = first_nonpositive_quadratic(q, s_max);
     if (r == r) return r;
   }
-  double d[8], crit[8];
-  for (int i = 1; i <= n; ++i) d[i - 1] = double(i) * c[i];
-  const int m = n > 0 ? sign_changes(d, n - 1, 0.0, s_max, crit) : 0;  // p is monotone between these
-  double a = 0;
-  for (int k = 0; k <= m; ++k) {
-    const double b = k < m ? crit[k] : s_max;
-    if (!(poly_eval(c, n, b) > 0)) return bisect_last_positive(c, n, a, b);  // NaN counts as the end too
-    a = b;
-  }
-  return std::numeric_limits<double>::infinity();
+  double first;  // p(0) > 0, so its first sign change is the end of validity
+  return sign_changes(c, n, 0.0, s_max, &first, 1) == 1 ? first : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace detail
