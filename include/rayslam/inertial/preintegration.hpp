@@ -21,12 +21,14 @@
 /// X = (ΔR, Δp, Δv), a step is X' = Γ(X)·U (Γ(R, p, v) = (R, p + δt v, v), an automorphism of SE₂(3), and U the
 /// step's own increment), so the left error ξ of X = Exp(ξ)·X̂ moves as ξ' = G ξ + (input), G = [[I,0,0],[0,I,δt I],
 /// [0,0,I]]. The error above relates to it by x = T ξ, T = [[ΔRᵀ,0,0],[−Δp^,I,0],[−Δv^,0,I]], and T'⁻¹ A T = G exactly,
-/// so the step keeps W = cov(ξ) and L = ∂ξ/∂b:
-///   W ← G W Gᵀ + (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ,   L ← G L − [B, δt ℓ],   ℓ = T'⁻¹ C/δt = [K; Δp'^ K; Δv'^ K] (+ C's
-/// midpoint rows), K = ΔR' J_r(ω δt),
-/// (T'⁻¹ leaves B unchanged: its θ rows are zero, and B Bᵀ's blocks are multiples of I since ΔR ΔRᵀ = I); the read-outs
-/// covariance() = T W Tᵀ and bias_jacobian() = T L are formed when asked for. A step is then about 400 flops instead
-/// of the ≈ 900 of A Σ Aᵀ and A J, with the same values to rounding.
+/// so the step keeps W = cov(ξ):
+///   W ← G W Gᵀ + (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ,   ℓ = T'⁻¹ C/δt = [K; Δp'^ K; Δv'^ K] (+ C's midpoint rows),
+/// K = ΔR' J_r(ω δt) (T'⁻¹ leaves B unchanged: its θ rows are zero, and B Bᵀ's blocks are multiples of I since
+/// ΔR ΔRᵀ = I). For euler steps ℓ ℓᵀ is a scalar part and a rank-one part: K Kᵀ = s I + t u uᵀ (u = ΔR' ω δt,
+/// step_math.hpp), so ℓ ℓᵀ = s M Mᵀ + t m mᵀ with M = [I; Δp'^; Δv'^] and m = M u. The bias Jacobian keeps its
+/// gyroscope θ rows as Λ_θ = ∂ξ_θ/∂b_g (Λ_θ ← Λ_θ − δt K) and its p and v rows in x's coordinates, where the cross
+/// terms of T collapse to (ΔR a)^ Λ_θ (see step()). covariance() = T W Tᵀ is formed when asked for. A step is then
+/// about 500 flops instead of the ≈ 900 of A Σ Aᵀ and A J, with the same values to rounding.
 ///
 /// GTSAM's ManifoldPreintegration integrates the same means (euler steps); it keeps the covariance of the position and velocity
 /// rows in the frame of ΔR instead of the first keyframe's, Σ_gtsam = D Σ Dᵀ with D = diag(I, ΔRᵀ, ΔRᵀ).
@@ -97,7 +99,7 @@ class ImuPreintegration {
     p_.setZero();
     v_.setZero();
     Wtt_.setZero(), Wtp_.setZero(), Wtv_.setZero(), Wpp_.setZero(), Wpv_.setZero(), Wvv_.setZero();
-    Lpa_.setZero(), Lva_.setZero(), Ltg_.setZero(), Lpg_.setZero(), Lvg_.setZero();
+    Jpa_.setZero(), Jva_.setZero(), Ltg_.setZero(), Jpg_.setZero(), Jvg_.setZero();
     steps_ = 0;
   }
 
@@ -201,18 +203,28 @@ class ImuPreintegration {
 
   /// One step without the argument checks (device-callable; the readings must be finite and dt > 0).
   RAYSLAM_HD void step(const Vec3& gyro, const Vec3& accel, S dt, ImuIntegration mode) {
+    if (mode == ImuIntegration::midpoint)
+      step_as<true>(gyro, accel, dt);
+    else
+      step_as<false>(gyro, accel, dt);
+  }
+
+ private:
+  template <bool mid>
+  RAYSLAM_HD void step_as(const Vec3& gyro, const Vec3& accel, S dt) {
     using detail::cross_columns;
     using detail::mul3;
     using detail::mul3t;
     const Vec3 a = accel - bias_hat_.accel;
     const Vec3 w = gyro - bias_hat_.gyro;
     Mat3 Jr;
-    const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(w * dt, &Jr);
+    detail::RightJacobianCoeffs<S> jc;
+    const Vec3 phi = w * dt;
+    const lie::SO3<S> dR = detail::exp_and_right_jacobian<S>(phi, &Jr, &jc);
     const Mat3& R = Rm_;  // ΔR before the step
-    const bool mid = mode == ImuIntegration::midpoint;
     Vec3 am = a;          // the reading in the frame it acts in
     Mat3 RE = R, G = Mat3::Zero();  // B's rotation; the midpoint's C rows ΔR E_m a^ J_r(½ω δt)
-    if (mid) {
+    if constexpr (mid) {
       Mat3 Jrm;
       const Mat3 Em = detail::exp_and_right_jacobian<S>(S(0.5) * dt * w, &Jrm).matrix();
       am = Em * a;
@@ -221,41 +233,66 @@ class ImuPreintegration {
     }
     const Vec3 Ra = R * am;
     const S h = S(0.5) * dt * dt;
+    // The bias Jacobian's p and v rows (kept in the error x's coordinates, below) take (ΔR a)^ Λ_θ at the old Λ_θ.
+    const Mat3 RaL = cross_columns<S>(Ra, Ltg_);
     // The means (eq. 35).
     p_ += dt * v_ + h * Ra;
     v_ += dt * Ra;
     R_ = R_.compose(dR);
     if ((++steps_ & 63) == 0) R_.normalize();
-    Rm_ = R_.matrix();
+    Rm_ = detail::rotation_matrix(R_);
     dt_ += dt;
-    // ℓ = T'⁻¹ C/δt at the new deltas.
+    // ℓ = T'⁻¹ C/δt at the new deltas: [K; Δp'^ K; Δv'^ K] (+ the midpoint's rows).
     const Mat3 K = mul3(Rm_, Jr);
-    Mat3 lp = cross_columns<S>(p_, K), lv = cross_columns<S>(v_, K);
-    if (mid) lp -= (S(0.5) * h) * G, lv -= (S(0.5) * dt) * G;
-    // W ← G W Gᵀ: the p rows gain δt × the v rows (p uses the old pv and vv).
-    Wpp_ += dt * (Wpv_ + Wpv_.transpose()) + (dt * dt) * Wvv_;
-    Wpv_ += dt * Wvv_;
-    Wtp_ += dt * Wtv_;
-    // + (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ, written with σ²·δt so a tiny δt cannot overflow.
+    // The step's noise in ξ, (σ_a²/δt) B Bᵀ + σ_g² δt ℓ ℓᵀ, by blocks (written with σ²·δt so a tiny δt cannot
+    // overflow).
     const S qa = S(noise_.accel_noise_density * noise_.accel_noise_density) * dt;
     const S qg = S(noise_.gyro_noise_density * noise_.gyro_noise_density) * dt;
-    Wtt_ += qg * mul3t(K, K);
-    Wtp_ += qg * mul3t(K, lp);
-    Wtv_ += qg * mul3t(K, lv);
-    Wpp_ += qg * mul3t(lp, lp);
-    Wpv_ += qg * mul3t(lp, lv);
-    Wvv_ += qg * mul3t(lv, lv);
-    Wpp_.diagonal().array() += qa * S(0.25) * dt * dt;
-    Wpv_.diagonal().array() += qa * S(0.5) * dt;
-    Wvv_.diagonal().array() += qa;
-    // L ← G L − [B, δt ℓ].
-    Lpa_ += dt * Lva_ - h * RE;
-    Lva_ -= dt * RE;
-    Lpg_ += dt * Lvg_ - dt * lp;
-    Lvg_ -= dt * lv;
+    Mat3 Qtt, Qtp, Qtv, Qpp, Qpv, Qvv;
+    if constexpr (mid) {
+      const Mat3 lp = cross_columns<S>(p_, K) - (S(0.5) * h) * G, lv = cross_columns<S>(v_, K) - (S(0.5) * dt) * G;
+      Qtt = qg * mul3t(K, K), Qtp = qg * mul3t(K, lp), Qtv = qg * mul3t(K, lv);
+      Qpp = qg * mul3t(lp, lp), Qpv = qg * mul3t(lp, lv), Qvv = qg * mul3t(lv, lv);
+    } else {
+      // Euler steps: ℓ = M K with M = [I; Δp'^; Δv'^], and K Kᵀ = ΔR' J_r J_rᵀ ΔR'ᵀ = s I + t u uᵀ with u = ΔR' φ
+      // (step_math.hpp), so ℓℓᵀ = s M Mᵀ + t m mᵀ with m = M u, and M Mᵀ's blocks are I, −p^, −v^, |p|² I − ppᵀ,
+      // (p·v) I − v pᵀ, |v|² I − v vᵀ (a^ b^ = b aᵀ − (a·b) I): rank-one terms instead of six 3×3 products.
+      using detail::hat_scaled;
+      using detail::outer_scaled;
+      const S qs = qg * jc.gram_identity(), qt = qg * jc.gram_outer();
+      const Vec3 u = Rm_ * phi, mp = p_.cross(u), mv = v_.cross(u);
+      Qtt = outer_scaled(qt, u, u), Qtp = outer_scaled(qt, u, mp) - hat_scaled(qs, p_);
+      Qtv = outer_scaled(qt, u, mv) - hat_scaled(qs, v_);
+      Qpp = outer_scaled(qt, mp, mp) - outer_scaled(qs, p_, p_);
+      Qpv = outer_scaled(qt, mp, mv) - outer_scaled(qs, v_, p_);
+      Qvv = outer_scaled(qt, mv, mv) - outer_scaled(qs, v_, v_);
+      Qtt.diagonal().array() += qs;
+      Qpp.diagonal().array() += qs * p_.squaredNorm();
+      Qpv.diagonal().array() += qs * p_.dot(v_);
+      Qvv.diagonal().array() += qs * v_.squaredNorm();
+    }
+    Qpp.diagonal().array() += qa * S(0.25) * dt * dt;
+    Qpv.diagonal().array() += qa * S(0.5) * dt;
+    Qvv.diagonal().array() += qa;
+    // W ← G W Gᵀ + Q: the p rows gain δt × the v rows (p uses the old pv and vv). Each block is written once per step
+    // (a block read right after a partial write stalls on store forwarding).
+    Wpp_ += dt * (Wpv_ + Wpv_.transpose()) + (dt * dt) * Wvv_ + Qpp;
+    Wpv_ += dt * Wvv_ + Qpv;
+    Wtp_ += dt * Wtv_ + Qtp;
+    Wtt_ += Qtt, Wtv_ += Qtv, Wvv_ += Qvv;
+    // L ← G L − [B, δt ℓ] for the θ rows (Λ_θ); the p and v rows of the gyroscope columns in x = T ξ coordinates,
+    // J_pg = L_pg − Δp^ Λ_θ and J_vg = L_vg − Δv^ Λ_θ, where the step's cross terms collapse to (ΔR a)^ Λ_θ:
+    //   J_pg ← J_pg + δt J_vg − ½δt² (ΔR a)^ Λ_θ,   J_vg ← J_vg − δt (ΔR a)^ Λ_θ   (+ the midpoint's C rows);
+    // the accelerometer columns have no θ rows, so both coordinates agree there.
+    Jpa_ += dt * Jva_ - h * RE;
+    Jva_ -= dt * RE;
+    Jpg_ += dt * Jvg_ - h * RaL;
+    Jvg_ -= dt * RaL;
+    if constexpr (mid) Jpg_ += (S(0.5) * h * dt) * G, Jvg_ += (S(0.5) * dt * dt) * G;
     Ltg_ -= dt * K;
   }
 
+ public:
   /// The deltas corrected to first order for the bias b (eq. 44). J_delta_b (optional) is their Jacobian with
   /// respect to b, rows [θ, p, v] with the rotation row a left perturbation of ΔR(b) (the library's convention),
   /// columns [accel, gyro].
@@ -263,15 +300,10 @@ class ImuPreintegration {
     const Vec3 dba = b.accel - bias_hat_.accel, dbg = b.gyro - bias_hat_.gyro;
     ImuDelta<S> d;
     Mat3 Jr;
-    // J δb = T (L δb): L's θ rows (gyroscope columns only) times δb_g, then the read-out's rotation and cross terms.
-    Eigen::Matrix<S, 9, 1> l;
-    l.template head<3>() = Ltg_ * dbg;
-    l.template segment<3>(3) = Lpa_ * dba + Lpg_ * dbg;
-    l.template tail<3>() = Lva_ * dba + Lvg_ * dbg;
-    const Eigen::Matrix<S, 9, 1> x = from_left<1>(l);
-    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Vec3(x.template head<3>()), &Jr));
-    d.p = p_ + x.template segment<3>(3);
-    d.v = v_ + x.template tail<3>();
+    // J δb: the θ row ΔRᵀ Λ_θ δb_g, the p and v rows as kept.
+    d.R = R_.compose(detail::exp_and_right_jacobian<S>(Vec3(Rm_.transpose() * (Ltg_ * dbg)), &Jr));
+    d.p = p_ + Jpa_ * dba + Jpg_ * dbg;
+    d.v = v_ + Jva_ * dba + Jvg_ * dbg;
     d.dt = dt_;
     if (J_delta_b) {
       *J_delta_b = bias_jacobian();
@@ -309,14 +341,12 @@ class ImuPreintegration {
     const Mat9 C = from_left<9>(Mat9(TW.transpose()));
     return S(0.5) * (C + C.transpose());
   }
-  /// ∂[θ, p, v]/∂[b_a, b_g] at the integration bias (the θ row a right perturbation of ΔR, as in eq. 44): T L,
-  /// formed on each call.
+  /// ∂[θ, p, v]/∂[b_a, b_g] at the integration bias (the θ row a right perturbation of ΔR, as in eq. 44).
   RAYSLAM_HD Mat96 bias_jacobian() const {
-    Mat96 J;  // the accelerometer columns have no θ rows, so T leaves them as they are
-    J.template block<3, 3>(0, 0).setZero(), J.template block<3, 3>(3, 0) = Lpa_, J.template block<3, 3>(6, 0) = Lva_;
-    Eigen::Matrix<S, 9, 3> Lg;
-    Lg.template block<3, 3>(0, 0) = Ltg_, Lg.template block<3, 3>(3, 0) = Lpg_, Lg.template block<3, 3>(6, 0) = Lvg_;
-    J.template rightCols<3>() = from_left<3>(Lg);
+    Mat96 J;  // the accelerometer columns have no θ rows
+    J.template block<3, 3>(0, 0).setZero(), J.template block<3, 3>(3, 0) = Jpa_, J.template block<3, 3>(6, 0) = Jva_;
+    J.template block<3, 3>(0, 3) = Rm_.transpose() * Ltg_;
+    J.template block<3, 3>(3, 3) = Jpg_, J.template block<3, 3>(6, 3) = Jvg_;
     return J;
   }
   RAYSLAM_HD const ImuBias<S>& bias_hat() const { return bias_hat_; }
@@ -343,10 +373,11 @@ class ImuPreintegration {
   Mat3 Rm_ = Mat3::Identity();  // R_'s matrix
   Vec3 p_ = Vec3::Zero();
   Vec3 v_ = Vec3::Zero();
-  // W = cov(ξ) by its upper 3×3 blocks, and L = ∂ξ/∂b by its blocks (the accelerometer columns' θ rows are zero).
+  // W = cov(ξ) by its upper 3×3 blocks; Λ_θ = ∂ξ_θ/∂b_g, and ∂x/∂b's p and v rows (the accelerometer columns' θ rows
+  // are zero).
   Mat3 Wtt_ = Mat3::Zero(), Wtp_ = Mat3::Zero(), Wtv_ = Mat3::Zero(), Wpp_ = Mat3::Zero(), Wpv_ = Mat3::Zero(),
        Wvv_ = Mat3::Zero();
-  Mat3 Lpa_ = Mat3::Zero(), Lva_ = Mat3::Zero(), Ltg_ = Mat3::Zero(), Lpg_ = Mat3::Zero(), Lvg_ = Mat3::Zero();
+  Mat3 Jpa_ = Mat3::Zero(), Jva_ = Mat3::Zero(), Ltg_ = Mat3::Zero(), Jpg_ = Mat3::Zero(), Jvg_ = Mat3::Zero();
   int steps_ = 0;
 };
 
