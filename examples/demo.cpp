@@ -277,12 +277,13 @@ Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, c
     s.inertial = score_inertial(sys, *imu, gt, est_all);
     s.inertial_ms = 1e3 * st.timings.inertial_s / double(std::max(1, st.timings.frames));
     std::fprintf(stderr, "inertial: %s (%d alignments, %d chain breaks), visual-inertial from %.1f s: map scale %.4f "
-                         "m/unit (error %.2f %% against the map's frames then), gravity error %.3f deg, tilt %.3f deg "
+                         "m/unit (error %.2f %% against the map's frames then), gravity error %.3f deg (%.3f deg against "
+                         "a position-only alignment), tilt %.3f deg "
                          "RMS, velocity %.3f m/s RMS, VIO ATE %.4f m (SE(3)) next to the map's %.4f m (Sim(3)), "
                          "scale error of the metric trajectory %.2f %%, %.2f ms per frame\n",
                  s.inertial.mode.c_str(), s.inertial.alignments, s.inertial.chain_breaks, s.inertial.init_after_s,
                  s.inertial.map_scale, 100 * s.inertial.scale_error, s.inertial.gravity_error_deg,
-                 s.inertial.tilt_rms_deg, s.inertial.velocity_rms, s.inertial.ate_vio_se3, s.ate_all,
+                 s.inertial.gravity_error_posalign_deg, s.inertial.tilt_rms_deg, s.inertial.velocity_rms, s.inertial.ate_vio_se3, s.ate_all,
                  100 * s.inertial.vio_scale_error, s.inertial_ms);
   }
 

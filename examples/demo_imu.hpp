@@ -54,12 +54,20 @@ struct InertialSummary {
   double init_after_s = 0;       ///< from the first frame to the first frame with a visual–inertial estimate
   double map_scale = 0;          ///< metres per map unit, as the initialisation found
   double scale_error = 0;        ///< |map_scale / true − 1|, the truth from the map's frames in the init's span
-  double gravity_error_deg = 0;  ///< the initialisation's gravity in the map against the truth (same keyframes)
+  /// The initialisation's gravity in the map against the truth's, carried into the map by its own orientations over
+  /// the same frames (the chordal mean of R_true·R_mapᵀ), and by the position-only alignment (Umeyama on the frames'
+  /// centres: over a few seconds of a nearly straight path its rotation is poorly determined — 2° from the
+  /// orientations' on V1_01's 150-frame run — so that measure mixes the alignment's error into the estimate's).
+  double gravity_error_deg = 0, gravity_error_posalign_deg = 0;
   double tilt_rms_deg = 0;       ///< roll/pitch error of the frames' body poses
   double vio_scale_error = 0;    ///< |s − 1| of the Sim(3) alignment of the metric trajectory to the truth
   double ate_vio_se3 = 0;        ///< the metric trajectory, SE(3)-aligned (its scale its own)
   double velocity_rms = 0;       ///< m/s
 };
+
+inline double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
+}
 
 template <class System>
 InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::vector<rayslam::StampedPose>& gt,
@@ -73,8 +81,8 @@ InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::
   s.alignments = st.alignments;
   s.initializations = st.initializations;
   s.chain_breaks = st.chain_breaks;
-  s.init_after_s = s.map_scale = s.scale_error = s.gravity_error_deg = s.tilt_rms_deg = s.vio_scale_error =
-      s.ate_vio_se3 = s.velocity_rms = nan;
+  s.init_after_s = s.map_scale = s.scale_error = s.gravity_error_deg = s.gravity_error_posalign_deg = s.tilt_rms_deg =
+      s.vio_scale_error = s.ate_vio_se3 = s.velocity_rms = nan;
   std::vector<Eigen::Vector3d> est, truth;
   double tilt2 = 0, t_init = nan;
   std::vector<Eigen::Vector3d> v_est, v_true;
@@ -86,7 +94,7 @@ InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::
     truth.push_back((k.T_WB * run.T_BC).translation());
     const Eigen::Vector3d up_est = f.state.T_WB.so3().inverse().act(Eigen::Vector3d::UnitZ());
     const Eigen::Vector3d up_true = k.T_WB.so3().inverse().act(Eigen::Vector3d::UnitZ());
-    tilt2 += std::pow(std::atan2(up_est.cross(up_true).norm(), up_est.dot(up_true)) * 180 / M_PI, 2);
+    tilt2 += std::pow(angle_deg(up_est, up_true), 2);
     v_est.push_back(f.state.velocity);
     v_true.push_back(k.v_W);
   }
@@ -105,20 +113,25 @@ InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::
     s.vio_scale_error = std::abs(eval::ate(est, truth, true).scale - 1);
   }
   if (st.mode == slam::InertialMode::running) {
-    // The map's true scale and orientation over the initialisation's time span: the map's frame poses then, aligned
-    // to the truth.
+    // The map's true scale and orientation over the initialisation's time span: the map's frame poses then against
+    // the truth's (positions for the scale; orientations, and positions as a second measure, for gravity).
     std::vector<Eigen::Vector3d> map_est, map_true;
+    Eigen::Matrix3d Rsum = Eigen::Matrix3d::Zero();  // Σ R_true R_mapᵀ over the span's frames
     for (const StampedPose& p : map_frames)
       if (p.timestamp >= st.init_begin - 1e-9 && p.timestamp <= st.init_end + 1e-9) {
+        const lie::SE3d T_true = run.spline.at(p.timestamp).T_WB * run.T_BC;
         map_est.push_back(p.T_WC.translation());
-        map_true.push_back((run.spline.at(p.timestamp).T_WB * run.T_BC).translation());
+        map_true.push_back(T_true.translation());
+        Rsum += T_true.rotation_matrix() * p.T_WC.rotation_matrix().transpose();
       }
     s.map_scale = st.initial_scale;
     if (map_est.size() >= 3) {
       const lie::Sim3d A = eval::align(map_est, map_true, true);
       s.scale_error = std::abs(st.initial_scale / A.scale() - 1);
       const Eigen::Vector3d g_true = A.so3().inverse().act(Eigen::Vector3d(0, 0, -1));
-      s.gravity_error_deg = std::atan2(st.gravity_map.cross(g_true).norm(), st.gravity_map.dot(g_true)) * 180 / M_PI;
+      const Eigen::Vector3d g_map = lie::SO3d::from_matrix(Rsum).inverse().act(Eigen::Vector3d(0, 0, -1));
+      s.gravity_error_deg = angle_deg(st.gravity_map, g_map);
+      s.gravity_error_posalign_deg = angle_deg(st.gravity_map, g_true);
     }
   }
   return s;
@@ -134,6 +147,7 @@ inline void add_inertial_json(rayslam::io::JsonObject& j, const InertialSummary&
       .fixed("map_scale", s.map_scale, 6)
       .fixed("scale_error", s.scale_error, 6)
       .fixed("gravity_error_deg", s.gravity_error_deg, 4)
+      .fixed("gravity_error_posalign_deg", s.gravity_error_posalign_deg, 4)
       .fixed("tilt_rms_deg", s.tilt_rms_deg, 4)
       .fixed("vio_scale_error", s.vio_scale_error, 6)
       .fixed("ate_vio_se3_m", s.ate_vio_se3, 6)
