@@ -283,8 +283,8 @@ Summary run(const Options& opt, const synth::Predictor& scene, Predictor& net, c
                          "scale error of the metric trajectory %.2f %%, %.2f ms per frame\n",
                  s.inertial.mode.c_str(), s.inertial.alignments, s.inertial.chain_breaks, s.inertial.init_after_s,
                  s.inertial.map_scale, 100 * s.inertial.scale_error, s.inertial.gravity_error_deg,
-                 s.inertial.gravity_error_posalign_deg, s.inertial.tilt_rms_deg, s.inertial.velocity_rms, s.inertial.ate_vio_se3, s.ate_all,
-                 100 * s.inertial.vio_scale_error, s.inertial_ms);
+                 s.inertial.gravity_error_posalign_deg, s.inertial.tilt_rms_deg, s.inertial.velocity_rms,
+                 s.inertial.ate_vio_se3, s.ate_all, 100 * s.inertial.vio_scale_error, s.inertial_ms);
   }
 
   if (!opt.out.empty()) {

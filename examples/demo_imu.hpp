@@ -65,10 +65,6 @@ struct InertialSummary {
   double velocity_rms = 0;       ///< m/s
 };
 
-inline double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
-}
-
 template <class System>
 InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::vector<rayslam::StampedPose>& gt,
                                const std::vector<rayslam::StampedPose>& map_frames) {
@@ -94,7 +90,7 @@ InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::
     truth.push_back((k.T_WB * run.T_BC).translation());
     const Eigen::Vector3d up_est = f.state.T_WB.so3().inverse().act(Eigen::Vector3d::UnitZ());
     const Eigen::Vector3d up_true = k.T_WB.so3().inverse().act(Eigen::Vector3d::UnitZ());
-    tilt2 += std::pow(angle_deg(up_est, up_true), 2);
+    tilt2 += std::pow(eval::angle_deg(up_est, up_true), 2);
     v_est.push_back(f.state.velocity);
     v_true.push_back(k.v_W);
   }
@@ -130,8 +126,8 @@ InertialSummary score_inertial(const System& sys, const ImuRun& run, const std::
       s.scale_error = std::abs(st.initial_scale / A.scale() - 1);
       const Eigen::Vector3d g_true = A.so3().inverse().act(Eigen::Vector3d(0, 0, -1));
       const Eigen::Vector3d g_map = lie::SO3d::from_matrix(Rsum).inverse().act(Eigen::Vector3d(0, 0, -1));
-      s.gravity_error_deg = angle_deg(st.gravity_map, g_map);
-      s.gravity_error_posalign_deg = angle_deg(st.gravity_map, g_true);
+      s.gravity_error_deg = eval::angle_deg(st.gravity_map, g_map);
+      s.gravity_error_posalign_deg = eval::angle_deg(st.gravity_map, g_true);
     }
   }
   return s;

@@ -31,13 +31,6 @@
 using namespace rayslam;
 using namespace rayslam::inertial;
 
-namespace {
-
-double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   try {
@@ -119,7 +112,7 @@ int main(int argc, char** argv) {
     const ViAlignment a = align_visual_inertial(in, ao);
     const double scale_error = std::abs(a.scale / scale - 1);
     const lie::SO3d R_true = V[0].so3().compose((T_WB[0] * T_BC).so3().inverse());  // true world → odometry world
-    const double gravity_error = angle_deg(a.gravity_W, R_true.act(gravity));
+    const double gravity_error = eval::angle_deg(a.gravity_W, R_true.act(gravity));
     std::fprintf(stderr,
                  "rayslam-vio: initialised on %d keyframes (%.1f s): %s, scale %.4f (true %.4f, error %.2f %%, "
                  "std %.2f %%), gravity error %.3f° (std %.3f°)\n",
@@ -156,7 +149,8 @@ int main(int argc, char** argv) {
     // Tilt: the angle between the estimated and the true "up" in the body frame (gravity's direction as the VIO
     // sees it; yaw is unobservable and not in it).
     auto tilt_deg = [&](const lie::SE3d& est, const lie::SE3d& truth) {
-      return angle_deg(est.so3().inverse().act(Eigen::Vector3d::UnitZ()), truth.so3().inverse().act(Eigen::Vector3d::UnitZ()));
+      return eval::angle_deg(est.so3().inverse().act(Eigen::Vector3d::UnitZ()),
+                             truth.so3().inverse().act(Eigen::Vector3d::UnitZ()));
     };
     double tilt2 = 0;
     Eigen::Matrix<double, 6, 1> w;  // the edges' information: the odometry's noise, metric

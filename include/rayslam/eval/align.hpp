@@ -2,7 +2,8 @@
 /// \file align.hpp
 /// Trajectory alignment (Umeyama 1991) and the absolute trajectory error.
 /// align() finds s, R, t minimising Σ‖g_k − (s·R·e_k + t)‖² for paired positions (estimate e, ground truth g); with
-/// `with_scale = false` it is the SE(3) (Horn) alignment; geometry/umeyama.hpp computes it.
+/// `with_scale = false` it is the SE(3) (Horn) alignment; geometry/umeyama.hpp computes it. angle_deg() is the angle
+/// between two directions (gravity, "up"), the error measure of the aligned frames' axes.
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -16,6 +17,12 @@
 
 namespace rayslam {
 namespace eval {
+
+/// The angle between a and b in degrees, as atan2(|a × b|, a·b): accurate near 0° and 180°, where acos of the
+/// normalised dot product loses half its digits; 0 when either is zero.
+inline double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI;
+}
 
 inline lie::Sim3d align(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& gt,
                         bool with_scale = true) {

@@ -240,7 +240,7 @@ class ImuPreintegration {
     v_ += dt * Ra;
     R_ = R_.compose(dR);
     if ((++steps_ & 63) == 0) R_.normalize();
-    Rm_ = detail::rotation_matrix(R_);
+    Rm_ = R_.matrix();
     dt_ += dt;
     // ℓ = T'⁻¹ C/δt at the new deltas: [K; Δp'^ K; Δv'^ K] (+ the midpoint's rows).
     const Mat3 K = mul3(Rm_, Jr);
@@ -257,12 +257,11 @@ class ImuPreintegration {
       // Euler steps: ℓ = M K with M = [I; Δp'^; Δv'^], and K Kᵀ = ΔR' J_r J_rᵀ ΔR'ᵀ = s I + t u uᵀ with u = ΔR' φ
       // (step_math.hpp), so ℓℓᵀ = s M Mᵀ + t m mᵀ with m = M u, and M Mᵀ's blocks are I, −p^, −v^, |p|² I − ppᵀ,
       // (p·v) I − v pᵀ, |v|² I − v vᵀ (a^ b^ = b aᵀ − (a·b) I): rank-one terms instead of six 3×3 products.
-      using detail::hat_scaled;
       using detail::outer_scaled;
       const S qs = qg * jc.gram_identity(), qt = qg * jc.gram_outer();
       const Vec3 u = Rm_ * phi, mp = p_.cross(u), mv = v_.cross(u);
-      Qtt = outer_scaled(qt, u, u), Qtp = outer_scaled(qt, u, mp) - hat_scaled(qs, p_);
-      Qtv = outer_scaled(qt, u, mv) - hat_scaled(qs, v_);
+      Qtt = outer_scaled(qt, u, u), Qtp = outer_scaled(qt, u, mp) - qs * lie::details::hat3(p_);
+      Qtv = outer_scaled(qt, u, mv) - qs * lie::details::hat3(v_);
       Qpp = outer_scaled(qt, mp, mp) - outer_scaled(qs, p_, p_);
       Qpv = outer_scaled(qt, mp, mv) - outer_scaled(qs, v_, p_);
       Qvv = outer_scaled(qt, mv, mv) - outer_scaled(qs, v_, v_);

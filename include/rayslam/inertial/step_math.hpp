@@ -24,10 +24,12 @@ struct RightJacobianCoeffs {
 
 /// Exp(φ) and J_r(φ) from one sin/cos pair: J_r = I − b φ^ + c φ^², b = (1−cos θ)/θ² = 2(sin(θ/2)/θ)²,
 /// c = (θ − sin θ)/θ³ (its Taylor series below θ = 0.5, where the closed form would cancel). coeffs (optional)
-/// receives α = 1 − c θ², b, c and θ².
+/// receives α = 1 − c θ², b, c and θ². Forced inline: called out of line, its results pass through memory that the
+/// step then reads with wider loads than were stored (≈ 10 % of BM_preintegrate with g++ 12).
 template <class S>
-RAYSLAM_HD EIGEN_ALWAYS_INLINE lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1>& phi, Eigen::Matrix<S, 3, 3>* Jr,
-                                                     RightJacobianCoeffs<S>* coeffs = nullptr) {
+RAYSLAM_HD EIGEN_ALWAYS_INLINE lie::SO3<S> exp_and_right_jacobian(const Eigen::Matrix<S, 3, 1>& phi,
+                                                                  Eigen::Matrix<S, 3, 3>* Jr,
+                                                                  RightJacobianCoeffs<S>* coeffs = nullptr) {
   const S t2 = phi.squaredNorm();
   S hs, ch;  // sin(θ/2)/θ, cos(θ/2)
   if (t2 < S(1e-2)) {  // θ < 0.1 (a step of a few ms): the series below to 5 terms, < 1e-19 relative
@@ -73,20 +75,6 @@ RAYSLAM_HD EIGEN_ALWAYS_INLINE lie::SO3<S> exp_and_right_jacobian(const Eigen::M
   (*Jr)(1, 2) += b * phi.x(), (*Jr)(2, 1) -= b * phi.x();
   return lie::SO3<S>::from_params_unchecked(hs * phi.x(), hs * phi.y(), hs * phi.z(), ch);
 }
-/// The rotation matrix of a unit quaternion (x, y, z, w). This and exp_and_right_jacobian are forced inline: called
-/// out of line, their results pass through memory that the step then reads with wider loads than were stored.
-template <class S>
-RAYSLAM_HD EIGEN_ALWAYS_INLINE Eigen::Matrix<S, 3, 3> rotation_matrix(const lie::SO3<S>& R) {
-  const S* q = R.data();
-  const S x = q[0], y = q[1], z = q[2], w = q[3];
-  const S tx = S(2) * x, ty = S(2) * y, tz = S(2) * z;
-  const S twx = tx * w, twy = ty * w, twz = tz * w, txx = tx * x, txy = ty * x, txz = tz * x, tyy = ty * y,
-          tyz = tz * y, tzz = tz * z;
-  Eigen::Matrix<S, 3, 3> M;
-  M << S(1) - (tyy + tzz), txy - twz, txz + twy, txy + twz, S(1) - (txx + tzz), tyz - twx, txz - twy, tyz + twx,
-      S(1) - (txx + tyy);
-  return M;
-}
 /// A·B for 3×3 matrices, written out so that it inlines (Eigen's product kernel is an out-of-line call at -O3 here,
 /// and the step is a dozen of them).
 template <class S>
@@ -109,19 +97,13 @@ RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> cross_columns(const Eigen::Matrix<S, 3,
 }
 /// k a bᵀ.
 template <class S>
-RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> outer_scaled(S k, const Eigen::Matrix<S, 3, 1>& a, const Eigen::Matrix<S, 3, 1>& b) {
+RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> outer_scaled(S k, const Eigen::Matrix<S, 3, 1>& a,
+                                                      const Eigen::Matrix<S, 3, 1>& b) {
   Eigen::Matrix<S, 3, 3> C;
   for (int j = 0; j < 3; ++j) {
     const S kb = k * b(j);
     for (int i = 0; i < 3; ++i) C(i, j) = kb * a(i);
   }
-  return C;
-}
-/// k v^.
-template <class S>
-RAYSLAM_HD inline Eigen::Matrix<S, 3, 3> hat_scaled(S k, const Eigen::Matrix<S, 3, 1>& v) {
-  Eigen::Matrix<S, 3, 3> C;
-  C << S(0), -k * v.z(), k * v.y(), k * v.z(), S(0), -k * v.x(), -k * v.y(), k * v.x(), S(0);
   return C;
 }
 /// A·Bᵀ for 3×3 matrices.
