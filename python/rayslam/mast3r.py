@@ -4,7 +4,8 @@
 and shapes, lists of outputs, and ``Twc`` updated in place by the ``gauss_newton_*`` functions. Arrays are read in
 place (int64 indices and bool flags included). NumPy arrays and CPU tensors run on the CPU kernels; CUDA tensors
 (in a build made where nvcc was found: ``rayslam._rayslam.cuda_available()``) run on their device, the outputs
-allocated there, after waiting for the device's pending work (the caller's streams), and return when written.
+allocated there by torch's caching allocator, after waiting for the device's pending work (the caller's streams),
+and return when written.
 Every array of one call must be on one device.
 
 Where rayslam differs from the reference by design it keeps its own choice and offers the reference's behind a

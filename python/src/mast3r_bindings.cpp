@@ -269,8 +269,12 @@ nb::list solve_graph(const char* fn, Graph& g, InOut& Twc, const Model& model, d
   const robust::Huber<double> loss;  // k = 1.345, per row, as the reference's kernels
   solve::DenseBackendResult res;
   const bool f32 = kind_of(Twc.dtype()) == Kind::f32;
+  const std::size_t free = std::size_t(std::max<long long>(0, g.N - 1));
+  float* dx = nullptr;
+  nb::object dx_out;
   if (g.at.cuda) {
 #if RAYSLAM_PY_CUDA
+    dx_out = new_device_array<float>(g.at.device, {free, 7}, &dx);  // before the entry synchronisation
     const auto pol = cuda_policy(g.at.device);
     {
       nb::gil_scoped_release release;
@@ -304,18 +308,12 @@ nb::list solve_graph(const char* fn, Graph& g, InOut& Twc, const Model& model, d
           *element<double>(Twc, {std::size_t(k), std::size_t(c)}) = v;
       }
   }
-  const std::size_t free = std::size_t(std::max<long long>(0, g.N - 1));
   std::vector<float> dxv(7 * free, 0.f);
   // The reference returns a zero step when its factorisation fails; ours is the last step computed.
   if (res.status != Status::singular && res.last_step.size() == Eigen::Index(7 * free))
     for (std::size_t k = 0; k < 7 * free; ++k) dxv[k] = float(res.last_step[Eigen::Index(k)]);
-  float* dx;
-  nb::object dx_out;
 #if RAYSLAM_PY_CUDA
-  if (g.at.cuda) {
-    dx_out = new_device_array<float>(g.at.device, {free, 7}, &dx);
-    cuda_host::device_copy(cuda_policy(g.at.device), dx, dxv.data(), dxv.size() * sizeof(float));
-  }
+  if (g.at.cuda) cuda_host::device_copy(cuda_policy(g.at.device), dx, dxv.data(), dxv.size() * sizeof(float));
 #endif
   if (!g.at.cuda) {
     dx_out = nb::cast(new_array<float>({free, 7}, &dx));

@@ -1,6 +1,6 @@
 """CUDA tensors (a build with the CUDA path, on a GPU machine; skipped elsewhere): the batched groups, the MASt3R
-kernels and the three backends on the device against their CPU results, outputs on the inputs' device, Twc updated
-in place there, and mixed devices refused."""
+kernels and the three backends on the device against their CPU results, outputs on the inputs' device (from torch's
+allocator), Twc updated in place there, and mixed devices refused."""
 from __future__ import annotations
 
 import numpy as np
@@ -60,6 +60,25 @@ def test_match_kernels_on_cuda(mast3r_case):
             agree = (out.cpu().numpy() == want).all(axis=-1).mean()
             assert out.is_cuda and out.dtype == torch.int64
             assert agree == 1.0 if reference else agree > 0.999, (half, reference, agree)
+
+
+def test_outputs_come_from_torchs_allocator(mast3r_case):
+    # Outputs are torch.empty tensors (torch's caching allocator: no cudaMalloc/cudaFree per call); memory freed by
+    # one call's outputs and handed to the next call is written only after the work queued before it.
+    c = mast3r_case
+    args = [cuda(c[k]) for k in ("rays", "pts3d_norm", "p_init")]
+    torch.cuda.synchronize()
+    before = torch.cuda.memory_allocated()
+    p, conv = backends.iter_proj(*args, 10, 1e-8, 1e-6)
+    assert torch.cuda.memory_allocated() - before >= p.numel() * 4 + conv.numel()
+    first = p.cpu().numpy()
+    del p, conv
+    for _ in range(3):
+        scratch = torch.full((1 << 22,), 7.0, device="cuda")  # queued work that reuses the freed blocks
+        p, conv = backends.iter_proj(*args, 10, 1e-8, 1e-6)
+        del scratch
+        assert np.array_equal(p.cpu().numpy(), first)
+        del p, conv
 
 
 @pytest.mark.parametrize("name", ["rays", "calib", "points"])
