@@ -12,6 +12,7 @@
 
 #include "rayslam/core/uid.hpp"
 #include "rayslam/cuda.cuh"
+#include "rayslam/cuda/array_kernels.cuh"
 #include "rayslam/slam/front_end.hpp"
 #include "rayslam/residual/models.hpp"
 #include "support/double_only_loss.hpp"
@@ -231,6 +232,33 @@ void BM_match_gpu_projection_only(benchmark::State& st) {
   }
 }
 void BM_match_gpu_half(benchmark::State& st) { BM_match_gpu<Eigen::half>(st, true); }
+
+/// Refinement alone from integer starts over device arrays (rayslam.mast3r's refine_matches, fp16, int64 matches;
+/// the starts are the CPU's matches of the pair): Arg 1 = cuda::refine_matches_device, which first re-lays image 1's
+/// interleaved descriptors as chunk planes; Arg 0 = its kernel on the interleaved descriptors as they are.
+void BM_refine_gpu_half(benchmark::State& st) {
+  Fixture& f = fx();
+  const long long N = (long long)W * H;
+  std::vector<std::int64_t> starts(2 * std::size_t(N));
+  for (long long n = 0; n < N; ++n) {
+    starts[2 * std::size_t(n)] = f.m.idx[std::size_t(n)] % W;
+    starts[2 * std::size_t(n) + 1] = f.m.idx[std::size_t(n)] / W;
+  }
+  const cuda::DeviceBuffer<std::int64_t> p_in = to_device(starts);
+  cuda::DeviceBuffer<std::int64_t> p_out(starts.size());
+  const ImageView<const Eigen::half, 24> D11(f.D1h.data(), W, H);
+  const match::MatchParams prm;
+  for (auto _ : st) {
+    if (st.range(0)) {
+      cuda::refine_matches_device(ctx(), prm, D11, f.D2h.data(), p_in.data(), N, p_out.data());
+    } else {
+      cuda::kernels::refine_matches<Eigen::half, std::int64_t><<<cuda::blocks_for_count(N), cuda::kThreads, 0,
+                                                                 ctx().stream()>>>(prm, D11, f.D2h.data(), p_in.data(),
+                                                                                   N, p_out.data());
+    }
+    ctx().synchronize();
+  }
+}
 
 void BM_match_gpu_host_views(benchmark::State& st) {
   Fixture& f = fx();
@@ -493,14 +521,26 @@ void BM_frontend_frame_par(benchmark::State& st) {
 
 // --- the backend's optimisation per keyframe (System's default 10 iterations) over all 20 keyframes / 58 edges ---
 /// Arg 1: keyframes and edges carry uids, so the context keeps them on the device between optimisations (System's
-/// case); 0: no uids, everything is uploaded for every optimisation.
+/// case); 0: no uids, everything is uploaded for every optimisation; 2: no uids, views of device memory (a GPU
+/// caller's tensors, as rayslam.mast3r passes them), read in place.
 void BM_backend_optimize_gpu(benchmark::State& st) {
   Fixture& f = fx();
   auto kfs = f.host_keyframes();
   std::vector<solve::DenseEdge> edges = f.edges;
-  if (st.range(0)) {
+  if (st.range(0) == 1) {
     for (auto& k : kfs) k.uid = next_uid();
     for (auto& e : edges) e.uid = next_uid();
+  } else if (st.range(0) == 2) {
+    for (std::size_t k = 0; k < kfs.size(); ++k)
+      kfs[k] = {PointmapView<const float>(f.kX[k].data(), W, H), ImageView<const float, 1>(f.kC[k].data(), W, H)};
+    edges.clear();
+    for (std::size_t k = 0; k < f.edges.size(); ++k) {
+      DenseMatchesView m;
+      m.idx = f.eidx[k].data();
+      m.valid = f.evalid[k].data();
+      m.q = f.eq[k].data();
+      edges.push_back(solve::DenseEdge::viewing(f.edges[k].i, f.edges[k].j, m));
+    }
   }
   std::vector<const solve::DenseEdge*> ptrs;
   for (const auto& e : edges) ptrs.push_back(&e);
@@ -535,9 +575,10 @@ void BM_backend_optimize_gpu(benchmark::State& st) {
 
 BENCHMARK(BM_frontend_frame_gpu)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_frontend_frame_par)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_backend_optimize_gpu)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_backend_optimize_gpu)->Arg(1)->Arg(0)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_float)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_half)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_refine_gpu_half)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_projection_only)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_par)->Unit(benchmark::kMillisecond)->UseRealTime();

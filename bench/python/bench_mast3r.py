@@ -1,9 +1,13 @@
 """rayslam.mast3r at 512×384 on CUDA tensors (and the CPU for the same calls), the shapes of bench_gpu's rows: the
 projective LM for one pair, refinement of one pair (fp16 descriptors), and the ray-mode backend over 20 keyframes
-and 58 directed edges, 10 iterations. Synthetic inputs of the right shapes (a plane seen by shifted cameras): the
-kernels' work per call does not depend on the values. Prints one JSON line of medians (ms).
+and 58 directed edges, 10 iterations. The matching calls get a rendered pair of the synthetic network rayslam-demo
+runs, prepared as MASt3R-SLAM prepares them (the LM: image i's rays with their image gradients, image j's points in
+frame i as target rays, the pixel grid as the start; refinement: from the LM's matches truncated to integers) — their
+memory access follows how coherent neighbouring matches are, so random inputs would measure another workload. The
+backend gets inputs of the right shapes (a plane seen by shifted cameras, every match valid). Prints one JSON line
+of medians (ms).
 
-    python bench/python/bench_mast3r.py [--repeats 20] [--cpu-repeats 3]
+    python bench/python/bench_mast3r.py [--repeats 20] [--cpu-repeats 3]   (--cpu-repeats 0: CUDA only)
 """
 from __future__ import annotations
 
@@ -15,7 +19,7 @@ import time
 import numpy as np
 
 import rayslam.mast3r as backends
-from rayslam import Sim3, _rayslam
+from rayslam import Sim3, SyntheticNetwork, _rayslam
 
 W, H, N, E = 512, 384, 20, 58
 
@@ -35,15 +39,23 @@ def problem(rng):
     xi[:, 0] = 0.01 * np.arange(N)
     xi[1:] += 0.001 * rng.normal(size=(N - 1, 7))
     Twc = Sim3.exp(xi).astype(np.float32)
-    r = X / np.linalg.norm(X, axis=1, keepdims=True)
-    rays = np.concatenate([r, np.full((W * H, 6), 1e-3)], 1).reshape(1, H, W, 9).astype(np.float32)
-    q = r[None].astype(np.float32)
-    p0 = np.stack([u.ravel(), v.ravel()], -1)[None].astype(np.float32) + 0.3
-    D11 = rng.normal(size=(1, H, W, 24)).astype(np.float16)
-    D21 = rng.normal(size=(1, H * W, 24)).astype(np.float16)
-    p1 = p0.astype(np.int64)
-    return dict(Twc=Twc, Xs=Xs, Cs=Cs, ii=ii, jj=jj, idx=idx, valid=valid, Q=Q, rays=rays, q=q, p0=p0, D11=D11,
-                D21=D21, p1=p1)
+    return dict(Twc=Twc, Xs=Xs, Cs=Cs, ii=ii, jj=jj, idx=idx, valid=valid, Q=Q, **match_inputs())
+
+
+def match_inputs():
+    """A rendered pair: camera j 5 cm and 5° from camera i."""
+    h = np.radians(5.0) / 2
+    poses = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.05, 0.01, 0.02, 0.0, np.sin(h), 0.0, np.cos(h)]])
+    ii, ji = SyntheticNetwork(poses, width=W, height=H, noise="default", seed=1).pair(0, 1)
+    unit = lambda X: X / np.linalg.norm(X, axis=-1, keepdims=True)
+    r = unit(ii["X"].astype(np.float64))
+    rays = np.concatenate([r, np.gradient(r, axis=1), np.gradient(r, axis=0)], -1)[None].astype(np.float32)
+    q = unit(ji["X"].reshape(1, H * W, 3).astype(np.float64)).astype(np.float32)
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    p0 = np.stack([u.ravel(), v.ravel()], -1)[None].astype(np.float32)
+    p, _ = backends.iter_proj(rays, q, p0, 10, 1e-8, 1e-6)
+    return dict(rays=rays, q=q, p0=p0, D11=ii["D"][None].astype(np.float16),
+                D21=ji["D"].reshape(1, H * W, 24).astype(np.float16), p1=p.astype(np.int64))
 
 
 def calls(a, dev):
@@ -77,7 +89,7 @@ def main():
     args = ap.parse_args()
     a = problem(np.random.default_rng(1))
     out = {}
-    for name, fn in calls(a, False).items():
+    for name, fn in calls(a, False).items() if args.cpu_repeats > 0 else ():
         out["cpu_" + name] = median_ms(fn, args.cpu_repeats, lambda: None)
     try:
         import torch

@@ -7,9 +7,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <memory>
 #include <random>
 #include <type_traits>
+#include <vector>
 
 #include "rayslam/cuda_host.hpp"
 #include "support/synth_pairs.hpp"
@@ -110,6 +113,134 @@ TEST_CASE("cuda_host: matching, tracking (Cauchy, PointError) and backend blocks
                   Error);
   CHECK(idx[0] == -7);
   CHECK(valid[0] == 9);
+}
+
+namespace {
+
+/// Device memory holding a copy of n elements of T, freed at scope exit.
+template <class T>
+struct DeviceCopy {
+  T* data = nullptr;
+  DeviceCopy(const T* host, std::size_t n, std::size_t offset_bytes = 0) {
+    const cuda_host::Policy policy(context());
+    base = cuda_host::device_allocate(policy, n * sizeof(T) + offset_bytes + 16);
+    data = reinterpret_cast<T*>(static_cast<unsigned char*>(base) + offset_bytes);
+    cuda_host::device_copy(policy, data, host, n * sizeof(T));
+  }
+  DeviceCopy(const DeviceCopy&) = delete;
+  DeviceCopy& operator=(const DeviceCopy&) = delete;
+  ~DeviceCopy() { cuda_host::device_free(base); }
+  std::vector<T> download(std::size_t n) const {
+    std::vector<T> h(n);
+    cuda_host::device_copy(cuda_host::Policy(context()), h.data(), data, n * sizeof(T));
+    return h;
+  }
+
+ private:
+  void* base = nullptr;
+};
+
+/// Refinement of integer starts over device arrays (image 1 re-laid as chunk planes on the device, from aligned and
+/// from unaligned descriptors) against the host's refine_matches_into.
+template <class T>
+void check_device_refinement(const synth::PairPrediction& pred, const match::MatchResult& m) {
+  const ImageView<const float, 24> D11f = pred.ii.desc(), D21f = pred.ji.desc();
+  const int W = D11f.width, H = D11f.height;
+  const std::size_t N = std::size_t(W) * H;
+  std::vector<T> d11(N * 24), d21(N * 24);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u)
+      for (int c = 0; c < 24; ++c) {
+        d11[(std::size_t(v) * W + u) * 24 + c] = T(D11f.at(u, v)[c]);
+        d21[(std::size_t(v) * W + u) * 24 + c] = T(D21f.at(u, v)[c]);
+      }
+  std::vector<std::int64_t> p_in(2 * N);
+  std::mt19937 rng(17);
+  std::uniform_int_distribution<int> jitter(-3, 3);
+  for (std::size_t n = 0; n < N; ++n) {  // the matches moved by a few pixels, some outside the image
+    p_in[2 * n] = m.idx[n] % W + jitter(rng);
+    p_in[2 * n + 1] = m.idx[n] / W + jitter(rng);
+  }
+  match::MatchParams prm;  // radius 3, dilation_max 5 … 1 as the reference
+  const ImageView<const T, 24> D11(d11.data(), W, H);
+  std::vector<std::int64_t> host(2 * N);
+  match::refine_matches_into(exec::seq, prm, D11, d21.data(), p_in.data(), std::ptrdiff_t(N), host.data());
+  const DeviceCopy<T> dd21(d21.data(), d21.size());
+  const DeviceCopy<std::int64_t> dp(p_in.data(), p_in.size());
+  std::vector<std::vector<std::int64_t>> runs;
+  for (std::size_t offset : {std::size_t(0), sizeof(T)}) {  // 16-byte aligned rows, then rows off by one element
+    const DeviceCopy<T> dd11(d11.data(), d11.size(), offset);
+    DeviceCopy<std::int64_t> dout(p_in.data(), p_in.size());
+    cuda_host::device_refine_matches(cuda_host::Policy(context()), prm, ImageView<const T, 24>(dd11.data, W, H),
+                                     dd21.data, dp.data, (long long)N, dout.data);
+    runs.push_back(dout.download(2 * N));
+  }
+  CHECK(runs[0] == runs[1]);
+  std::size_t same = 0;
+  for (std::size_t k = 0; k < 2 * N; ++k) same += runs[0][k] == host[k];
+  MESSAGE("refinement (" << (std::is_same<T, float>::value ? "float" : "half") << ") on device arrays: equal on "
+                         << 100.0 * double(same) / double(2 * N) << " % of coordinates");
+  // The same scores in the same order (refine.hpp), but for ties broken by the host's fused multiply–adds.
+  CHECK(double(same) >= 0.999 * double(2 * N));
+}
+
+}  // namespace
+
+TEST_CASE("cuda_host: refinement and the dense backend over device arrays equal the host's") {
+  const auto P = rayslam_test::make_predictor(synth::NoiseModel::standard(), 256, 192);
+  const rayslam_test::TrackCase t = rayslam_test::make_track_case(P, 7, 107);
+  check_device_refinement<float>(t.s.pred, t.m);
+  check_device_refinement<Eigen::half>(t.s.pred, t.m);
+
+  // The backend over views of device memory (read in place) and over the same data on the host (uploaded).
+  const cuda_host::Policy gpu(context());
+  std::vector<synth::ImagePrediction> kfs = {P.predict_mono(t.s.T_WCi, 301), t.kf};
+  const std::size_t N = std::size_t(kfs[0].points().width) * kfs[0].points().height;
+  std::vector<solve::DenseKeyframe> host_kfs, dev_kfs;
+  std::vector<std::unique_ptr<DeviceCopy<float>>> keep;
+  for (const auto& k : kfs) {
+    host_kfs.push_back({k.points(), k.conf()});
+    keep.push_back(std::make_unique<DeviceCopy<float>>(k.points().data, 3 * N));
+    keep.push_back(std::make_unique<DeviceCopy<float>>(k.conf().data, N));
+    dev_kfs.push_back({PointmapView<const float>(keep[keep.size() - 2]->data, k.points().width, k.points().height),
+                       ImageView<const float, 1>(keep.back()->data, k.points().width, k.points().height)});
+  }
+  std::vector<std::int64_t> idx64(t.m.idx.begin(), t.m.idx.end());
+  const DeviceCopy<std::int64_t> didx(idx64.data(), N);
+  const DeviceCopy<std::uint8_t> dvalid(t.m.valid.data(), N);
+  const DeviceCopy<float> dq(t.q.data(), N);
+  DenseMatchesView hm, dm;
+  hm.idx64 = idx64.data();
+  hm.valid = t.m.valid.data();
+  hm.q = t.q.data();
+  dm.idx64 = didx.data;
+  dm.valid = dvalid.data;
+  dm.q = dq.data;
+  const std::vector<solve::DenseEdge> host_edges = {solve::DenseEdge::viewing(0, 1, hm)};
+  const std::vector<solve::DenseEdge> dev_edges = {solve::DenseEdge::viewing(0, 1, dm)};
+  const std::vector<lie::Sim3d> T0 = {lie::Sim3d(t.s.T_WCi.so3(), t.s.T_WCi.translation(), 1.0),
+                                      lie::Sim3d(t.s.T_WCj.so3(), t.s.T_WCj.translation(), 1.05)};
+  const solve::DenseBackendParams prm;
+  const residual::RayDistance<double> model;
+  const robust::Huber<double> loss;
+  std::vector<lie::Sim3d> Th = T0, Td = T0, Ts = T0;
+  const auto rh = solve::optimize_dense(gpu, prm, model, loss, host_kfs, host_edges, Th);
+  const auto rd = solve::optimize_dense(gpu, prm, model, loss, dev_kfs, dev_edges, Td);
+  const auto rs = solve::optimize_dense(exec::seq, prm, model, loss, host_kfs, host_edges, Ts);
+  CHECK(rh.status == Status::ok);
+  CHECK(rd.status == rh.status);
+  CHECK(rd.iterations == rh.iterations);
+  CHECK(rd.used_edges == 1);
+  CHECK(rd.final_cost == rh.final_cost);  // the same bytes on the device either way: the same numbers
+  CHECK((Td[1].params() - Th[1].params()).cwiseAbs().maxCoeff() == 0.0);
+  const double ds = (Td[1].params() - Ts[1].params()).cwiseAbs().maxCoeff();
+  MESSAGE("backend over device arrays: cost " << rh.initial_cost << " -> " << rd.final_cost << ", pose difference to "
+                                              << "exec::seq " << ds);
+  CHECK(rd.final_cost < rd.initial_cost);
+  CHECK(ds < 1e-4);  // the device linearises in mixed precision (README)
+  // The caller's device arrays are read, never written.
+  CHECK(didx.download(N) == idx64);
+  CHECK(dvalid.download(N) == t.m.valid);
 }
 
 namespace {

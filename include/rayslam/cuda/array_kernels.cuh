@@ -26,11 +26,19 @@ __global__ void project_rays(match::MatchParams prm, ImageView<const float, 9> r
   if (n < count) match::project_ray_at(n, prm, rays, q, p_init, p_out, conv);
 }
 
-template <class T, class Index>
-__global__ void refine_matches(match::MatchParams prm, ImageView<const T, 24> D11, const T* D21, const Index* p_in,
-                               long long count, Index* p_out) {
+/// Image1: ImageView<const T, 24> (interleaved) or match::ChunkedDescriptors<T, 24> (chunk planes).
+template <class T, class Index, class Image1>
+__global__ void refine_matches(match::MatchParams prm, Image1 D11, const T* D21, const Index* p_in, long long count,
+                               Index* p_out) {
   const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
   if (n < count) match::refine_match_at<T, 24>(n, prm, D11, D21, p_in, p_out);
+}
+
+/// Image 1's interleaved descriptors → chunk planes (refine.hpp), one thread per pixel.
+template <class T, bool Aligned16>
+__global__ void chunk_image(ImageView<const T, 24> D, match::Chunk16* planes) {
+  const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (n < (long long)D.width * D.height) match::chunk_descriptor<T, 24, Aligned16>(D, int(n), planes);
 }
 
 /// One thread per batch item (rayslam/lie/batch.hpp: the same function the host runs per item).
@@ -43,6 +51,11 @@ __global__ void lie_batch(LieBatch b) {
 }  // namespace kernels
 
 inline unsigned blocks_for_count(long long n) { return unsigned((n + kThreads - 1) / kThreads); }
+
+/// refine_matches_device's scratch (Context::workspace): image 1's descriptors as chunk planes.
+struct RefineScratch {
+  Scratch chunks;
+};
 
 /// match::project_rays_into over device memory.
 inline void project_rays_device(Context& ctx, const match::MatchParams& prm, const ImageView<const float, 9>& rays,
@@ -65,8 +78,28 @@ void refine_matches_device(Context& ctx, const match::MatchParams& prm, const Im
   RAYSLAM_CHECK(count == 0 || (D11.data && D21 && p_in && p_out), "refine_matches: null device array");
   if (count == 0) return;
   const auto lock = ctx.acquire();
-  kernels::refine_matches<T, Index><<<blocks_for_count(count), kThreads, 0, ctx.stream()>>>(prm, D11, D21, p_in,
-                                                                                             count, p_out);
+  const cudaStream_t st = ctx.stream();
+  const long long pixels = (long long)D11.width * D11.height;
+  if (prm.dilation_max == 0 || pixels == 0) {  // no candidate is scored: nothing to re-lay
+    kernels::refine_matches<T, Index><<<blocks_for_count(count), kThreads, 0, st>>>(prm, D11, D21, p_in, count, p_out);
+    RAYSLAM_CUDA_CHECK_LAUNCH("refine_matches kernel");
+    return;
+  }
+  // Image 1 re-laid as chunk planes first (one read and one write of it), as the matcher does (match.cuh): the
+  // candidates' loads of neighbouring threads then fall in contiguous runs.
+  match::Chunk16* planes = ctx.workspace<RefineScratch>().chunks.get<match::Chunk16>(
+      std::size_t(pixels) * match::ChunkedDescriptors<T, 24>::kChunks);
+  match::ChunkedDescriptors<T, 24> chunked;
+  chunked.data = planes;
+  chunked.width = D11.width;
+  chunked.height = D11.height;
+  if (match::descriptors_aligned16(D11))
+    kernels::chunk_image<T, true><<<blocks_for_count(pixels), kThreads, 0, st>>>(D11, planes);
+  else
+    kernels::chunk_image<T, false><<<blocks_for_count(pixels), kThreads, 0, st>>>(D11, planes);
+  RAYSLAM_CUDA_CHECK_LAUNCH("refine_matches: chunk_image kernel");
+  kernels::refine_matches<T, Index><<<blocks_for_count(count), kThreads, 0, st>>>(prm, chunked, D21, p_in, count,
+                                                                                  p_out);
   RAYSLAM_CUDA_CHECK_LAUNCH("refine_matches kernel");
 }
 

@@ -17,6 +17,7 @@
 /// fewer registers and half the memory traffic. A loss without cast<float>() is evaluated all in double.
 #include <algorithm>
 #include <cstdint>
+#include <memory>
 #include <type_traits>
 #include <typeinfo>
 #include <utility>
@@ -257,8 +258,9 @@ class DenseLinearizer {
     return out;
   }
 
-  /// Device copies this linearizer holds (host uploads, shared with the context's ResidentStore); kept alive with it.
-  std::vector<ResidentStore::Buffer>& owned() { return owned_; }
+  /// Device copies this linearizer holds (shared with the context's ResidentStore, or from its pool); kept alive
+  /// with it.
+  std::vector<std::shared_ptr<const void>>& owned() { return owned_; }
 
  private:
   /// The pose-independent correspondences of every edge (evaluated in the model's scalar, stored as Corr), prepared
@@ -294,7 +296,7 @@ class DenseLinearizer {
   PooledBuffer<DeviceEdgeView> dedges_;
   std::vector<int> sizes_;
   PooledBuffer<int> dsizes_;
-  std::vector<ResidentStore::Buffer> owned_;
+  std::vector<std::shared_ptr<const void>> owned_;
   int bpe_ = 1, maxN_ = 0, min_blocks_ = 1;
   // The prepared correspondences (mutable: linearize() is logically const and prepares on first use).
   mutable PooledBuffer<unsigned char> corr_;  // TrackCorrespondence or EdgeCorrespondenceF (the pool aligns for both)
@@ -306,14 +308,16 @@ class DenseLinearizer {
 };
 
 /// exec::Cuda through solve::optimize_dense / dense_marginal_covariances: the keyframes the active edges use and the
-/// edges' arrays on the device for all iterations (views of host or of device memory: copied either way). Keyframes and edges with a uid (System's do) stay in the
-/// context's ResidentStore between optimisations and are uploaded only when new or changed (a keyframe's version);
-/// the store then keeps what this optimisation uses and lets the rest go.
+/// edges' arrays on the device for all iterations. Keyframes and edges with a uid (System's do) stay in the context's
+/// ResidentStore between optimisations and are uploaded only when new or changed (a keyframe's version); the store
+/// then keeps what this optimisation uses and lets the rest go. Those without one are read in place where they are
+/// (packed) memory of the context's device — a GPU caller's tensors — and otherwise copied for this optimisation
+/// into the context's pool.
 inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve::DenseBackendParams& prm,
                                                const std::vector<solve::DenseKeyframe>& kfs,
                                                const std::vector<const solve::DenseEdge*>& active) {
   Context& ctx = policy.context();
-  std::vector<ResidentStore::Buffer> owned;
+  std::vector<std::shared_ptr<const void>> owned;
   std::vector<KeyframeView> dk(kfs.size());
   std::vector<bool> need(kfs.size(), false);
   for (const auto* e : active) need[std::size_t(e->i)] = need[std::size_t(e->j)] = true;
@@ -323,12 +327,28 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
   with_host_views(ctx, [&](Context& ctx) {
     const cudaStream_t st = ctx.stream();
     ResidentStore& store = ctx.resident();
+    // Device memory for `bytes` filled by fill(pointer): the store's kept copy under (kind, uid, version) when
+    // uid ≠ 0, else one for this optimisation from the context's stream-ordered pool (no cudaMalloc, and no cudaFree
+    // waiting for the device when it goes).
+    auto copy = [&](int kind, std::uint64_t uid, std::uint64_t version, std::size_t bytes,
+                    const auto& fill) -> const unsigned char* {
+      if (uid != 0) {
+        ResidentStore::Buffer b = store.get(kind, uid, version, bytes, fill);
+        owned.push_back(b);
+        return b->data();
+      }
+      auto b = std::make_shared<PooledBuffer<unsigned char>>(ctx, bytes);
+      fill(b->data());
+      owned.push_back(b);
+      return b->data();
+    };
+    // Unkept views of this device's memory (a GPU caller's tensors) are read in place: no copy.
     auto put_bytes = [&](int kind, std::uint64_t uid, const void* src, std::size_t bytes) -> const void* {
       if (bytes == 0 || !src) return nullptr;
-      owned.push_back(store.get(kind, uid, 0, bytes, [&](unsigned char* d) {
+      if (uid == 0 && device_readable(ctx, src)) return src;
+      return copy(kind, uid, 0, bytes, [&](unsigned char* d) {
         RAYSLAM_CUDA_CHECK(cudaMemcpyAsync(d, src, bytes, cudaMemcpyDefault, st));  // host or device memory
-      }));
-      return owned.back()->data();
+      });
     };
     auto put = [&](int kind, std::uint64_t uid, const auto& v) -> const void* {
       return put_bytes(kind, uid, v.data(), v.size() * sizeof(v[0]));
@@ -337,11 +357,14 @@ inline DenseLinearizer device_dense_linearizer(const Policy& policy, const solve
       using V = std::decay_t<decltype(v)>;
       using T = std::remove_const_t<typename V::Element>;
       const std::size_t row = std::size_t(v.width) * V::channels;
-      owned.push_back(store.get(kind, k.uid, k.version, row * std::size_t(v.height) * sizeof(T), [&](unsigned char* d) {
-        RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(d, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
+      if (k.uid == 0 && std::size_t(v.row_stride) == row && device_readable(ctx, v.data))
+        return ImageView<const T, V::channels>(v.data, v.width, v.height);  // packed device memory: in place
+      const unsigned char* d = copy(kind, k.uid, k.version, row * std::size_t(v.height) * sizeof(T),
+                                    [&](unsigned char* dst) {
+        RAYSLAM_CUDA_CHECK(cudaMemcpy2DAsync(dst, row * sizeof(T), v.data, std::size_t(v.row_stride) * sizeof(T),
                                              row * sizeof(T), std::size_t(v.height), cudaMemcpyDefault, st));
-      }));
-      return ImageView<const T, V::channels>(reinterpret_cast<const T*>(owned.back()->data()), v.width, v.height);
+      });
+      return ImageView<const T, V::channels>(reinterpret_cast<const T*>(d), v.width, v.height);
     };
     for (std::size_t k = 0; k < kfs.size(); ++k) {
       if (!need[k]) continue;

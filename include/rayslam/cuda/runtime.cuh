@@ -343,6 +343,18 @@ class PooledBuffer : public Buffer<T, PooledMemory> {
 /// The CUDA execution policy: a pointer to a context (exec::DevicePolicy).
 using Policy = exec::DevicePolicy<Context>;
 
+/// True when the context's device can read p in place: device memory of that device, or managed memory. False for
+/// host memory (pageable or pinned) and another device's memory, which entry points copy instead.
+inline bool device_readable(const Context& ctx, const void* p) {
+  if (!p) return false;
+  cudaPointerAttributes a{};
+  if (cudaPointerGetAttributes(&a, p) != cudaSuccess) {
+    (void)cudaGetLastError();  // not a pointer CUDA knows: host memory
+    return false;
+  }
+  return (a.type == cudaMemoryTypeDevice && a.device == ctx.device()) || a.type == cudaMemoryTypeManaged;
+}
+
 /// The shape of every exec::Cuda entry point over host memory: under the context's lock, run(ctx) uploads its
 /// inputs (Context::upload), launches its kernels and queues its downloads (Context::download) on the context's
 /// stream; then one synchronisation, after which the downloads are in place. Returns what run returns.

@@ -74,10 +74,11 @@ RAYSLAM_HD inline void project_ray_at(std::ptrdiff_t n, const MatchParams& prm, 
 }
 
 /// Match n of refine_matches_into (device-callable, as project_ray_at). A start far outside the image never moves
-/// (no candidate lies inside): it comes back as given.
-template <class T, int F, class Index>
-RAYSLAM_HD inline void refine_match_at(std::ptrdiff_t n, const MatchParams& prm, const ImageView<const T, F>& D11,
-                                       const T* D21, const Index* p_in, Index* p_out) {
+/// (no candidate lies inside): it comes back as given. Image1 is ImageView<const T, F> or ChunkedDescriptors<T, F>
+/// (refine.hpp; the same scores either way).
+template <class T, int F, class Index, class Image1>
+RAYSLAM_HD inline void refine_match_at(std::ptrdiff_t n, const MatchParams& prm, const Image1& D11, const T* D21,
+                                       const Index* p_in, Index* p_out) {
   const Index u0 = p_in[2 * n], v0 = p_in[2 * n + 1];
   const int uc = detail::clamp_coordinate(u0), vc = detail::clamp_coordinate(v0);
   int u = uc, v = vc;
