@@ -260,6 +260,44 @@ void BM_refine_gpu_half(benchmark::State& st) {
   }
 }
 
+/// The LM alone over device arrays from MASt3R-SLAM's inputs (rayslam.mast3r's iter_proj: image 1's interleaved
+/// rays with gradients, image 2's unit rays, the pixel grid as the start): Arg 1 = cuda::project_rays_device, which
+/// first re-lays the ray image as 9 planes; Arg 0 = its kernel on the interleaved image as it is.
+void BM_project_rays_gpu(benchmark::State& st) {
+  Fixture& f = fx();
+  const long long N = (long long)W * H;
+  std::vector<float> rays(9 * std::size_t(N)), q(3 * std::size_t(N)), p0(2 * std::size_t(N));
+  const ImageView<float, 9> img(rays.data(), W, H);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) match::ray_image_rays(f.pair.pred.ii.points(), u, v, img);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) {
+      match::ray_image_gradients(img, u, v);
+      const std::size_t n = std::size_t(v) * W + u;
+      const Eigen::Vector3f r = match::unit_ray(f.pair.pred.ji.points(), u, v);
+      for (int c = 0; c < 3; ++c) q[3 * n + std::size_t(c)] = r[c];
+      p0[2 * n] = float(u);
+      p0[2 * n + 1] = float(v);
+    }
+  const cuda::DeviceBuffer<float> drays = to_device(rays), dq = to_device(q), dp0 = to_device(p0);
+  cuda::DeviceBuffer<float> p(p0.size());
+  cuda::DeviceBuffer<std::uint8_t> conv(std::size_t(N) + 1);
+  const ImageView<const float, 9> dimg(drays.data(), W, H);
+  match::MatchParams prm;
+  prm.max_iter = 10;
+  prm.lambda_init = 1e-8f;
+  prm.convergence_thresh = 1e-6f;
+  for (auto _ : st) {
+    if (st.range(0)) {
+      cuda::project_rays_device(ctx(), prm, dimg, dq.data(), dp0.data(), N, p.data(), conv.data());
+    } else {
+      cuda::kernels::project_rays<<<cuda::blocks_for_count(N), cuda::kThreads, 0, ctx().stream()>>>(
+          prm, dimg, dq.data(), dp0.data(), N, p.data(), conv.data());
+    }
+    ctx().synchronize();
+  }
+}
+
 void BM_match_gpu_host_views(benchmark::State& st) {
   Fixture& f = fx();
   exec::Cuda gpu(ctx());
@@ -578,6 +616,7 @@ BENCHMARK(BM_frontend_frame_par)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_backend_optimize_gpu)->Arg(1)->Arg(0)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_float)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_half)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_project_rays_gpu)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_refine_gpu_half)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_projection_only)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_match_gpu_host_views)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -23,6 +23,9 @@ def like(out: Any, *inputs: Any) -> Any:
     else:
         return out
 
+    def wrap(o: Any) -> Any:  # the CUDA path's outputs are torch tensors already
+        return o if isinstance(o, torch.Tensor) else torch.from_dlpack(o)
+
     if isinstance(out, list):
-        return [torch.from_dlpack(o) for o in out]
-    return torch.from_dlpack(out)
+        return [wrap(o) for o in out]
+    return wrap(out)

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <memory>
 #include <random>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -178,7 +179,7 @@ void check_device_refinement(const synth::PairPrediction& pred, const match::Mat
   CHECK(runs[0] == runs[1]);
   std::size_t same = 0;
   for (std::size_t k = 0; k < 2 * N; ++k) same += runs[0][k] == host[k];
-  MESSAGE("refinement (" << (std::is_same<T, float>::value ? "float" : "half") << ") on device arrays: equal on "
+  MESSAGE("refinement (" << std::string(std::is_same<T, float>::value ? "float" : "half") << ") on device arrays: equal on "
                          << 100.0 * double(same) / double(2 * N) << " % of coordinates");
   // The same scores in the same order (refine.hpp), but for ties broken by the host's fused multiply–adds.
   CHECK(double(same) >= 0.999 * double(2 * N));

@@ -19,11 +19,23 @@ namespace cuda {
 
 namespace kernels {
 
-template <int Unused = 0>
-__global__ void project_rays(match::MatchParams prm, ImageView<const float, 9> rays, const float* q,
-                             const float* p_init, long long count, float* p_out, std::uint8_t* conv) {
+/// Img: ImageView<const float, 9> (interleaved) or match::RayPlanes<const float>.
+template <class Img>
+__global__ void project_rays(match::MatchParams prm, Img rays, const float* q, const float* p_init, long long count,
+                             float* p_out, std::uint8_t* conv) {
   const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
   if (n < count) match::project_ray_at(n, prm, rays, q, p_init, p_out, conv);
+}
+
+/// The interleaved ray image → its 9 planes, one thread per pixel.
+template <int Unused = 0>
+__global__ void ray_planes(ImageView<const float, 9> in, match::RayPlanes<float> out) {
+  const long long n = blockIdx.x * (long long)blockDim.x + threadIdx.x;
+  if (n >= (long long)in.width * in.height) return;
+  const int u = int(n % in.width), v = int(n / in.width);
+  const float* r = in.at(u, v);
+#pragma unroll
+  for (int c = 0; c < 9; ++c) out.at(u, v, c) = r[c];
 }
 
 /// Image1: ImageView<const T, 24> (interleaved) or match::ChunkedDescriptors<T, 24> (chunk planes).
@@ -56,6 +68,10 @@ inline unsigned blocks_for_count(long long n) { return unsigned((n + kThreads - 
 struct RefineScratch {
   Scratch chunks;
 };
+/// project_rays_device's scratch: the ray image as 9 planes.
+struct ProjectScratch {
+  Scratch planes;
+};
 
 /// match::project_rays_into over device memory.
 inline void project_rays_device(Context& ctx, const match::MatchParams& prm, const ImageView<const float, 9>& rays,
@@ -65,8 +81,22 @@ inline void project_rays_device(Context& ctx, const match::MatchParams& prm, con
   RAYSLAM_CHECK(count == 0 || (rays.data && q && p_init && p_out && converged_out), "project_rays: null device array");
   if (count == 0) return;
   const auto lock = ctx.acquire();
-  kernels::project_rays<><<<blocks_for_count(count), kThreads, 0, ctx.stream()>>>(prm, rays, q, p_init, count, p_out,
-                                                                                   converged_out);
+  const cudaStream_t st = ctx.stream();
+  const long long pixels = (long long)rays.width * rays.height;
+  if (pixels == 0) {
+    kernels::project_rays<<<blocks_for_count(count), kThreads, 0, st>>>(prm, rays, q, p_init, count, p_out,
+                                                                        converged_out);
+    RAYSLAM_CUDA_CHECK_LAUNCH("project_rays kernel");
+    return;
+  }
+  // The ray image re-laid as 9 planes first (one read and one write of it), as the matcher builds it (match.cuh):
+  // a warp's bilinear samples then read one contiguous run per channel instead of 36-byte strides.
+  const match::RayPlanes<float> planes(ctx.workspace<ProjectScratch>().planes.get<float>(9 * std::size_t(pixels)),
+                                       rays.width, rays.height);
+  kernels::ray_planes<><<<blocks_for_count(pixels), kThreads, 0, st>>>(rays, planes);
+  RAYSLAM_CUDA_CHECK_LAUNCH("project_rays: ray_planes kernel");
+  kernels::project_rays<<<blocks_for_count(count), kThreads, 0, st>>>(prm, match::RayPlanes<const float>(planes), q,
+                                                                      p_init, count, p_out, converged_out);
   RAYSLAM_CUDA_CHECK_LAUNCH("project_rays kernel");
 }
 

@@ -62,9 +62,12 @@ RAYSLAM_HD inline void project_ray_start(std::ptrdiff_t n, const float* q, const
   if (!(sm::isfinite(p.x()) && sm::isfinite(p.y()))) p.setZero();
 }
 
-/// Pixel n of project_rays_into (device-callable: the CUDA path, rayslam/cuda/array_kernels.cuh, runs it too).
-RAYSLAM_HD inline void project_ray_at(std::ptrdiff_t n, const MatchParams& prm, const ImageView<const float, 9>& rays,
-                                      const float* q, const float* p_init, float* p_out, std::uint8_t* converged_out) {
+/// Pixel n of project_rays_into (device-callable: the CUDA path, rayslam/cuda/array_kernels.cuh, runs it too). Img is
+/// the ray image as ImageView<const float, 9> (interleaved) or RayPlanes<const float> (projective.hpp; the same
+/// samples either way).
+template <class Img>
+RAYSLAM_HD inline void project_ray_at(std::ptrdiff_t n, const MatchParams& prm, const Img& rays, const float* q,
+                                      const float* p_init, float* p_out, std::uint8_t* converged_out) {
   Eigen::Vector3f qn;
   Eigen::Vector2f p;
   project_ray_start(n, q, p_init, qn, p);
